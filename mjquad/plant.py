@@ -1,0 +1,283 @@
+"""Plants: the MuJoCo simulator and the analytic model behind one interface, batch dimension first.
+
+A plant integrates the vehicle under commanded rotor speeds held constant over each call (zero-order hold):
+
+    plant.reset(X)                 # X: (12,) or (N, 12) paper state; rotors start at hover speed
+    plant.step(omegas, n=2)        # omegas: (4,) or (N, 4) commanded rotor speeds, rad/s; n physics steps
+    plant.state                    # (12,) or (N, 12), same leading shape as given to reset
+    plant.rotor_speeds             # actual rotor speeds (after motor lag), rad/s, (4,) or (N, 4)
+    plant.time, plant.timestep     # s
+
+Motor model (MODEL_AND_CONTROL.md §6, project decision): the commanded Omega^2 passes a first-order lag of
+time constant params.motor_tau (exact discretisation, as MuJoCo's "filterexact"), thrust and drag follow the
+lagged Omega^2. ``ideal=True`` removes the lag: rotors take the commanded speed at once (the paper's plant).
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Protocol
+
+import mujoco
+import numpy as np
+
+from mjquad import DEFAULT_MODEL
+from mjquad import state as S
+from mjquad.dynamics import MODELS, rk4_step
+from mjquad.errors import InputError, ModelError
+from mjquad.params import ROTORS, SPIN_SIGNS, QuadParams, load_model
+
+
+class Plant(Protocol):
+    params: QuadParams
+    timestep: float
+    n_vehicles: int
+
+    @property
+    def time(self) -> float: ...
+
+    @property
+    def state(self) -> np.ndarray: ...
+
+    @property
+    def rotor_speeds(self) -> np.ndarray: ...
+
+    def reset(self, X: np.ndarray | None = None, omegas: np.ndarray | None = None) -> None: ...
+
+    def step(self, omegas: np.ndarray, n: int = 1) -> None: ...
+
+
+def hover_state(z: float = 1.0) -> np.ndarray:
+    """Level, at rest, at height z (m): the state of the model's 'hover' keyframe."""
+    X = np.zeros(S.SIZE)
+    X[S.Z] = z
+    return X
+
+
+class _PlantBase:
+    """Shape handling shared by both plants: a single vehicle keeps (12,) shapes, a batch (N, 12)."""
+
+    n_vehicles: int
+    params: QuadParams
+
+    def _batch(self, a: np.ndarray | None, width: int, default: np.ndarray, what: str) -> np.ndarray:
+        if a is None:
+            a = default
+        a = np.asarray(a, dtype=float)
+        if a.shape == (width,):
+            a = np.broadcast_to(a, (self.n_vehicles, width))
+        if a.shape != (self.n_vehicles, width):
+            raise InputError(f"{what} must have shape ({width},) or ({self.n_vehicles}, {width}), got {a.shape}")
+        return a
+
+    def _shape_out(self, a: np.ndarray) -> np.ndarray:
+        return a[0] if self._single else a
+
+    def _w_cmd(self, omegas: np.ndarray) -> np.ndarray:
+        om = self._batch(omegas, 4, None, "omegas") if omegas is not None else None
+        return np.clip(np.square(om), 0.0, self.params.omega_max ** 2)
+
+
+class MujocoPlant(_PlantBase):
+    """The vehicle of an MJCF file simulated by MuJoCo.
+
+    model_path: MJCF file (default assets/quadrotor.xml).  ideal: no motor lag.  gyro: rotors spin (their
+    gyroscopic torque is produced by MuJoCo); False keeps them still.  n_vehicles: N > 1 composes N copies
+    of the vehicle into one model (names prefixed "v{i}/"), stepped together by one mj_step.
+    integrator: override the model's integrator ("euler", "implicitfast", "rk4", ...).
+    """
+
+    def __init__(self, model_path: str | Path | None = None, *, ideal: bool = False, gyro: bool = True,
+                 n_vehicles: int = 1, integrator: str | None = None):
+        self.model_path = Path(model_path) if model_path is not None else DEFAULT_MODEL
+        if int(n_vehicles) < 1:
+            raise InputError(f"n_vehicles must be >= 1, got {n_vehicles}")
+        self.n_vehicles = int(n_vehicles)
+        self._single = self.n_vehicles == 1
+        if self._single:
+            self.model = load_model(self.model_path)
+            prefixes = [""]
+        else:
+            self.model = compose(self.model_path, self.n_vehicles)
+            prefixes = [f"v{i}/" for i in range(self.n_vehicles)]
+        if integrator is not None:
+            names = {"euler": mujoco.mjtIntegrator.mjINT_EULER, "rk4": mujoco.mjtIntegrator.mjINT_RK4,
+                     "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+                     "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}
+            if integrator not in names:
+                raise InputError(f"integrator must be one of {sorted(names)}, got '{integrator}'")
+            self.model.opt.integrator = names[integrator]
+        self.params = QuadParams.from_model(self.model, prefix=prefixes[0], source=str(self.model_path))
+        self.ideal = bool(ideal) or self.params.motor_tau == 0.0
+        self.gyro = bool(gyro)
+        self.timestep = float(self.model.opt.timestep)
+        self.data = mujoco.MjData(self.model)
+        self._layout(prefixes)
+        self.reset()
+
+    def _layout(self, prefixes: list[str]) -> None:
+        """Find each vehicle's coordinates by name and check they form regular blocks, then keep views."""
+        m = self.model
+        qadr, vadr, sadr, cadr, aadr = [], [], [], [], []
+        for p in prefixes:
+            qadr.append(m.jnt_qposadr[m.joint(p + "root").id])
+            vadr.append(m.jnt_dofadr[m.joint(p + "root").id])
+            sadr.append([m.jnt_dofadr[m.joint(f"{p}spin{i}").id] for i in ROTORS])
+            ids = [m.actuator(f"{p}rotor{i}").id for i in ROTORS]
+            cadr.append(ids)
+            aadr.append([m.actuator_actadr[a] for a in ids])
+        N = self.n_vehicles
+        qs, vs = m.nq // N, m.nv // N
+        expect_q = [i * qs for i in range(N)]
+        expect_v = [i * vs for i in range(N)]
+        sp = np.array(sadr) - np.array(expect_v)[:, None]
+        ok = (qadr == expect_q and vadr == expect_v and np.all(sp == sp[0]) and m.nu == 4 * N
+              and np.all(np.array(cadr) == np.arange(4 * N).reshape(N, 4))
+              and list(sp[0]) == list(range(sp[0][0], sp[0][0] + 4)))
+        self._lagged = bool(m.na == 4 * N and np.all(np.array(aadr) == np.arange(4 * N).reshape(N, 4)))
+        if not ok or (m.na not in (0, 4 * N)):
+            raise ModelError(f"{self.model_path}: the vehicle must be the only free body, with its free joint "
+                             "first, then the hinges spin1..4, and actuators rotor1..4 (the layout of "
+                             "assets/quadrotor.xml)")
+        d = self.data
+        self._qpos = d.qpos.reshape(N, qs)[:, :7]
+        self._qvel = d.qvel.reshape(N, vs)[:, :6]
+        s0 = sp[0][0]
+        self._spin = d.qvel.reshape(N, vs)[:, s0:s0 + 4]
+        self._ctrl = d.ctrl.reshape(N, 4)
+        self._act = d.act.reshape(N, 4) if self._lagged else self._ctrl
+        self._signs = np.array(SPIN_SIGNS)
+
+    # --- interface ----------------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    @property
+    def state(self) -> np.ndarray:
+        X = np.empty((self.n_vehicles, S.SIZE))
+        S._from_mujoco(self._qpos, self._qvel, X)
+        return self._shape_out(X)
+
+    @property
+    def rotor_speeds(self) -> np.ndarray:
+        """Actual rotor speeds (after the motor lag), rad/s."""
+        return self._shape_out(np.sqrt(self._act))
+
+    def reset(self, X: np.ndarray | None = None, omegas: np.ndarray | None = None) -> None:
+        """Set the state (default: hover at 1 m) and the actual rotor speeds (default: hover speed), time 0."""
+        X = self._batch(X, S.SIZE, hover_state(), "X")
+        om = self._batch(omegas, 4, np.full(4, self.params.hover_speed), "omegas")
+        mujoco.mj_resetData(self.model, self.data)
+        qpos, qvel = S.to_mujoco(X)
+        self._qpos[:] = qpos
+        self._qvel[:] = qvel
+        w = self._w_cmd(om)
+        self._ctrl[:] = w
+        self._act[:] = w
+        self._spin_up()
+        mujoco.mj_forward(self.model, self.data)
+
+    def _spin_up(self) -> None:
+        # the hinges carry the actual rotor speeds, so MuJoCo produces the gyroscopic torque itself
+        if self.gyro:
+            np.multiply(self._signs, np.sqrt(self._act), out=self._spin)
+        else:
+            self._spin[:] = 0.0
+
+    def step(self, omegas: np.ndarray, n: int = 1) -> None:
+        """Hold the commanded speeds omegas (rad/s) for n physics steps."""
+        self._ctrl[:] = self._w_cmd(omegas)
+        m, d = self.model, self.data
+        if self.ideal:
+            self._act[:] = self._ctrl  # rotors take the commanded speed at once
+            self._spin_up()
+            mujoco.mj_step(m, d, n)
+            if self._lagged:
+                self._act[:] = self._ctrl
+            return
+        for _ in range(n):
+            self._spin_up()
+            mujoco.mj_step(m, d)
+
+    def forward(self) -> None:
+        """Recompute derived quantities (qacc, ...) for the current state, without stepping."""
+        self._spin_up()
+        mujoco.mj_forward(self.model, self.data)
+
+
+class AnalyticPlant(_PlantBase):
+    """The analytic model (§2.3 "exact" or §2.4 "paper") integrated with RK4 under a zero-order hold.
+
+    params: vehicle (default: read from assets/quadrotor.xml).  model: "exact" or "paper".  ideal, gyro: as
+    MujocoPlant.  timestep: physics step, s (default: the MJCF's).  n_vehicles: batch size N.
+    """
+
+    def __init__(self, params: QuadParams | None = None, *, model: str = "exact", ideal: bool = False,
+                 gyro: bool = True, timestep: float | None = None, n_vehicles: int = 1):
+        if model not in MODELS:
+            raise InputError(f"analytic model must be one of {sorted(MODELS)}, got '{model}'")
+        if params is None or timestep is None:
+            mj = load_model(DEFAULT_MODEL)
+            params = params or QuadParams.from_model(mj)
+            timestep = timestep or float(mj.opt.timestep)
+        self.params = params
+        self.kind = model
+        self._f = MODELS[model]
+        self.ideal = bool(ideal) or params.motor_tau == 0.0
+        self.gyro = bool(gyro)
+        self.timestep = float(timestep)
+        self.n_vehicles = int(n_vehicles)
+        self._single = self.n_vehicles == 1
+        self._decay = 0.0 if self.ideal else float(np.exp(-self.timestep / params.motor_tau))
+        self.reset()
+
+    @property
+    def time(self) -> float:
+        return self._steps * self.timestep
+
+    @property
+    def state(self) -> np.ndarray:
+        return self._shape_out(self._X.copy())
+
+    @property
+    def rotor_speeds(self) -> np.ndarray:
+        return self._shape_out(np.sqrt(self._w))
+
+    def reset(self, X: np.ndarray | None = None, omegas: np.ndarray | None = None) -> None:
+        self._X = self._batch(X, S.SIZE, hover_state(), "X").copy()
+        self._w = self._w_cmd(self._batch(omegas, 4, np.full(4, self.params.hover_speed), "omegas")).copy()
+        self._steps = 0
+
+    def derivative(self) -> np.ndarray:
+        """dX/dt at the current state and actual rotor speeds, (12,) or (N, 12)."""
+        return self._shape_out(self._f(self._X, np.sqrt(self._w), self.params, gyro=self.gyro))
+
+    def step(self, omegas: np.ndarray, n: int = 1) -> None:
+        w_cmd = self._w_cmd(omegas)
+        for _ in range(n):
+            if self.ideal:
+                self._w = w_cmd
+            self._X = rk4_step(self._f, self._X, np.sqrt(self._w), self.timestep, self.params, gyro=self.gyro)
+            if not self.ideal:  # exact discretisation of the lag, as MuJoCo's filterexact
+                self._w = w_cmd + (self._w - w_cmd) * self._decay
+            self._steps += 1
+
+
+def compose(model_path: str | Path, n: int, *, spacing: float = 1.0) -> mujoco.MjModel:
+    """One model holding n copies of the vehicle (prefixes "v0/".."v{n-1}/"), with the file's scene."""
+    try:
+        parent = mujoco.MjSpec.from_file(str(model_path))
+        parent.delete(parent.body("quad"))
+        for k in list(parent.keys):
+            parent.delete(k)
+        for i in range(n):
+            child = mujoco.MjSpec.from_file(str(model_path))
+            for k in list(child.keys):
+                child.delete(k)
+            for s in list(child.sensors):
+                child.delete(s)
+            frame = parent.worldbody.add_frame(pos=[spacing * i, 0.0, 0.0])
+            frame.attach_body(child.body("quad"), f"v{i}/", "")
+        return parent.compile()
+    except Exception as exc:
+        raise ModelError(f"{model_path}: cannot compose {n} vehicles: {exc}") from None
