@@ -43,6 +43,15 @@ class Plant(Protocol):
 
     def reset(self, X: np.ndarray | None = None, omegas: np.ndarray | None = None) -> None: ...
 
+    def read_state(self, out: np.ndarray) -> None:
+        """Write the state into out (N, 12) without allocating."""
+
+    def read_rotor_speeds(self, out: np.ndarray) -> None:
+        """Write the actual rotor speeds (rad/s) into out (N, 4)."""
+
+    def park(self, mask: np.ndarray) -> None:
+        """Hold the vehicles selected by mask (N,) level and at rest (used after a vehicle failed)."""
+
     def step(self, omegas: np.ndarray, n: int = 1) -> None: ...
 
 
@@ -51,6 +60,14 @@ def hover_state(z: float = 1.0) -> np.ndarray:
     X = np.zeros(S.SIZE)
     X[S.Z] = z
     return X
+
+
+def _parked(X: np.ndarray) -> np.ndarray:
+    """Level and at rest where the vehicles X (M, 12) are (finite, within 1 km), for failed vehicles."""
+    out = np.zeros_like(X)
+    pos = [S.Z, S.X, S.Y]
+    out[:, pos] = np.clip(np.nan_to_num(X[:, pos], nan=0.0, posinf=0.0, neginf=0.0), -1e3, 1e3)
+    return out
 
 
 class _PlantBase:
@@ -71,6 +88,13 @@ class _PlantBase:
 
     def _shape_out(self, a: np.ndarray) -> np.ndarray:
         return a[0] if self._single else a
+
+    def _command(self, omegas: np.ndarray) -> None:
+        """ctrl = commanded Omega^2, clipped to the speed limits (no allocation for a well-shaped array)."""
+        if not (isinstance(omegas, np.ndarray) and omegas.shape == self._ctrl.shape):
+            omegas = self._batch(omegas, 4, None, "omegas")
+        np.multiply(omegas, omegas, out=self._ctrl)
+        np.minimum(self._ctrl, self._w_max, out=self._ctrl)
 
     def _w_cmd(self, omegas: np.ndarray) -> np.ndarray:
         om = self._batch(omegas, 4, None, "omegas") if omegas is not None else None
@@ -146,6 +170,7 @@ class MujocoPlant(_PlantBase):
         self._ctrl = d.ctrl.reshape(N, 4)
         self._act = d.act.reshape(N, 4) if self._lagged else self._ctrl
         self._signs = np.array(SPIN_SIGNS)
+        self._w_max = self.params.omega_max ** 2
 
     # --- interface ----------------------------------------------------------------------------------
     @property
@@ -158,10 +183,22 @@ class MujocoPlant(_PlantBase):
         S._from_mujoco(self._qpos, self._qvel, X)
         return self._shape_out(X)
 
+    def read_state(self, out: np.ndarray) -> None:
+        S._from_mujoco(self._qpos, self._qvel, out)
+
+    def read_rotor_speeds(self, out: np.ndarray) -> None:
+        np.sqrt(self._act, out=out)
+
     @property
     def rotor_speeds(self) -> np.ndarray:
         """Actual rotor speeds (after the motor lag), rad/s."""
         return self._shape_out(np.sqrt(self._act))
+
+    def park(self, mask: np.ndarray) -> None:
+        qpos, qvel = S.to_mujoco(_parked(self.state.reshape(-1, S.SIZE)[mask]))
+        self._qpos[mask] = qpos
+        self._qvel[mask] = qvel
+        self._act[mask] = self.params.hover_speed ** 2
 
     def reset(self, X: np.ndarray | None = None, omegas: np.ndarray | None = None) -> None:
         """Set the state (default: hover at 1 m) and the actual rotor speeds (default: hover speed), time 0."""
@@ -185,19 +222,18 @@ class MujocoPlant(_PlantBase):
             self._spin[:] = 0.0
 
     def step(self, omegas: np.ndarray, n: int = 1) -> None:
-        """Hold the commanded speeds omegas (rad/s) for n physics steps."""
-        self._ctrl[:] = self._w_cmd(omegas)
-        m, d = self.model, self.data
+        """Hold the commanded speeds omegas (rad/s) for n physics steps.
+
+        The rotor hinges are set to the actual speeds once per call (the gyroscopic torque uses the speeds
+        at the start of the hold; within one control period they change by a few per cent of a step).
+        """
+        self._command(omegas)
         if self.ideal:
             self._act[:] = self._ctrl  # rotors take the commanded speed at once
-            self._spin_up()
-            mujoco.mj_step(m, d, n)
-            if self._lagged:
-                self._act[:] = self._ctrl
-            return
-        for _ in range(n):
-            self._spin_up()
-            mujoco.mj_step(m, d)
+        self._spin_up()
+        mujoco.mj_step(self.model, self.data, n)
+        if self.ideal and self._lagged:
+            self._act[:] = self._ctrl
 
     def forward(self) -> None:
         """Recompute derived quantities (qacc, ...) for the current state, without stepping."""
@@ -242,6 +278,16 @@ class AnalyticPlant(_PlantBase):
     @property
     def rotor_speeds(self) -> np.ndarray:
         return self._shape_out(np.sqrt(self._w))
+
+    def read_state(self, out: np.ndarray) -> None:
+        out[:] = self._X
+
+    def read_rotor_speeds(self, out: np.ndarray) -> None:
+        np.sqrt(self._w, out=out)
+
+    def park(self, mask: np.ndarray) -> None:
+        self._X[mask] = _parked(self._X[mask])
+        self._w[mask] = self.params.hover_speed ** 2
 
     def reset(self, X: np.ndarray | None = None, omegas: np.ndarray | None = None) -> None:
         self._X = self._batch(X, S.SIZE, hover_state(), "X").copy()

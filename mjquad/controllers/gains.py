@@ -1,0 +1,82 @@
+"""Gains: defaults, validation, the back-stepping <-> IOFL map, and gains files.
+
+Back-stepping gains k = [k1..k8] pair up per channel as (k1, k2) roll, (k3, k4) pitch, (k5, k6) yaw,
+(k7, k8) altitude (MODEL_AND_CONTROL.md §4.2, erratum E19); k9..k12 are the outer x, y loop (§4.3).
+IOFL gains are (c1, c0) per channel (§5). Back-stepping with (ka, kb) equals IOFL with
+(c1, c0) = (ka + kb, 1 + ka kb).
+
+A gains file is JSON: {"k": [k1..k8], ...} (e.g. written by scripts/tune.py), optionally with
+"position": [k9..k12] and, for IOFL, "c": [c1_phi, c0_phi, c1_theta, c0_theta, c1_psi, c0_psi, c1_z, c0_z].
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from mjquad.errors import InputError
+
+#: Hand-tuned back-stepping gains (--tuner fixed): roll/pitch (6, 6), yaw (3, 3), altitude (2, 2).
+#: Inner natural frequencies sqrt(1 + ka kb) = 6.1, 6.1, 3.2, 2.2 rad/s with damping 0.99, 0.99, 0.95, 0.89;
+#: they fly every scenario on the default plant (motor lag 0.02 s, 500 Hz) without saturating in steady flight.
+DEFAULT_BACKSTEPPING = (6.0, 6.0, 6.0, 6.0, 3.0, 3.0, 2.0, 2.0)
+#: Outer x/y loop (k9..k12): omega_n = 1.41 rad/s, zeta = 0.71, below a third of the slowest inner loop.
+DEFAULT_POSITION = (1.0, 1.0, 1.0, 1.0)
+GAIN_NAMES = tuple(f"k{i}" for i in range(1, 9))
+
+
+def iofl_from_backstepping(k) -> np.ndarray:
+    """Map back-stepping pairs (ka, kb) to IOFL pairs (c1, c0) = (ka + kb, 1 + ka kb); shape (..., 2m)."""
+    k = np.asarray(k, dtype=float)
+    ka, kb = k[..., 0::2], k[..., 1::2]
+    c = np.empty_like(k)
+    c[..., 0::2] = ka + kb
+    c[..., 1::2] = 1.0 + ka * kb
+    return c
+
+
+def critically_damped_iofl(k) -> np.ndarray:
+    """IOFL pairs with the natural frequency of the back-stepping pairs k and damping 1: (2 wn, wn^2)."""
+    k = np.asarray(k, dtype=float)
+    wn2 = 1.0 + k[..., 0::2] * k[..., 1::2]
+    c = np.empty_like(k)
+    c[..., 0::2] = 2.0 * np.sqrt(wn2)
+    c[..., 1::2] = wn2
+    return c
+
+
+def check_gains(values, n: int, what: str) -> np.ndarray:
+    """Validate a gain vector (or a batch (N, n)): finite, positive, n entries. Raises InputError."""
+    try:
+        a = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        raise InputError(f"{what} must be a list of {n} positive numbers, got {values!r}") from None
+    if a.ndim == 0 or a.shape[-1] != n or a.ndim > 2:
+        raise InputError(f"{what} must have {n} entries, got shape {a.shape} ({values!r})")
+    if not np.all(np.isfinite(a)):
+        raise InputError(f"{what} must be finite numbers, got {a.tolist()}")
+    if np.any(a <= 0):
+        raise InputError(f"{what} must all be > 0 (stability of each channel needs positive gains), got {a.tolist()}")
+    return a
+
+
+def load_gains_file(path: str | Path) -> dict:
+    """Read and validate a gains JSON file. Returns {"k": (8,), "position": (4,) or None, "c": (8,) or None,
+    "raw": the parsed JSON}. Raises InputError naming the file and the problem."""
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"gains file '{p}' does not exist (expected JSON with \"k\": [k1..k8])")
+    try:
+        raw = json.loads(p.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise InputError(f"gains file '{p}' is not valid JSON: {exc}") from None
+    if not isinstance(raw, dict) or "k" not in raw:
+        raise InputError(f"gains file '{p}' must be a JSON object with key \"k\": [k1..k8]")
+    out = {"k": check_gains(raw["k"], 8, f"gains file '{p}': \"k\""), "raw": raw, "position": None, "c": None}
+    if raw.get("position") is not None:
+        out["position"] = check_gains(raw["position"], 4, f"gains file '{p}': \"position\"")
+    if raw.get("c") is not None:
+        out["c"] = check_gains(raw["c"], 8, f"gains file '{p}': \"c\"")
+    return out
+

@@ -1,0 +1,164 @@
+"""The compiled control step shared by every controller (one code path for one vehicle and a population).
+
+One call computes, for each of N vehicles: the fuzzy multipliers (optional), the altitude channel, the outer
+x/y loop with its command filter (optional, per vehicle), the roll/pitch/yaw laws, the mixer with clipping,
+and Omega_r for the next sample (erratum E29). The laws are MODEL_AND_CONTROL.md §4.2 (back-stepping) and §5
+(IOFL); they differ only in how the virtual input v of a channel is formed:
+
+    back-stepping  z1 = xd - x,  z2 = x' - xd' - ka z1,  v = z1 - kb z2 + xd'' + ka (xd' - x') [+ ka' z1]
+    IOFL           e = xd - x,   e' = xd' - x',          v = xd'' + c1 e' + c0 e
+
+Array layouts (documented once here, filled by mjquad.controllers.base):
+    X (N, 12) paper state;  ref (N, 6, 3) [phi, theta, psi, z, x, y] x [value, d1, d2]
+    gains (N, 12) per channel (ka, kb) or (c1, c0) in channel order
+    pv (14,) [m, g, a1, a2, a3, a4, a5, b1, b2, b3, s1..s4 spin signs];  Minv, M (4, 4);  wlim (2,) bounds on Omega^2
+    cfg (11,) [form (0 BS, 1 IOFL), tilt_max, fuzzy, compensate, mu_decay, tau_k, dt, priority, min_cos,
+                 filter omega (rad/s), filter zeta]
+    Phi (2, 2), Gam (2,) command filter;  table, grid: fuzzy lookup table;  sched (8,) [E0..E3, D0..D3]
+    cs (N, CS_SIZE) controller state (see CS_*);  out (N, OUT_SIZE) results (see OUT_*)
+"""
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from mjquad.controllers.position import attitude_command
+from mjquad.mixer import mix_into
+from mjquad.tuning.fuzzy import lut_eval
+
+# controller state columns
+CS_PHI_F, CS_DPHI_F, CS_TH_F, CS_DTH_F, CS_OMEGA_R = 0, 1, 2, 3, 4
+CS_MU = 5            # 5..8: smoothed fuzzy multipliers of phi, theta, psi, z
+CS_INIT = 9          # 0 until the first step has run
+CS_POSLOOP = 10      # 1: outer x/y loop on for this vehicle
+CS_SIZE = 11
+# output columns
+OUT_U = 0            # 0..3 commanded U
+OUT_UA = 4           # 4..7 applied U
+OUT_OMEGA = 8        # 8..11 rotor speeds, rad/s
+OUT_SAT = 12         # 1.0 when a rotor was clipped
+OUT_GAINS = 13       # 13..20 gains used (k1..k8 or c-pairs), after scheduling
+OUT_V = 21           # 21..24 Lyapunov functions of phi, theta, psi, z
+OUT_REF = 25         # 25..30 the attitude reference used for phi and theta (value, d1, d2 each)
+OUT_SIZE = 31
+
+_TWO_PI = 2.0 * np.pi
+
+
+@numba.njit(cache=True)
+def _wrap(a):
+    return np.pi - np.mod(np.pi - a, _TWO_PI)
+
+
+@numba.njit(cache=True)
+def _virtual(form, ka, kb, e, ed, rdd, kdot_a):
+    """Virtual input v and Lyapunov function V of one channel; e = xd - x, ed = xd' - x'."""
+    if form == 0:
+        z1 = e
+        z2 = -ed - ka * z1
+        v = z1 - kb * z2 + rdd + ka * ed + kdot_a * z1
+        return v, 0.5 * (z1 * z1 + z2 * z2)
+    return rdd + ka * ed + kb * e, 0.5 * (e * e + ed * ed)
+
+
+@numba.njit(cache=True)
+def _multiplier(table, e, ed, E, D):
+    sigma = 1.0 - min(abs(e) / E, 1.0)
+    rho = min(abs(ed) / D, 1.0)
+    return 0.5 + 1.5 * lut_eval(table, sigma, rho)
+
+
+@numba.njit(cache=True)
+def control_step(X, ref, gains, pv, Minv, M, wlim, cfg, Phi, Gam, table, sched, cs, out):
+    form = int(cfg[0])
+    tilt_max, fuzzy, compensate = cfg[1], cfg[2] > 0.5, cfg[3] > 0.5
+    mu_decay, tau_k, priority, min_cos = cfg[4], cfg[5], cfg[7] > 0.5, cfg[8]
+    wf, zf = cfg[9], cfg[10]
+    m, g = pv[0], pv[1]
+    a1, a2, a3, a4, a5, b1, b2, b3 = pv[2], pv[3], pv[4], pv[5], pv[6], pv[7], pv[8], pv[9]
+    N = X.shape[0]
+    U = np.empty((N, 4))
+    mu = np.ones(4)
+    kdot = np.zeros(4)
+    for n in range(N):
+        x = X[n]
+        first = cs[n, CS_INIT] < 0.5
+        # errors of psi and z (their references are given)
+        e_psi = _wrap(ref[n, 2, 0] - x[4])
+        e_z = ref[n, 3, 0] - x[6]
+        # altitude multiplier first: the outer loop needs v4
+        if fuzzy:
+            raw = _multiplier(table, e_z, ref[n, 3, 1] - x[7], sched[3], sched[7])
+            if first:
+                cs[n, CS_MU + 3] = raw
+            mz = cs[n, CS_MU + 3]
+            kdot[3] = (raw - mz) / tau_k
+            cs[n, CS_MU + 3] = raw + (mz - raw) * mu_decay
+            mu[3] = mz
+        ka, kb = mu[3] * gains[n, 6], mu[3] * gains[n, 7]
+        kd_a = kdot[3] * gains[n, 6] if compensate else 0.0
+        v4, V4 = _virtual(form, ka, kb, e_z, ref[n, 3, 1] - x[7], ref[n, 3, 2], kd_a)
+        out[n, OUT_GAINS + 6], out[n, OUT_GAINS + 7], out[n, OUT_V + 3] = ka, kb, V4
+        # attitude references: given, or from the outer loop through the command filter
+        r_phi0, r_phi1, r_phi2 = ref[n, 0, 0], ref[n, 0, 1], ref[n, 0, 2]
+        r_th0, r_th1, r_th2 = ref[n, 1, 0], ref[n, 1, 1], ref[n, 1, 2]
+        if cs[n, CS_POSLOOP] > 0.5:
+            ax, _ = _virtual(form, gains[n, 8], gains[n, 9], ref[n, 4, 0] - x[8], ref[n, 4, 1] - x[9],
+                             ref[n, 4, 2], 0.0)
+            ay, _ = _virtual(form, gains[n, 10], gains[n, 11], ref[n, 5, 0] - x[10], ref[n, 5, 1] - x[11],
+                             ref[n, 5, 2], 0.0)
+            phd, thd = attitude_command(ax, ay, v4, x[4], g, tilt_max)
+            if first:
+                cs[n, CS_PHI_F], cs[n, CS_DPHI_F] = phd, 0.0
+                cs[n, CS_TH_F], cs[n, CS_DTH_F] = thd, 0.0
+            # filter outputs at this sample, then advance the filter with the new command
+            for j in range(2):
+                c0 = CS_PHI_F + 2 * j
+                u = phd if j == 0 else thd
+                f, fd = cs[n, c0], cs[n, c0 + 1]
+                fdd = wf * wf * (u - f) - 2.0 * zf * wf * fd
+                if j == 0:
+                    r_phi0, r_phi1, r_phi2 = f, fd, fdd
+                else:
+                    r_th0, r_th1, r_th2 = f, fd, fdd
+                cs[n, c0] = Phi[0, 0] * f + Phi[0, 1] * fd + Gam[0] * u
+                cs[n, c0 + 1] = Phi[1, 0] * f + Phi[1, 1] * fd + Gam[1] * u
+        out[n, OUT_REF + 0], out[n, OUT_REF + 1], out[n, OUT_REF + 2] = r_phi0, r_phi1, r_phi2
+        out[n, OUT_REF + 3], out[n, OUT_REF + 4], out[n, OUT_REF + 5] = r_th0, r_th1, r_th2
+        # roll, pitch, yaw
+        e = np.empty(3)
+        ed = np.empty(3)
+        rdd = np.empty(3)
+        e[0], ed[0], rdd[0] = r_phi0 - x[0], r_phi1 - x[1], r_phi2
+        e[1], ed[1], rdd[1] = r_th0 - x[2], r_th1 - x[3], r_th2
+        e[2], ed[2], rdd[2] = e_psi, ref[n, 2, 1] - x[5], ref[n, 2, 2]
+        v = np.empty(3)
+        for c in range(3):
+            if fuzzy:
+                raw = _multiplier(table, e[c], ed[c], sched[c], sched[4 + c])
+                if first:
+                    cs[n, CS_MU + c] = raw
+                mc = cs[n, CS_MU + c]
+                kdot[c] = (raw - mc) / tau_k
+                cs[n, CS_MU + c] = raw + (mc - raw) * mu_decay
+                mu[c] = mc
+            ka, kb = mu[c] * gains[n, 2 * c], mu[c] * gains[n, 2 * c + 1]
+            kd_a = kdot[c] * gains[n, 2 * c] if compensate else 0.0
+            v[c], Vc = _virtual(form, ka, kb, e[c], ed[c], rdd[c], kd_a)
+            out[n, OUT_GAINS + 2 * c], out[n, OUT_GAINS + 2 * c + 1], out[n, OUT_V + c] = ka, kb, Vc
+        Wr = cs[n, CS_OMEGA_R]
+        U[n, 1] = (v[0] - a1 * x[3] * x[5] + a2 * x[3] * Wr) / b1
+        U[n, 2] = (v[1] - a3 * x[1] * x[5] - a4 * x[1] * Wr) / b2
+        U[n, 3] = (v[2] - a5 * x[1] * x[3]) / b3
+        U[n, 0] = m * (g + v4) / max(np.cos(x[0]) * np.cos(x[2]), min_cos)
+        cs[n, CS_INIT] = 1.0
+    om = np.empty((N, 4))
+    ua = np.empty((N, 4))
+    sat = mix_into(U, Minv, M, wlim[0], wlim[1], priority, om, ua)
+    for n in range(N):
+        for i in range(4):
+            out[n, OUT_U + i] = U[n, i]
+            out[n, OUT_UA + i] = ua[n, i]
+            out[n, OUT_OMEGA + i] = om[n, i]
+        out[n, OUT_SAT] = 1.0 if sat[n] else 0.0
+        cs[n, CS_OMEGA_R] = pv[10] * om[n, 0] + pv[11] * om[n, 1] + pv[12] * om[n, 2] + pv[13] * om[n, 3]

@@ -1,0 +1,268 @@
+"""The closed loop: simulate(plant, controller, reference, ...) -> FlightLog. No I/O, no plotting.
+
+One control step (MODEL_AND_CONTROL.md §4.3): read the state, evaluate the reference (precomputed on the
+control grid), compute U with Omega_r of the previous step, mix and clip, then hold the rotor speeds for
+``control period / physics step`` physics steps (zero-order hold). The control period must be a whole
+multiple of the physics step.
+
+Divergence (§6): a NaN or infinite state, |phi| or |theta| > 1.4 rad, cos(phi) cos(theta) < 0.2,
+|z - z_d| > 20 m end the flight with status "diverged"; the centre of mass below the floor ends it with
+"crashed". A single flight's log stops at that sample; in a batch the failed vehicle is parked (held level
+and at rest) and its rows after the failure are NaN.
+"""
+from __future__ import annotations
+
+import dataclasses
+import time as _time
+from typing import Callable, Sequence
+
+import numba
+import numpy as np
+
+from mjquad import state as S
+from mjquad.controllers import kernel as K
+from mjquad.errors import InputError
+from mjquad.plant import hover_state
+
+STATUS_OK, STATUS_DIVERGED, STATUS_CRASHED = "ok", "diverged", "crashed"
+_CODES = {0: STATUS_OK, 1: STATUS_DIVERGED, 2: STATUS_DIVERGED, 3: STATUS_DIVERGED, 4: STATUS_DIVERGED,
+          5: STATUS_CRASHED}
+
+
+@dataclasses.dataclass(frozen=True)
+class Limits:
+    """Divergence limits: tilt (rad), min_cos, altitude_error (m), floor (m; None: no floor)."""
+
+    tilt: float = 1.4
+    min_cos: float = 0.2
+    altitude_error: float = 20.0
+    floor: float | None = 0.0
+
+    def vector(self) -> np.ndarray:
+        return np.array([self.tilt, self.min_cos, self.altitude_error,
+                         -np.inf if self.floor is None else self.floor])
+
+
+@numba.njit(cache=True)
+def _check(X, zref, lim, codes, value):
+    """Set codes[n] (0 ok, 1 NaN, 2 tilt, 3 cos, 4 altitude, 5 floor) and the offending value."""
+    for n in range(X.shape[0]):
+        if codes[n] != 0:
+            continue
+        ok = True
+        for i in range(12):
+            if not np.isfinite(X[n, i]):
+                ok = False
+        if not ok:
+            codes[n], value[n] = 1, np.nan
+        elif abs(X[n, 0]) > lim[0] or abs(X[n, 2]) > lim[0]:
+            codes[n], value[n] = 2, X[n, 0] if abs(X[n, 0]) > lim[0] else X[n, 2]
+        elif np.cos(X[n, 0]) * np.cos(X[n, 2]) < lim[1]:
+            codes[n], value[n] = 3, np.cos(X[n, 0]) * np.cos(X[n, 2])
+        elif abs(X[n, 6] - zref[n]) > lim[2]:
+            codes[n], value[n] = 4, X[n, 6] - zref[n]
+        elif X[n, 6] < lim[3]:
+            codes[n], value[n] = 5, X[n, 6]
+
+
+def _reason(code: int, value: float, t: float, lim: Limits) -> str:
+    if code == 0:
+        return ""
+    what = {1: "state became NaN or infinite",
+            2: f"tilt {value:+.3f} rad beyond the {lim.tilt} rad limit",
+            3: f"cos(phi)cos(theta) = {value:.3f} below {lim.min_cos}",
+            4: f"altitude error {value:+.2f} m beyond {lim.altitude_error} m",
+            5: f"z = {value:.3f} m below the floor at {lim.floor} m"}[code]
+    return f"{what} at t = {t:.3f} s"
+
+
+@dataclasses.dataclass
+class FlightLog:
+    """Arrays of one flight (or of a batch: a leading vehicle dimension N on every per-vehicle array).
+
+    time (T,) s; state (.., T, 12) paper state; reference (.., T, 6, 3) [phi, theta, psi, z, x, y] x [value,
+    d1, d2] as used by the inner loop (phi, theta from the outer loop when it is on); u_cmd, u_applied
+    (.., T, 4) [N, N, N, N m]; omegas (.., T, 4) commanded rotor speeds rad/s; omegas_actual (.., T, 4)
+    plant rotor speeds rad/s; saturated (.., T) bool; gains (.., T, 8) gains used per control step;
+    lyapunov (.., T, 4) V_i = (z_{2i-1}^2 + z_{2i}^2)/2 of phi, theta, psi, z.
+    status "ok" | "diverged" | "crashed" (per vehicle in a batch), reason with the time, t_fail (s, NaN if
+    none). Row k is the state at t_k = k dt_control and the control computed from it.
+    """
+
+    time: np.ndarray
+    state: np.ndarray
+    reference: np.ndarray
+    u_cmd: np.ndarray
+    u_applied: np.ndarray
+    omegas: np.ndarray
+    omegas_actual: np.ndarray
+    saturated: np.ndarray
+    gains: np.ndarray
+    lyapunov: np.ndarray
+    status: str | list
+    reason: str | list
+    t_fail: float | np.ndarray
+    dt_control: float
+    dt_physics: float
+    wall_time_s: float = 0.0
+    meta: dict = dataclasses.field(default_factory=dict)
+
+    ARRAYS = ("state", "reference", "u_cmd", "u_applied", "omegas", "omegas_actual", "saturated", "gains",
+              "lyapunov")
+
+    @property
+    def ok(self) -> bool:
+        s = self.status
+        return s == STATUS_OK if isinstance(s, str) else all(x == STATUS_OK for x in s)
+
+    @property
+    def duration(self) -> float:
+        return float(self.time[-1]) if len(self.time) else 0.0
+
+    @property
+    def errors(self) -> np.ndarray:
+        """Tracking errors reference - actual of the six channels (.., T, 6), yaw wrapped."""
+        e = self.reference[..., 0] - self.state[..., S.CHANNEL_INDEX]
+        e[..., 2] = S.wrap_angle(e[..., 2])
+        return e
+
+    def vehicle(self, i: int) -> "FlightLog":
+        """The log of vehicle i of a batch, cut at its failure."""
+        n = self.meta["n_valid"][i]
+        arrays = {k: getattr(self, k)[i, :n] for k in self.ARRAYS}
+        meta = {k: v for k, v in self.meta.items() if k != "n_valid"}
+        return dataclasses.replace(self, time=self.time[:n], status=self.status[i], reason=self.reason[i],
+                                   t_fail=float(self.t_fail[i]), meta=meta, **arrays)
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """The arrays for np.savez (flight.npz)."""
+        d = {k: getattr(self, k) for k in ("time",) + self.ARRAYS}
+        d.update(dt_control=np.float64(self.dt_control), dt_physics=np.float64(self.dt_physics),
+                 status=np.array(self.status), reason=np.array(self.reason), t_fail=np.array(self.t_fail))
+        return d
+
+
+def control_substeps(physics_dt: float, control_rate: float) -> int:
+    """Physics steps per control period; InputError unless 1/control_rate is a whole multiple of physics_dt."""
+    if not np.isfinite(control_rate) or control_rate <= 0:
+        raise InputError(f"control rate must be a positive number of Hz, got {control_rate}")
+    ratio = 1.0 / (control_rate * physics_dt)
+    n = int(round(ratio))
+    if n < 1 or abs(ratio - n) > 1e-9 * max(ratio, 1.0):
+        raise InputError(f"control period 1/{control_rate:g} Hz = {1e3 / control_rate:g} ms is not a whole "
+                         f"multiple of the physics step {physics_dt * 1e3:g} ms; choose a rate that divides "
+                         f"{1.0 / physics_dt:g} Hz (e.g. {1.0 / physics_dt:g}, {0.5 / physics_dt:g}, "
+                         f"{0.25 / physics_dt:g})")
+    return n
+
+
+def simulate(plant, controller, reference, *, duration: float | None = None, control_rate: float = 500.0,
+             initial_state: np.ndarray | None = None, position_loop=None, limits: Limits = Limits(),
+             progress: Callable[[int, int], None] | None = None) -> FlightLog:
+    """Fly the closed loop and return its log.
+
+    plant: a Plant (MujocoPlant or AnalyticPlant, N vehicles).  controller: a Controller.  reference: a
+    Scenario, a reference callable ref(t) -> (.., 6, 3), or a sequence of N of either (one per vehicle).
+    duration: s (default: the scenario's).  control_rate: Hz.  initial_state: (12,) or (N, 12) (default:
+    the scenario's, else hover at 1 m).  position_loop: bool or (N,) (default: the scenario's, else True).
+    limits: divergence limits.  progress: called as progress(k, n_steps) every 500 control steps.
+    """
+    N = plant.n_vehicles
+    refs = list(reference) if isinstance(reference, Sequence) else [reference]
+    if len(refs) not in (1, N):
+        raise InputError(f"{len(refs)} references for {N} vehicles")
+    fns, durs, x0s, loops = [], [], [], []
+    for r in refs:
+        sc = getattr(r, "reference", None)
+        fns.append(sc if sc is not None else r)
+        durs.append(getattr(r, "duration", None))
+        x0s.append(getattr(r, "initial_state", None))
+        loops.append(getattr(r, "position_loop", True))
+    if duration is None:
+        duration = durs[0]
+    if duration is None or not np.isfinite(duration) or duration <= 0:
+        raise InputError(f"duration must be a positive number of seconds, got {duration}")
+    n_sub = control_substeps(plant.timestep, control_rate)
+    dt_c = n_sub * plant.timestep
+    n_ctrl = int(round(duration / dt_c))
+    t = np.arange(n_ctrl + 1) * dt_c
+    T = n_ctrl + 1
+    R = np.empty((N, T, 6, 3))
+    if len(fns) == 1:
+        R[:] = fns[0](t)
+    else:
+        for i, f in enumerate(fns):
+            R[i] = f(t)
+    if initial_state is None:
+        if any(x is not None for x in x0s):
+            initial_state = np.array([x if x is not None else hover_state() for x in x0s])
+            if len(initial_state) == 1:
+                initial_state = initial_state[0]
+    if position_loop is None:
+        position_loop = np.array(loops if len(loops) == N else loops * N, dtype=bool)
+
+    plant.reset(initial_state)
+    controller.reset(N, dt=dt_c, position_loop=position_loop)
+    X = np.full((N, T, 12), np.nan)
+    OUT = np.full((N, T, K.OUT_SIZE), np.nan)
+    OMA = np.full((N, T, 4), np.nan)
+    codes = np.zeros(N, dtype=np.int64)
+    values = np.zeros(N)
+    n_valid = np.full(N, T)
+    lim = limits.vector()
+    failed_any = False
+    single = N == 1
+    read_state, read_speeds = plant.read_state, plant.read_rotor_speeds
+    t0 = _time.perf_counter()
+    k_end = T
+    for k in range(T):
+        xk = X[:, k]
+        read_state(xk)
+        if failed_any:
+            xk[codes != 0] = np.nan
+        out = controller.step(xk, R[:, k], OUT[:, k])
+        read_speeds(OMA[:, k])
+        before = codes.copy() if not single else None
+        _check(xk, R[:, k, 3, 0], lim, codes, values)
+        if codes.any():
+            if single:
+                n_valid[0] = k + 1
+                k_end = k + 1
+                break
+            new = (codes != 0) & (before == 0)
+            if new.any():
+                n_valid[new] = k + 1
+                failed_any = True
+                plant.park(new)
+            if (codes != 0).all():
+                k_end = k + 1
+                break
+            out[codes != 0, K.OUT_OMEGA:K.OUT_OMEGA + 4] = plant.params.hover_speed
+        if k == T - 1:
+            break
+        plant.step(out[:, K.OUT_OMEGA:K.OUT_OMEGA + 4], n_sub)
+        if progress is not None and k % 500 == 0:
+            progress(k, T)
+    wall = _time.perf_counter() - t0
+    if failed_any:   # rows after a vehicle's failure carry no information
+        for i in range(N):
+            OUT[i, n_valid[i]:] = np.nan
+            OMA[i, n_valid[i]:] = np.nan
+    sl = slice(0, k_end)
+    ref_used = R[:, sl].copy()
+    ref_used[:, :, 0, :] = OUT[:, sl, K.OUT_REF:K.OUT_REF + 3]
+    ref_used[:, :, 1, :] = OUT[:, sl, K.OUT_REF + 3:K.OUT_REF + 6]
+    status = [_CODES[int(c)] for c in codes]
+    reason = [_reason(int(c), float(v), float(t[n_valid[i] - 1]), limits) for i, (c, v) in
+              enumerate(zip(codes, values))]
+    t_fail = np.array([t[n_valid[i] - 1] if codes[i] else np.nan for i in range(N)])
+    log = FlightLog(
+        time=t[sl], state=X[:, sl], reference=ref_used, u_cmd=OUT[:, sl, K.OUT_U:K.OUT_U + 4],
+        u_applied=OUT[:, sl, K.OUT_UA:K.OUT_UA + 4], omegas=OUT[:, sl, K.OUT_OMEGA:K.OUT_OMEGA + 4],
+        omegas_actual=OMA[:, sl], saturated=OUT[:, sl, K.OUT_SAT] > 0.5,
+        gains=OUT[:, sl, K.OUT_GAINS:K.OUT_GAINS + 8], lyapunov=OUT[:, sl, K.OUT_V:K.OUT_V + 4],
+        status=status, reason=reason, t_fail=t_fail, dt_control=dt_c, dt_physics=plant.timestep,
+        wall_time_s=wall,
+        meta={"n_valid": n_valid, "controller": controller.name, "control_rate_hz": 1.0 / dt_c,
+              "n_substeps": n_sub})
+    return log.vehicle(0) if single else log
