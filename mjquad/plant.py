@@ -14,6 +14,7 @@ lagged Omega^2. ``ideal=True`` removes the lag: rotors take the commanded speed 
 """
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Protocol
 
@@ -62,6 +63,32 @@ def hover_state(z: float = 1.0) -> np.ndarray:
     return X
 
 
+@dataclasses.dataclass(frozen=True)
+class Perturbation:
+    """Changes to a compiled vehicle model for robustness studies.
+
+    mass_scale, inertia_scale: factors on the mass and the inertia of the airframe and rotor bodies.
+    thrust_scale: (4,) factors on each rotor's thrust and drag coefficients (e.g. (1, 1, 1, 0.8): rotor 4
+    gives 80 % of its thrust at a given speed).
+    """
+
+    mass_scale: float = 1.0
+    inertia_scale: float = 1.0
+    thrust_scale: tuple = (1.0, 1.0, 1.0, 1.0)
+
+    def apply(self, model: mujoco.MjModel, prefixes: list[str]) -> None:
+        if self.mass_scale <= 0 or self.inertia_scale <= 0 or min(self.thrust_scale) < 0:
+            raise InputError(f"perturbation scales must be positive, got {self}")
+        for p in prefixes:
+            for name in ["quad"] + [f"rotor{i}" for i in ROTORS]:
+                b = model.body(p + name).id
+                model.body_mass[b] *= self.mass_scale
+                model.body_inertia[b] *= self.inertia_scale
+            for i, s in zip(ROTORS, self.thrust_scale):
+                model.actuator_gear[model.actuator(f"{p}rotor{i}").id, [2, 5]] *= s
+        mujoco.mj_setConst(model, mujoco.MjData(model))
+
+
 def _parked(X: np.ndarray) -> np.ndarray:
     """Level and at rest where the vehicles X (M, 12) are (finite, within 1 km), for failed vehicles."""
     out = np.zeros_like(X)
@@ -108,10 +135,12 @@ class MujocoPlant(_PlantBase):
     gyroscopic torque is produced by MuJoCo); False keeps them still.  n_vehicles: N > 1 composes N copies
     of the vehicle into one model (names prefixed "v{i}/"), stepped together by one mj_step.
     integrator: override the model's integrator ("euler", "implicitfast", "rk4", ...).
+    perturbation: scale masses, inertias and rotor thrusts of the compiled model (robustness studies);
+    ``params`` stay those of the nominal vehicle (what a controller is designed with).
     """
 
     def __init__(self, model_path: str | Path | None = None, *, ideal: bool = False, gyro: bool = True,
-                 n_vehicles: int = 1, integrator: str | None = None):
+                 n_vehicles: int = 1, integrator: str | None = None, perturbation: "Perturbation | None" = None):
         self.model_path = Path(model_path) if model_path is not None else DEFAULT_MODEL
         if int(n_vehicles) < 1:
             raise InputError(f"n_vehicles must be >= 1, got {n_vehicles}")
@@ -131,6 +160,9 @@ class MujocoPlant(_PlantBase):
                 raise InputError(f"integrator must be one of {sorted(names)}, got '{integrator}'")
             self.model.opt.integrator = names[integrator]
         self.params = QuadParams.from_model(self.model, prefix=prefixes[0], source=str(self.model_path))
+        self.perturbation = perturbation
+        if perturbation is not None:
+            perturbation.apply(self.model, prefixes)
         self.ideal = bool(ideal) or self.params.motor_tau == 0.0
         self.gyro = bool(gyro)
         self.timestep = float(self.model.opt.timestep)
@@ -170,6 +202,7 @@ class MujocoPlant(_PlantBase):
         self._ctrl = d.ctrl.reshape(N, 4)
         self._act = d.act.reshape(N, 4) if self._lagged else self._ctrl
         self._signs = np.array(SPIN_SIGNS)
+        self._xfrc_ids = np.array([m.body(p + "quad").id for p in prefixes])
         self._w_max = self.params.omega_max ** 2
 
     # --- interface ----------------------------------------------------------------------------------
@@ -234,6 +267,10 @@ class MujocoPlant(_PlantBase):
         mujoco.mj_step(self.model, self.data, n)
         if self.ideal and self._lagged:
             self._act[:] = self._ctrl
+
+    def apply_force(self, force: np.ndarray) -> None:
+        """External force on each vehicle's centre of mass, world frame, N: (3,) or (N, 3); held until changed."""
+        self.data.xfrc_applied[self._xfrc_ids, :3] = force
 
     def forward(self) -> None:
         """Recompute derived quantities (qacc, ...) for the current state, without stepping."""

@@ -21,6 +21,7 @@ import numpy as np
 
 from mjquad import state as S
 from mjquad.controllers import kernel as K
+from mjquad.disturbances import Disturbance
 from mjquad.errors import InputError
 from mjquad.plant import hover_state
 
@@ -158,6 +159,7 @@ def control_substeps(physics_dt: float, control_rate: float) -> int:
 
 def simulate(plant, controller, reference, *, duration: float | None = None, control_rate: float = 500.0,
              initial_state: np.ndarray | None = None, position_loop=None, limits: Limits = Limits(),
+             disturbance: Disturbance | None = None,
              progress: Callable[[int, int], None] | None = None) -> FlightLog:
     """Fly the closed loop and return its log.
 
@@ -165,7 +167,8 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
     Scenario, a reference callable ref(t) -> (.., 6, 3), or a sequence of N of either (one per vehicle).
     duration: s (default: the scenario's).  control_rate: Hz.  initial_state: (12,) or (N, 12) (default:
     the scenario's, else hover at 1 m).  position_loop: bool or (N,) (default: the scenario's, else True).
-    limits: divergence limits.  progress: called as progress(k, n_steps) every 500 control steps.
+    limits: divergence limits.  disturbance: sensor noise, wind gusts and a control delay (the log keeps
+    the true state).  progress: called as progress(k, n_steps) every 500 control steps.
     """
     N = plant.n_vehicles
     refs = list(reference) if isinstance(reference, Sequence) else [reference]
@@ -201,6 +204,10 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
     if position_loop is None:
         position_loop = np.array(loops if len(loops) == N else loops * N, dtype=bool)
 
+    noise, wind = disturbance.draw(t, N) if disturbance is not None else (None, None)
+    delay = disturbance.delay_steps if disturbance is not None else 0
+    pending = [np.full((N, 4), plant.params.hover_speed) for _ in range(delay)]
+    measured = np.empty((N, 12)) if noise is not None else None
     plant.reset(initial_state)
     controller.reset(N, dt=dt_c, position_loop=position_loop)
     X = np.full((N, T, 12), np.nan)
@@ -220,7 +227,11 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
         read_state(xk)
         if failed_any:
             xk[codes != 0] = np.nan
-        out = controller.step(xk, R[:, k], OUT[:, k])
+        if noise is not None:
+            np.add(xk, noise[:, k], out=measured)
+            out = controller.step(measured, R[:, k], OUT[:, k])
+        else:
+            out = controller.step(xk, R[:, k], OUT[:, k])
         read_speeds(OMA[:, k])
         before = codes.copy() if not single else None
         _check(xk, R[:, k, 3, 0], lim, codes, values)
@@ -240,7 +251,13 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
             out[codes != 0, K.OUT_OMEGA:K.OUT_OMEGA + 4] = plant.params.hover_speed
         if k == T - 1:
             break
-        plant.step(out[:, K.OUT_OMEGA:K.OUT_OMEGA + 4], n_sub)
+        command = out[:, K.OUT_OMEGA:K.OUT_OMEGA + 4]
+        if delay:
+            pending.append(command.copy())
+            command = pending.pop(0)
+        if wind is not None:
+            plant.apply_force(wind[:, k])
+        plant.step(command, n_sub)
         if progress is not None and k % 500 == 0:
             progress(k, T)
     wall = _time.perf_counter() - t0

@@ -83,7 +83,7 @@ class Controller:
         self._cfg = np.array([
             float(self.form), self.tilt_max, 1.0 if sch is not None else 0.0,
             1.0 if (sch is not None and sch.compensate) else 0.0,
-            float(np.exp(-self.dt / sch.tau)) if sch is not None else 0.0,
+            1.0 if (sch is not None and sch.mode == "error") else 0.0,
             sch.tau if sch is not None else 1.0, self.dt, 1.0 if self.mixer.priority else 0.0, self._min_cos,
             wf, self.filter_zeta])
         self._table = np.ascontiguousarray(sch.table) if sch is not None else _NO_TABLE

@@ -12,7 +12,7 @@ Array layouts (documented once here, filled by mjquad.controllers.base):
     X (N, 12) paper state;  ref (N, 6, 3) [phi, theta, psi, z, x, y] x [value, d1, d2]
     gains (N, 12) per channel (ka, kb) or (c1, c0) in channel order
     pv (14,) [m, g, a1, a2, a3, a4, a5, b1, b2, b3, s1..s4 spin signs];  Minv, M (4, 4);  wlim (2,) bounds on Omega^2
-    cfg (11,) [form (0 BS, 1 IOFL), tilt_max, fuzzy, compensate, mu_decay, tau_k, dt, priority, min_cos,
+    cfg (11,) [form (0 BS, 1 IOFL), tilt_max, fuzzy, compensate, error_mode, tau_k, dt, priority, min_cos,
                  filter omega (rad/s), filter zeta]
     Phi (2, 2), Gam (2,) command filter;  table, grid: fuzzy lookup table;  sched (8,) [E0..E3, D0..D3]
     cs (N, CS_SIZE) controller state (see CS_*);  out (N, OUT_SIZE) results (see OUT_*)
@@ -24,7 +24,7 @@ import numpy as np
 
 from mjquad.controllers.position import attitude_command
 from mjquad.mixer import mix_into
-from mjquad.tuning.fuzzy import lut_eval
+from mjquad.tuning.fuzzy import channel_inputs, lut_eval, smooth, smooth_rate, y_to_mu
 
 # controller state columns
 CS_PHI_F, CS_DPHI_F, CS_TH_F, CS_DTH_F, CS_OMEGA_R = 0, 1, 2, 3, 4
@@ -62,17 +62,22 @@ def _virtual(form, ka, kb, e, ed, rdd, kdot_a):
 
 
 @numba.njit(cache=True)
-def _multiplier(table, e, ed, E, D):
-    sigma = 1.0 - min(abs(e) / E, 1.0)
-    rho = min(abs(ed) / D, 1.0)
-    return 0.5 + 1.5 * lut_eval(table, sigma, rho)
+def _schedule(cs, col, first, table, e, ed, E, D, error_mode, dt, tau):
+    """Advance the smoothed multiplier in cs[col]; return (mu used at this step, its rate dmu/dt)."""
+    sigma, rho = channel_inputs(e, ed, E, D, error_mode)
+    raw = y_to_mu(lut_eval(table, sigma, rho))
+    if first:
+        cs[col] = raw
+    mu = cs[col]
+    cs[col] = smooth(mu, raw, dt, tau)
+    return mu, smooth_rate(mu, raw, tau)
 
 
 @numba.njit(cache=True)
 def control_step(X, ref, gains, pv, Minv, M, wlim, cfg, Phi, Gam, table, sched, cs, out):
     form = int(cfg[0])
     tilt_max, fuzzy, compensate = cfg[1], cfg[2] > 0.5, cfg[3] > 0.5
-    mu_decay, tau_k, priority, min_cos = cfg[4], cfg[5], cfg[7] > 0.5, cfg[8]
+    error_mode, tau_k, dt, priority, min_cos = cfg[4] > 0.5, cfg[5], cfg[6], cfg[7] > 0.5, cfg[8]
     wf, zf = cfg[9], cfg[10]
     m, g = pv[0], pv[1]
     a1, a2, a3, a4, a5, b1, b2, b3 = pv[2], pv[3], pv[4], pv[5], pv[6], pv[7], pv[8], pv[9]
@@ -88,13 +93,8 @@ def control_step(X, ref, gains, pv, Minv, M, wlim, cfg, Phi, Gam, table, sched, 
         e_z = ref[n, 3, 0] - x[6]
         # altitude multiplier first: the outer loop needs v4
         if fuzzy:
-            raw = _multiplier(table, e_z, ref[n, 3, 1] - x[7], sched[3], sched[7])
-            if first:
-                cs[n, CS_MU + 3] = raw
-            mz = cs[n, CS_MU + 3]
-            kdot[3] = (raw - mz) / tau_k
-            cs[n, CS_MU + 3] = raw + (mz - raw) * mu_decay
-            mu[3] = mz
+            mu[3], kdot[3] = _schedule(cs[n], CS_MU + 3, first, table, e_z, ref[n, 3, 1] - x[7], sched[3],
+                                       sched[7], error_mode, dt, tau_k)
         ka, kb = mu[3] * gains[n, 6], mu[3] * gains[n, 7]
         kd_a = kdot[3] * gains[n, 6] if compensate else 0.0
         v4, V4 = _virtual(form, ka, kb, e_z, ref[n, 3, 1] - x[7], ref[n, 3, 2], kd_a)
@@ -135,13 +135,8 @@ def control_step(X, ref, gains, pv, Minv, M, wlim, cfg, Phi, Gam, table, sched, 
         v = np.empty(3)
         for c in range(3):
             if fuzzy:
-                raw = _multiplier(table, e[c], ed[c], sched[c], sched[4 + c])
-                if first:
-                    cs[n, CS_MU + c] = raw
-                mc = cs[n, CS_MU + c]
-                kdot[c] = (raw - mc) / tau_k
-                cs[n, CS_MU + c] = raw + (mc - raw) * mu_decay
-                mu[c] = mc
+                mu[c], kdot[c] = _schedule(cs[n], CS_MU + c, first, table, e[c], ed[c], sched[c], sched[4 + c],
+                                           error_mode, dt, tau_k)
             ka, kb = mu[c] * gains[n, 2 * c], mu[c] * gains[n, 2 * c + 1]
             kd_a = kdot[c] * gains[n, 2 * c] if compensate else 0.0
             v[c], Vc = _virtual(form, ka, kb, e[c], ed[c], rdd[c], kd_a)

@@ -1,0 +1,236 @@
+"""The flight command (scripts/fly.py): parse -> validate -> build -> simulate -> write outputs.
+
+Everything here is importable and tested; the script only calls :func:`main`. Bad input raises InputError
+before anything is written (exit 2); a failed flight still writes its summary and log (exit 1).
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mjquad import DEFAULT_MODEL, __version__
+from mjquad.controllers import CONTROLLERS, BacksteppingController, IOFLController
+from mjquad.controllers.gains import (DEFAULT_BACKSTEPPING, DEFAULT_POSITION, iofl_from_backstepping,
+                                      load_gains_file)
+from mjquad.errors import InputError
+from mjquad.plant import MujocoPlant
+from mjquad.references import DEFAULT_SCENARIO, get_scenario, scenario_names
+from mjquad.simulate import FlightLog, simulate
+
+TUNERS = ("fixed", "ga", "fuzzy")
+GA_GAINS = DEFAULT_MODEL.parent / "gains" / "ga.json"
+
+
+@dataclasses.dataclass(frozen=True)
+class FlightConfig:
+    controller: str = "backstepping"
+    tuner: str = "fixed"
+    gains: str | None = None
+    scenario: str = DEFAULT_SCENARIO
+    duration: float | None = None
+    model: str | None = None
+    ideal: bool = False
+    control_rate: float | None = None
+    seed: int = 0
+    out: str = "runs/latest"
+    video: str | None = None
+    no_video: bool = False
+    width: int = 640
+    height: int = 480
+    fps: int = 30
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="fly.py", description="Fly the quadcopter in MuJoCo and write summary.json, flight.npz, "
+        "tracking.png and flight.mp4 to --out.")
+    p.add_argument("--controller", default="backstepping", help=f"one of {', '.join(CONTROLLERS)}")
+    p.add_argument("--tuner", default="fixed", help="fixed (hand-tuned), ga (assets/gains/ga.json) or "
+                   "fuzzy (Table 2 scheduler on the GA gains)")
+    p.add_argument("--gains", help="gains JSON {\"k\": [k1..k8]} (overrides the tuner's base gains)")
+    p.add_argument("--scenario", default=DEFAULT_SCENARIO, help=f"one of {', '.join(scenario_names())}")
+    p.add_argument("--duration", type=float, help="seconds of flight (default: the scenario's)")
+    p.add_argument("--model", help="MJCF vehicle file (default assets/quadrotor.xml)")
+    p.add_argument("--ideal", action="store_true", help="the paper's plant: no motor lag, control at every "
+                   "physics step")
+    p.add_argument("--control-rate", type=float, help="control rate, Hz (default 500, or the physics rate "
+                   "with --ideal); must divide the physics rate")
+    p.add_argument("--seed", type=int, default=0, help="seed of every random draw (the default flight has none)")
+    p.add_argument("--out", default="runs/latest", help="output folder (default runs/latest)")
+    v = p.add_mutually_exclusive_group()
+    v.add_argument("--video", help="MP4 path (default OUT/flight.mp4)")
+    v.add_argument("--no-video", action="store_true", help="skip the video")
+    p.add_argument("--width", type=int, default=640, help="video width, px")
+    p.add_argument("--height", type=int, default=480, help="video height, px")
+    p.add_argument("--fps", type=int, default=30, help="video frames per second")
+    return p
+
+
+def config_from_args(argv=None) -> FlightConfig:
+    ns = parser().parse_args(argv)
+    return FlightConfig(**{f.name: getattr(ns, f.name) for f in dataclasses.fields(FlightConfig)})
+
+
+@dataclasses.dataclass
+class Built:
+    plant: MujocoPlant
+    controller: object
+    scenario: object
+    duration: float
+    control_rate: float
+    gains_source: str
+    base_gains: list
+
+
+def build(cfg: FlightConfig) -> Built:
+    """Validate the configuration and build plant, controller and scenario. Raises InputError."""
+    if cfg.controller not in CONTROLLERS:
+        raise InputError(f"unknown controller '{cfg.controller}'; expected one of {', '.join(CONTROLLERS)}")
+    if cfg.tuner not in TUNERS:
+        raise InputError(f"unknown tuner '{cfg.tuner}'; expected one of {', '.join(TUNERS)}")
+    scenario = get_scenario(cfg.scenario)
+    if cfg.duration is not None and (not math.isfinite(cfg.duration) or cfg.duration <= 0):
+        raise InputError(f"--duration must be a positive number of seconds, got {cfg.duration}")
+    for name, val, lo in (("--width", cfg.width, 16), ("--height", cfg.height, 16), ("--fps", cfg.fps, 1)):
+        if val < lo:
+            raise InputError(f"{name} must be >= {lo}, got {val}")
+    if cfg.controller == "iofl" and cfg.tuner == "fuzzy":
+        raise InputError("the fuzzy tuner schedules back-stepping gain pairs (MODEL_AND_CONTROL.md §7); use "
+                         "--controller backstepping (IOFL with the mapped gains is the same controller)")
+    if cfg.model is not None and not Path(cfg.model).is_file():
+        raise InputError(f"--model '{cfg.model}' does not exist (expected an MJCF .xml file)")
+    plant = MujocoPlant(cfg.model, ideal=cfg.ideal)
+    params = plant.params
+    rate = cfg.control_rate if cfg.control_rate is not None else (1.0 / plant.timestep if cfg.ideal else 500.0)
+
+    gains_file = cfg.gains if cfg.gains is not None else (str(GA_GAINS) if cfg.tuner in ("ga", "fuzzy") else None)
+    if gains_file is not None:
+        if cfg.gains is None and not Path(gains_file).is_file():
+            raise InputError(f"--tuner {cfg.tuner} needs the GA gains {gains_file}, which are missing; run "
+                             "python scripts/tune.py --method ga --out assets/gains/ga.json, or pass --gains FILE")
+        g = load_gains_file(gains_file)
+        k, pos, c = g["k"], g["position"], g["c"]
+        source = gains_file
+    else:
+        k, pos, c, source = np.array(DEFAULT_BACKSTEPPING), None, None, "hand-tuned defaults"
+    pos = np.array(DEFAULT_POSITION) if pos is None else pos
+    scheduler = None
+    if cfg.tuner == "fuzzy":
+        from mjquad.tuning.fuzzy import FuzzyGainScheduler
+        scheduler = FuzzyGainScheduler()
+    if cfg.controller == "backstepping":
+        controller = BacksteppingController(params, k, position_gains=pos, scheduler=scheduler)
+        base = k
+    else:
+        if c is None and gains_file is None:
+            controller = IOFLController(params, position_gains=iofl_from_backstepping(pos))
+        elif c is None:
+            controller = IOFLController.from_backstepping(params, k, position_gains=pos)
+        else:
+            controller = IOFLController(params, c, position_gains=iofl_from_backstepping(pos))
+        base = controller.gains
+    duration = cfg.duration if cfg.duration is not None else scenario.duration
+    return Built(plant, controller, scenario, float(duration), float(rate), source, np.asarray(base).tolist())
+
+
+def summarize(cfg: FlightConfig, b: Built, log: FlightLog) -> dict:
+    from mjquad.metrics import flight_metrics
+    m = flight_metrics(log)
+    conf = dataclasses.asdict(cfg)
+    conf.update(model=str(b.plant.model_path), control_rate_hz=b.control_rate, physics_dt_s=b.plant.timestep,
+                base_gains=b.base_gains, gains_source=b.gains_source,
+                position_gains=np.asarray(b.controller.position_gains).tolist(),
+                params=dataclasses.asdict(b.plant.params), version=__version__)
+    return {"status": log.status, "reason": log.reason, "duration_s": log.duration,
+            "wall_time_s": log.wall_time_s,
+            "realtime_factor": log.duration / log.wall_time_s if log.wall_time_s > 0 else None,
+            "config": conf, **m}
+
+
+def table(summary: dict) -> str:
+    """A short human table of the summary."""
+    lines = [f"status: {summary['status']}" + (f" ({summary['reason']})" if summary["reason"] else ""),
+             f"{'channel':8s} {'ISE':>10s} {'IAE':>10s} {'max|e|':>10s} {'RMS':>10s} {'settle (s)':>10s}"]
+    units = {"phi": "rad", "theta": "rad", "psi": "rad", "z": "m", "x": "m", "y": "m"}
+    for ch, m in summary["metrics"].items():
+        settle = m.get("settling_time_s")
+        lines.append(f"{ch + ' (' + units[ch] + ')':8s} {m['ise']:10.4g} {m['iae']:10.4g} {m['max_abs']:10.4g} "
+                     f"{m['rms']:10.4g} {'-' if settle is None else f'{settle:.3f}':>10s}")
+    lines.append(f"position RMS {summary['position_rms_m']:.4f} m · saturated {100 * summary['saturation_fraction']:.1f} % "
+                 f"of control steps · flight {summary['duration_s']:.2f} s in {summary['wall_time_s']:.2f} s wall "
+                 f"({summary['realtime_factor']:.0f}x real time)")
+    return "\n".join(lines)
+
+
+def _write_atomic(path: Path, writer) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
+    os.close(fd)
+    try:
+        writer(tmp)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def write_outputs(out: Path, summary: dict, log: FlightLog, *, omega_max: float, title: str) -> None:
+    from mjquad import plots
+    out.mkdir(parents=True, exist_ok=True)
+    _write_atomic(out / "summary.json", lambda p: Path(p).write_text(json.dumps(summary, indent=2) + "\n"))
+
+    def save_npz(p):
+        with open(p, "wb") as f:
+            np.savez_compressed(f, **log.to_arrays())
+    _write_atomic(out / "flight.npz", save_npz)
+    plots.save(plots.tracking_figure(log, title=title, omega_max=omega_max), out / "tracking.png")
+
+
+def run(cfg: FlightConfig, *, stdout=None) -> int:
+    stdout = stdout or sys.stdout
+    b = build(cfg)
+    out = Path(cfg.out)
+    video = None if cfg.no_video else Path(cfg.video) if cfg.video else out / "flight.mp4"
+    _check_writable(out, video)
+    t0 = time.perf_counter()
+    log = simulate(b.plant, b.controller, b.scenario, duration=b.duration, control_rate=b.control_rate)
+    log.meta.update(controller=cfg.controller, tuner=cfg.tuner, scenario=cfg.scenario)
+    summary = summarize(cfg, b, log)
+    title = f"{cfg.controller} · {cfg.tuner} gains · {cfg.scenario}" + (" · ideal plant" if cfg.ideal else "")
+    write_outputs(out, summary, log, omega_max=b.plant.params.omega_max, title=title)
+    print(table(summary), file=stdout)
+    if video is not None:
+        from mjquad.render import render_flight
+        info = render_flight(log, video, model_path=cfg.model, width=cfg.width, height=cfg.height, fps=cfg.fps,
+                             label=title)
+        print(f"video: {video} ({info['frames']} frames, {info['seconds']:.1f} s, "
+              f"{info['bytes'] / 1e6:.2f} MB)", file=stdout)
+    print(f"wrote {out}/summary.json, flight.npz, tracking.png in {time.perf_counter() - t0:.1f} s", file=stdout)
+    return 0 if log.ok else 1
+
+
+def _check_writable(out: Path, video: Path | None) -> None:
+    for folder in [out] + ([video.parent] if video is not None else []):
+        probe = folder
+        while not probe.exists():
+            probe = probe.parent
+        if not probe.is_dir() or not os.access(probe, os.W_OK):
+            raise InputError(f"cannot write to '{folder}' (not a writable folder)")
+
+
+def main(argv=None) -> int:
+    try:
+        cfg = config_from_args(argv)
+        return run(cfg)
+    except InputError as exc:
+        print(f"fly.py: error: {exc}", file=sys.stderr)
+        return 2
