@@ -25,3 +25,4 @@ bench: $(STAMP)
 
 clean:
 	rm -rf runs build *.egg-info
+	find mjquad \( -name '*.nbi' -o -name '*.nbc' \) -delete  # numba caches

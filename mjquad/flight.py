@@ -161,13 +161,16 @@ def table(summary: dict) -> str:
     lines = [f"status: {summary['status']}" + (f" ({summary['reason']})" if summary["reason"] else ""),
              f"{'channel':8s} {'ISE':>10s} {'IAE':>10s} {'max|e|':>10s} {'RMS':>10s} {'settle (s)':>10s}"]
     units = {"phi": "rad", "theta": "rad", "psi": "rad", "z": "m", "x": "m", "y": "m"}
+    def f(v, fmt="10.4g"):
+        return f"{'-':>10s}" if v is None else format(v, fmt)
     for ch, m in summary["metrics"].items():
-        settle = m.get("settling_time_s")
-        lines.append(f"{ch + ' (' + units[ch] + ')':8s} {m['ise']:10.4g} {m['iae']:10.4g} {m['max_abs']:10.4g} "
-                     f"{m['rms']:10.4g} {'-' if settle is None else f'{settle:.3f}':>10s}")
-    lines.append(f"position RMS {summary['position_rms_m']:.4f} m · saturated {100 * summary['saturation_fraction']:.1f} % "
-                 f"of control steps · flight {summary['duration_s']:.2f} s in {summary['wall_time_s']:.2f} s wall "
-                 f"({summary['realtime_factor']:.0f}x real time)")
+        lines.append(f"{ch + ' (' + units[ch] + ')':8s} {f(m['ise'])} {f(m['iae'])} {f(m['max_abs'])} "
+                     f"{f(m['rms'])} {f(m.get('settling_time_s'), '10.3f')}")
+    sat = summary["saturation_fraction"]
+    lines.append(f"position RMS {f(summary['position_rms_m'], '.4f').strip()} m · saturated "
+                 f"{f(None if sat is None else 100 * sat, '.1f').strip()} % of control steps · flight "
+                 f"{summary['duration_s']:.2f} s in {summary['wall_time_s']:.2f} s wall "
+                 f"({f(summary['realtime_factor'], '.0f').strip()}x real time)")
     return "\n".join(lines)
 
 

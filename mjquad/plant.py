@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Protocol
 
 import mujoco
+import numba
 import numpy as np
 
 from mjquad import DEFAULT_MODEL
@@ -89,6 +90,19 @@ class Perturbation:
         mujoco.mj_setConst(model, mujoco.MjData(model))
 
 
+@numba.njit(cache=True)
+def _prepare(omegas, ctrl, act, spin, signs, w_max, ideal, gyro):
+    """Before a hold: ctrl = clip(omegas^2) (if omegas is given), act = ctrl when ideal, and the rotor
+    hinges at the actual speeds s_i sqrt(act_i) (0 without gyroscopics). Arrays (N, 4)."""
+    for n in range(ctrl.shape[0]):
+        for i in range(4):
+            if omegas is not None:
+                ctrl[n, i] = min(omegas[n, i] * omegas[n, i], w_max)
+                if ideal:
+                    act[n, i] = ctrl[n, i]
+            spin[n, i] = signs[i] * np.sqrt(act[n, i]) if gyro else 0.0
+
+
 def _parked(X: np.ndarray) -> np.ndarray:
     """Level and at rest where the vehicles X (M, 12) are (finite, within 1 km), for failed vehicles."""
     out = np.zeros_like(X)
@@ -115,13 +129,6 @@ class _PlantBase:
 
     def _shape_out(self, a: np.ndarray) -> np.ndarray:
         return a[0] if self._single else a
-
-    def _command(self, omegas: np.ndarray) -> None:
-        """ctrl = commanded Omega^2, clipped to the speed limits (no allocation for a well-shaped array)."""
-        if not (isinstance(omegas, np.ndarray) and omegas.shape == self._ctrl.shape):
-            omegas = self._batch(omegas, 4, None, "omegas")
-        np.multiply(omegas, omegas, out=self._ctrl)
-        np.minimum(self._ctrl, self._w_max, out=self._ctrl)
 
     def _w_cmd(self, omegas: np.ndarray) -> np.ndarray:
         om = self._batch(omegas, 4, None, "omegas") if omegas is not None else None
@@ -248,11 +255,7 @@ class MujocoPlant(_PlantBase):
         mujoco.mj_forward(self.model, self.data)
 
     def _spin_up(self) -> None:
-        # the hinges carry the actual rotor speeds, so MuJoCo produces the gyroscopic torque itself
-        if self.gyro:
-            np.multiply(self._signs, np.sqrt(self._act), out=self._spin)
-        else:
-            self._spin[:] = 0.0
+        _prepare(None, self._ctrl, self._act, self._spin, self._signs, self._w_max, False, self.gyro)
 
     def step(self, omegas: np.ndarray, n: int = 1) -> None:
         """Hold the commanded speeds omegas (rad/s) for n physics steps.
@@ -260,10 +263,9 @@ class MujocoPlant(_PlantBase):
         The rotor hinges are set to the actual speeds once per call (the gyroscopic torque uses the speeds
         at the start of the hold; within one control period they change by a few per cent of a step).
         """
-        self._command(omegas)
-        if self.ideal:
-            self._act[:] = self._ctrl  # rotors take the commanded speed at once
-        self._spin_up()
+        if not (isinstance(omegas, np.ndarray) and omegas.shape == self._ctrl.shape):
+            omegas = self._batch(omegas, 4, None, "omegas")
+        _prepare(omegas, self._ctrl, self._act, self._spin, self._signs, self._w_max, self.ideal, self.gyro)
         mujoco.mj_step(self.model, self.data, n)
         if self.ideal and self._lagged:
             self._act[:] = self._ctrl

@@ -46,9 +46,12 @@ class Limits:
 
 @numba.njit(cache=True)
 def _check(X, zref, lim, codes, value):
-    """Set codes[n] (0 ok, 1 NaN, 2 tilt, 3 cos, 4 altitude, 5 floor) and the offending value."""
+    """Set codes[n] (0 ok, 1 NaN, 2 tilt, 3 cos, 4 altitude, 5 floor) and the offending value; return
+    whether any vehicle has failed."""
+    failed = False
     for n in range(X.shape[0]):
         if codes[n] != 0:
+            failed = True
             continue
         ok = True
         for i in range(12):
@@ -64,6 +67,8 @@ def _check(X, zref, lim, codes, value):
             codes[n], value[n] = 4, X[n, 6] - zref[n]
         elif X[n, 6] < lim[3]:
             codes[n], value[n] = 5, X[n, 6]
+        failed = failed or codes[n] != 0
+    return failed
 
 
 def _reason(code: int, value: float, t: float, lim: Limits) -> str:
@@ -234,8 +239,7 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
             out = controller.step(xk, R[:, k], OUT[:, k])
         read_speeds(OMA[:, k])
         before = codes.copy() if not single else None
-        _check(xk, R[:, k, 3, 0], lim, codes, values)
-        if codes.any():
+        if _check(xk, R[:, k, 3, 0], lim, codes, values):
             if single:
                 n_valid[0] = k + 1
                 k_end = k + 1
@@ -281,5 +285,6 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
         status=status, reason=reason, t_fail=t_fail, dt_control=dt_c, dt_physics=plant.timestep,
         wall_time_s=wall,
         meta={"n_valid": n_valid, "controller": controller.name, "control_rate_hz": 1.0 / dt_c,
+              "hover_speed": plant.params.hover_speed,
               "n_substeps": n_sub})
     return log.vehicle(0) if single else log
