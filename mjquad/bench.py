@@ -68,7 +68,7 @@ def _closed_loop(quick: bool) -> dict:
 
 def _fuzzy(quick: bool) -> dict:
     from mjquad.tuning.fuzzy import bench as fuzzy_bench
-    return fuzzy_bench(calls=50 if quick else 200)
+    return fuzzy_bench(grid=41 if quick else 201, calls=50 if quick else 200)
 
 
 def _ga(quick: bool) -> dict:

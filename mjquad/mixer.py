@@ -28,9 +28,20 @@ def mixer_matrix(kp: float, kd: float) -> np.ndarray:
     ])
 
 
+def mixer_inverse(kp: float, kd: float) -> np.ndarray:
+    """M^-1 (4, 4) in closed form (§3), with exact zeros where the layout has them."""
+    a, b, c = 1.0 / (4.0 * kp), 1.0 / (2.0 * kp), 1.0 / (4.0 * kd)
+    return np.array([
+        [a, 0.0, b, c],
+        [a, -b, 0.0, -c],
+        [a, 0.0, -b, c],
+        [a, b, 0.0, -c],
+    ])
+
+
 @numba.njit(cache=True)
 def _max_scale(base, extra, lo, hi):
-    """Largest s in [0, 1] with lo <= base + s * extra <= hi entrywise (1 if base is itself infeasible)."""
+    """Largest s in [0, 1] with lo <= base + s * extra <= hi entrywise, for base within [lo, hi]."""
     s = 1.0
     for i in range(4):
         if extra[i] > 0.0 and base[i] + extra[i] > hi:
@@ -101,7 +112,7 @@ class Mixer:
     def __init__(self, params: QuadParams, *, omega_min: float = 0.0, priority: bool = False):
         self.params = params
         self.matrix = mixer_matrix(params.kp, params.kd)
-        self.inverse = np.linalg.inv(self.matrix)
+        self.inverse = mixer_inverse(params.kp, params.kd)
         self.w_lo = float(omega_min) ** 2
         self.w_hi = float(params.omega_max) ** 2
         self.priority = bool(priority)

@@ -97,7 +97,8 @@ def _prepare(omegas, ctrl, act, spin, signs, w_max, ideal, gyro):
     for n in range(ctrl.shape[0]):
         for i in range(4):
             if omegas is not None:
-                ctrl[n, i] = min(omegas[n, i] * omegas[n, i], w_max)
+                w = max(omegas[n, i], 0.0)
+                ctrl[n, i] = min(w * w, w_max)
                 if ideal:
                     act[n, i] = ctrl[n, i]
             spin[n, i] = signs[i] * np.sqrt(act[n, i]) if gyro else 0.0
@@ -132,7 +133,7 @@ class _PlantBase:
 
     def _w_cmd(self, omegas: np.ndarray) -> np.ndarray:
         om = self._batch(omegas, 4, None, "omegas") if omegas is not None else None
-        return np.clip(np.square(om), 0.0, self.params.omega_max ** 2)
+        return np.minimum(np.square(np.maximum(om, 0.0)), self.params.omega_max ** 2)
 
 
 class MujocoPlant(_PlantBase):
@@ -260,15 +261,24 @@ class MujocoPlant(_PlantBase):
     def step(self, omegas: np.ndarray, n: int = 1) -> None:
         """Hold the commanded speeds omegas (rad/s) for n physics steps.
 
-        The rotor hinges are set to the actual speeds once per call (the gyroscopic torque uses the speeds
-        at the start of the hold; within one control period they change by a few per cent of a step).
+        Negative commands count as 0 (rotors cannot reverse). Before every physics step the rotor hinges are
+        set to the actual (lagged) speeds, so the gyroscopic torque follows the motor lag. Note: MuJoCo's
+        RK4 integrator advances the filterexact activation inexactly (tau_eff ~ 20.5 ms for 20 ms at 1 ms steps,
+        MuJoCo 4.0.1); the default implicitfast integrator and AnalyticPlant apply the exact lag.
         """
         if not (isinstance(omegas, np.ndarray) and omegas.shape == self._ctrl.shape):
             omegas = self._batch(omegas, 4, None, "omegas")
+        m, d = self.model, self.data
         _prepare(omegas, self._ctrl, self._act, self._spin, self._signs, self._w_max, self.ideal, self.gyro)
-        mujoco.mj_step(self.model, self.data, n)
-        if self.ideal and self._lagged:
-            self._act[:] = self._ctrl
+        if self.ideal:   # speeds are constant over the hold
+            mujoco.mj_step(m, d, n)
+            if self._lagged:
+                self._act[:] = self._ctrl
+            return
+        mujoco.mj_step(m, d)
+        for _ in range(n - 1):
+            _prepare(None, self._ctrl, self._act, self._spin, self._signs, self._w_max, False, self.gyro)
+            mujoco.mj_step(m, d)
 
     def apply_force(self, force: np.ndarray) -> None:
         """External force on each vehicle's centre of mass, world frame, N: (3,) or (N, 3); held until changed."""

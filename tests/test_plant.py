@@ -218,7 +218,6 @@ def test_batch_equals_single_plants(kind, ideal):
 # --- motor lag ---------------------------------------------------------------------------------------------
 LAG_PLANTS = {
     "mujoco": lambda: MujocoPlant(),
-    "mujoco_rk4": lambda: MujocoPlant(integrator="rk4"),
     "analytic": lambda: AnalyticPlant(),
 }
 
@@ -236,6 +235,23 @@ def test_motor_lag_is_first_order_exact(kind):
         expected = c + (W_H**2 - c) * math.exp(-k * plant.timestep / P.motor_tau)
         worst = max(worst, float(np.abs(plant.rotor_speeds**2 - expected).max() / c.max()))
     assert worst < 1e-12, f"largest relative error of Omega^2 over 100 steps: {worst:.3g}"
+
+
+def test_motor_lag_under_mujoco_rk4_is_close_to_first_order():
+    """MuJoCo 4.0.1's RK4 advances a filterexact activation with the RK4-weighted rate passed through the
+    exact filter factor again, an effective tau of ~20.5 ms instead of 20 ms at 1 ms steps (a first-order
+    error in the step; see the plant docstring). The default integrator is exact (test above); under RK4 the
+    lag stays within 0.5 % of Omega^2 of the exact law over 100 steps (measured 2.9e-3)."""
+    plant = MujocoPlant(integrator="rk4")
+    plant.reset(hover_state(), np.full(4, W_H))
+    cmd = np.array([1.2, 0.9, 1.1, 1.0]) * W_H
+    c = cmd**2
+    worst = 0.0
+    for k in range(1, 101):
+        plant.step(cmd)
+        expected = c + (W_H**2 - c) * math.exp(-k * plant.timestep / P.motor_tau)
+        worst = max(worst, float(np.abs(plant.rotor_speeds**2 - expected).max() / c.max()))
+    assert worst < 5e-3, f"largest relative error of Omega^2 over 100 steps: {worst:.3g}"
 
 
 def test_thrust_follows_the_lagged_speed():
@@ -368,3 +384,13 @@ def test_omega_r_in_mujoco_matches_mixer(ideal_plant):
     om = np.array([240.0, 215.0, 205.0, 230.0])
     ideal_plant.reset(hover_state(), om)
     assert hinge_velocities(ideal_plant).sum() == pytest.approx(float(Mixer(P).omega_r(om)), rel=1e-14)
+
+
+@pytest.mark.parametrize("make", [lambda: MujocoPlant(ideal=True), lambda: AnalyticPlant(ideal=True)])
+def test_negative_speed_commands_give_no_thrust(make):
+    """Rotors cannot reverse: a negative command is a stopped rotor, not a positive thrust."""
+    plant = make()
+    plant.reset(hover_state())
+    plant.step(np.full(4, -100.0), n=10)
+    np.testing.assert_array_equal(plant.rotor_speeds, 0.0)
+    assert plant.state[7] == pytest.approx(-P.g * 10 * plant.timestep, rel=1e-6)
