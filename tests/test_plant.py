@@ -222,10 +222,8 @@ LAG_PLANTS = {
 }
 
 
-@pytest.mark.parametrize("kind", sorted(LAG_PLANTS))
-def test_motor_lag_is_first_order_exact(kind):
-    """After a step in the command, Omega^2(t) = c + (Omega_0^2 - c) exp(-t / tau) at every physics step."""
-    plant = LAG_PLANTS[kind]()
+def _worst_lag_error(plant) -> float:
+    """Largest relative error of Omega^2 against c + (Omega_0^2 - c) exp(-t / tau) over 100 single steps."""
     plant.reset(hover_state(), np.full(4, W_H))
     cmd = np.array([1.2, 0.9, 1.1, 1.0]) * W_H
     c = cmd**2
@@ -234,6 +232,13 @@ def test_motor_lag_is_first_order_exact(kind):
         plant.step(cmd)
         expected = c + (W_H**2 - c) * math.exp(-k * plant.timestep / P.motor_tau)
         worst = max(worst, float(np.abs(plant.rotor_speeds**2 - expected).max() / c.max()))
+    return worst
+
+
+@pytest.mark.parametrize("kind", sorted(LAG_PLANTS))
+def test_motor_lag_is_first_order_exact(kind):
+    """After a step in the command, Omega^2(t) = c + (Omega_0^2 - c) exp(-t / tau) at every physics step."""
+    worst = _worst_lag_error(LAG_PLANTS[kind]())
     assert worst < 1e-12, f"largest relative error of Omega^2 over 100 steps: {worst:.3g}"
 
 
@@ -242,15 +247,7 @@ def test_motor_lag_under_mujoco_rk4_is_close_to_first_order():
     exact filter factor again, an effective tau of ~20.5 ms instead of 20 ms at 1 ms steps (a first-order
     error in the step; see the plant docstring). The default integrator is exact (test above); under RK4 the
     lag stays within 0.5 % of Omega^2 of the exact law over 100 steps (measured 2.9e-3)."""
-    plant = MujocoPlant(integrator="rk4")
-    plant.reset(hover_state(), np.full(4, W_H))
-    cmd = np.array([1.2, 0.9, 1.1, 1.0]) * W_H
-    c = cmd**2
-    worst = 0.0
-    for k in range(1, 101):
-        plant.step(cmd)
-        expected = c + (W_H**2 - c) * math.exp(-k * plant.timestep / P.motor_tau)
-        worst = max(worst, float(np.abs(plant.rotor_speeds**2 - expected).max() / c.max()))
+    worst = _worst_lag_error(MujocoPlant(integrator="rk4"))
     assert worst < 5e-3, f"largest relative error of Omega^2 over 100 steps: {worst:.3g}"
 
 
