@@ -50,7 +50,8 @@ class Controller:
         self._pv = np.array([p.mass, p.g, p.a1, p.a2, p.a3, p.a4, p.a5, p.b1, p.b2, p.b3, *SPIN_SIGNS])
         self._wlim = np.array([self.mixer.w_lo, self.mixer.w_hi])
         self._min_cos = float(min_cos)
-        self.reset()
+        rows = [a.shape[0] for a in (self.gains, self.position_gains) if a.ndim == 2]
+        self.reset(rows[0] if rows else 1)
 
     def _position_default(self):
         return DEFAULT_POSITION

@@ -111,8 +111,11 @@ def control_step(X, ref, gains, pv, Minv, M, wlim, cfg, Phi, Gam, table, sched, 
             if first:
                 cs[n, CS_PHI_F], cs[n, CS_DPHI_F] = phd, 0.0
                 cs[n, CS_TH_F], cs[n, CS_DTH_F] = thd, 0.0
+            if wf == 0.0:   # no command filter: this sample's command, derivatives zero
+                r_phi0, r_phi1, r_phi2 = phd, 0.0, 0.0
+                r_th0, r_th1, r_th2 = thd, 0.0, 0.0
             # filter outputs at this sample, then advance the filter with the new command
-            for j in range(2):
+            for j in range(2 if wf > 0.0 else 0):
                 c0 = CS_PHI_F + 2 * j
                 u = phd if j == 0 else thd
                 f, fd = cs[n, c0], cs[n, c0 + 1]
