@@ -21,7 +21,7 @@ a warning, if libEGL cannot be loaded). If mujoco was imported before this modul
 when the first renderer is made. A user's own ``MUJOCO_GL`` is never overridden.
 
 **Presets.** "fast" (default): no shadows, no floor reflection, no multisampling (each costs 1.5-4x a
-frame on the software renderer llvmpipe) and a coarse render grid for planes. "high": all on.
+frame on the software renderer llvmpipe). "high": all on. Both coarsen the render grid of planes.
 """
 from __future__ import annotations
 
@@ -91,19 +91,19 @@ class Quality:
     frustum of directional lights in model extents (1 x 8 m leaves depth acne over the floor on
     llvmpipe); headlight: factor on the headlight's diffuse (MuJoCo adds shadow-casting lights in an extra
     pass, which washes the floor out); plane_grid: minimum render grid of planes, m (the floor's 0.1 m grid
-    over 40 x 40 m is ~7 ms of vertex work a frame and, without shadows, looks the same at 2 m);
-    x264: encoder preset."""
+    over 40 x 40 m is ~7 ms of vertex work a frame, half the cost of "high"; under directional lights,
+    the model's only kind, 2 m looks the same); x264: encoder preset."""
 
     shadows: bool
     reflection: bool
     samples: int
     shadowclip: float = 1.0
     headlight: float = 1.0
-    plane_grid: float = 0.0
+    plane_grid: float = 2.0
     x264: str = "superfast"
 
 
-QUALITIES = {"fast": Quality(shadows=False, reflection=False, samples=0, plane_grid=2.0),
+QUALITIES = {"fast": Quality(shadows=False, reflection=False, samples=0),
              "high": Quality(shadows=True, reflection=True, samples=4, shadowclip=0.25, headlight=0.4,
                              x264="veryfast")}
 
@@ -439,7 +439,7 @@ def iter_frames(log, *, labels: str | Sequence[str] | None = None, label: str | 
     model_path: MJCF (default assets/quadrotor.xml).  width, height: px, even.  fps: frames per second;
     frame k shows the log row nearest k / fps s after the start.  camera: "follow" or a camera of the model
     ("overview", "chase", "side").  quality: "fast" | "high".  path, trail, overlay: draw the reference
-    path (and the current reference point), the trail, the text.  progress: tqdm bar on stderr.
+    path (and the current reference point), the trail, the text.  progress: tqdm bar on stderr (when it is a terminal).
     """
     scene = _Scene(_replays(log, labels if labels is not None else label), model_path=model_path, width=width,
                    height=height, fps=fps, camera=camera, quality=quality, path=path, trail=trail,
@@ -448,7 +448,7 @@ def iter_frames(log, *, labels: str | Sequence[str] | None = None, label: str | 
         frames = range(len(scene))
         if progress:
             from tqdm import tqdm
-            frames = tqdm(frames, unit="frame", desc="render", leave=False, dynamic_ncols=True)
+            frames = tqdm(frames, unit="frame", desc="render", leave=False, dynamic_ncols=True, disable=None)
         for k in frames:
             yield scene.frame(k)
     finally:
