@@ -535,18 +535,18 @@ def render_comparison(logs: Sequence, labels: Sequence[str] | None, path, **opti
 
 def render_bench(*, quick: bool = False, width: int = 640, height: int = 480) -> dict:
     """Rendering speed for scripts/bench.py: a synthetic helix flight (the scenario's reference flown 5 cm
-    above it, rotors at hover speed) rendered to a temporary MP4, best of 1 (quick) or 3 runs. Returns
-    {"fps_640x480": frames per wall second of the fast preset, encoding included, "fps_640x480_high",
-    "frames", "frames_high"}."""
+    above it, rotors at hover speed) rendered to a temporary MP4; fast preset 10 s of video, best of 3
+    runs (quick: 4 s, one run), high preset 3 s, one run. Frames per wall second, encoding and set-up
+    (model, GL context) included: {"fps_640x480", "fps_640x480_high", "frames", "frames_high"}."""
     from mjquad.params import QuadParams
     from mjquad.references import get_scenario
-    t = np.arange(round((3.0 if quick else 6.0) * 500) + 1) / 500.0
+    t = np.arange(round((4.0 if quick else 10.0) * 500) + 1) / 500.0
     R = get_scenario("helix").reference(t)
     X = np.zeros((len(t), S.SIZE))
     X[:, S.CHANNEL_INDEX] = R[:, :, 0]
     X[:, S.Z] += 0.05
     rep = Replay.from_arrays(t, X, R, np.full((len(t), 4), QuadParams.from_mjcf().hover_speed), label="bench")
-    short = dataclasses.replace(rep, **{k: getattr(rep, k)[:501] for k in
+    short = dataclasses.replace(rep, **{k: getattr(rep, k)[:1501] for k in
                                         ("time", "qpos", "spin", "position", "reference")})
     out = {}
     with tempfile.TemporaryDirectory() as d:
