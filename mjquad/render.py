@@ -72,8 +72,8 @@ from mjquad.plant import compose
 PALETTE = ((0.90, 0.36, 0.08), (0.10, 0.62, 0.50), (0.60, 0.28, 0.85), (0.90, 0.72, 0.10),
            (0.85, 0.15, 0.45), (0.35, 0.55, 0.15))
 PATH_RGBA = (0.10, 0.35, 0.95, 1.0)
-MAX_PATH_SEGMENTS = 150      # per distinct reference path (each line geom costs ~8 us on llvmpipe)
-MAX_TRAIL_SEGMENTS = 150     # per vehicle
+MAX_SEGMENTS = 150           # per polyline (path or trail); each line geom costs ~8 us on llvmpipe
+LINE_TOLERANCE = 0.003       # m, how far a drawn path or trail may stray from the logged one (< 1 px at 3.5 m)
 FOLLOW_TAU = 0.4             # s, time constant of the follow camera's look-at filter
 FOLLOW_DISTANCE = 3.5        # m
 MAX_SIZE = 4096              # px, either side
@@ -240,6 +240,30 @@ def follow(target: np.ndarray, fps: float, tau: float = FOLLOW_TAU) -> np.ndarra
     return out
 
 
+def simplify(points: np.ndarray, tol: float, max_segments: int) -> np.ndarray:
+    """Indices (K,) of a polyline through points (T, 3) m that stays within tol m of all of them
+    (Ramer-Douglas-Peucker; both ends kept), thinned evenly to at most max_segments + 1 points."""
+    keep = np.zeros(len(points), dtype=bool)
+    keep[[0, -1]] = True
+    stack = [(0, len(points) - 1)]
+    while stack:
+        a, b = stack.pop()
+        if b - a < 2:
+            continue
+        seg, rel = points[b] - points[a], points[a + 1:b] - points[a]
+        L2 = float(seg @ seg)
+        u = np.clip(rel @ seg / L2, 0.0, 1.0) if L2 > 0 else np.zeros(len(rel))
+        d = np.linalg.norm(rel - u[:, None] * seg, axis=1)
+        m = int(np.argmax(d))
+        if d[m] > tol:
+            keep[a + 1 + m] = True
+            stack += [(a, a + 1 + m), (a + 1 + m, b)]
+    idx = np.flatnonzero(keep)
+    if len(idx) > max_segments + 1:
+        idx = idx[np.unique(np.rint(np.linspace(0, len(idx) - 1, max_segments + 1)).astype(int))]
+    return idx
+
+
 # -------------------------------------------------------------------------------------------------- scene
 def _make_renderer(model: mujoco.MjModel, width: int, height: int) -> mujoco.Renderer:
     backend = os.environ.get("MUJOCO_GL", "")
@@ -312,11 +336,9 @@ class _Scene:
         self.opt = mujoco.MjvOption()
         self.opt.sitegroup[:] = 0          # hub and IMU sites are for physics, not pictures
         self.paths = self._paths() if path else []
-        # the trail: positions on a fixed time grid of at most MAX_TRAIL_SEGMENTS steps (independent of fps)
-        t0, span = self.times[0], self.times[-1] - self.times[0]
-        self.trail_t = t0 + np.linspace(0.0, span, MAX_TRAIL_SEGMENTS + 1) if trail and span > 0 else None
-        if self.trail_t is not None:
-            self.trail = [r.position[r.rows(self.trail_t)] for r in replays]
+        # the trail: the logged positions simplified once; frame k draws the points up to its time
+        self.trail = [(r.time[i], r.position[i]) for r in replays
+                      for i in [simplify(r.position, LINE_TOLERANCE, MAX_SEGMENTS)]] if trail else []
         self.line_px = max(1.5, height / 240.0)
         self.colors = [np.array((*PALETTE[v % len(PALETTE)], 1.0), np.float32) for v in range(n)]
         self.renderer = _make_renderer(m, width, height)
@@ -337,11 +359,10 @@ class _Scene:
         raise InputError(f"no camera named '{name}' (choose one of {names})")
 
     def _paths(self) -> list[np.ndarray]:
-        """Distinct reference paths, each (K, 3) points, at most MAX_PATH_SEGMENTS segments."""
+        """Distinct reference paths, each (K, 3) points, simplified to LINE_TOLERANCE."""
         paths: list[np.ndarray] = []
         for r in self.replays:
-            step = max(1, math.ceil((len(r.reference) - 1) / MAX_PATH_SEGMENTS))
-            p = np.vstack([r.reference[::step], r.reference[-1:]])
+            p = r.reference[simplify(r.reference, LINE_TOLERANCE, MAX_SEGMENTS)]
             if not any(q.shape == p.shape and np.allclose(q, p) for q in paths):
                 paths.append(p)
         return paths
@@ -376,10 +397,9 @@ class _Scene:
         # the trail is 2.5x wider than the path: where the vehicle tracks well the two coincide and the path
         # shows as a blue core in an orange band; alone, blue is the path still ahead
         lines = [(p, np.asarray(PATH_RGBA, np.float32), self.line_px) for p in self.paths]
-        if self.trail_t is not None:
-            j = np.searchsorted(self.trail_t, self.times[k], side="right")
-            lines += [(np.vstack([tr[:j], self.pos[v, k]]), self.colors[v], 2.5 * self.line_px)
-                      for v, tr in enumerate(self.trail)]
+        for v, (t, p) in enumerate(self.trail):
+            j = np.searchsorted(t, self.times[k], side="right")
+            lines.append((np.vstack([p[:j], self.pos[v, k]]), self.colors[v], 2.5 * self.line_px))
         room = scn.maxgeom - scn.ngeom
         for points, rgba, width in lines:
             for a, b in itertools.pairwise(points):

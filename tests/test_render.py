@@ -174,6 +174,26 @@ def test_propeller_angles_integrate_the_logged_speeds():
     assert rep.spin.min() >= 0 and rep.spin.max() < 2 * np.pi
 
 
+def seg_distance(points, poly):
+    """Distance (K,) from each point (K, 3) to the polyline poly (M, 3)."""
+    a, b = poly[:-1][None], poly[1:][None]
+    ab, ap = b - a, points[:, None] - a
+    u = np.clip((ap * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-300), 0, 1)
+    return np.linalg.norm(ap - u[..., None] * ab, axis=-1).min(axis=1)
+
+
+def test_simplified_lines_stay_within_tolerance_and_drop_straight_runs():
+    t = np.linspace(0, 15, 7501)
+    helix = np.stack([np.cos(0.5 * t), np.sin(0.5 * t), 1 + 0.05 * t], axis=1)
+    idx = render.simplify(helix, 0.003, 10_000)
+    assert idx[0] == 0 and idx[-1] == len(t) - 1 and np.all(np.diff(idx) > 0)
+    assert seg_distance(helix, helix[idx]).max() <= 0.003
+    assert len(idx) < 100                                      # 7501 log rows, a few dozen segments
+    line = np.outer(np.linspace(0, 1, 500), [1.0, 2.0, 3.0])
+    assert list(render.simplify(line, 1e-9, 100)) == [0, 499]
+    assert len(render.simplify(helix, 1e-6, 20)) <= 21         # the cap holds
+
+
 def test_follow_camera_is_a_first_order_filter():
     fps, tau = 30.0, render.FOLLOW_TAU
     target = np.ones((60, 3))
