@@ -337,8 +337,10 @@ class _Scene:
         self.opt.sitegroup[:] = 0          # hub and IMU sites are for physics, not pictures
         self.paths = self._paths() if path else []
         # the trail: the logged positions simplified once; frame k draws the points up to its time
-        self.trail = [(r.time[i], r.position[i]) for r in replays
-                      for i in [simplify(r.position, LINE_TOLERANCE, MAX_SEGMENTS)]] if trail else []
+        self.trail = []
+        for r in replays if trail else ():
+            i = simplify(r.position, LINE_TOLERANCE, MAX_SEGMENTS)
+            self.trail.append((r.time[i], r.position[i]))
         self.line_px = max(1.5, height / 240.0)
         self.colors = [np.array((*PALETTE[v % len(PALETTE)], 1.0), np.float32) for v in range(n)]
         self.renderer = _make_renderer(m, width, height)
