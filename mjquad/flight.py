@@ -206,13 +206,14 @@ def run(cfg: FlightConfig, *, stdout=None) -> int:
     _check_writable(out, video)
     t0 = time.perf_counter()
     log = simulate(b.plant, b.controller, b.scenario, duration=b.duration, control_rate=b.control_rate)
-    log.meta.update(controller=cfg.controller, tuner=cfg.tuner, scenario=cfg.scenario)
-    summary = summarize(cfg, b, log)
     title = f"{cfg.controller} · {cfg.tuner} gains · {cfg.scenario}" + (" · ideal plant" if cfg.ideal else "")
+    log.meta.update(controller=cfg.controller, tuner=cfg.tuner, scenario=cfg.scenario, label=title)
+    summary = summarize(cfg, b, log)
     write_outputs(out, summary, log, omega_max=b.plant.params.omega_max, title=title)
     print(table(summary), file=stdout)
     if video is not None:
         from mjquad.render import render_flight
+        video.parent.mkdir(parents=True, exist_ok=True)
         info = render_flight(log, video, model_path=cfg.model, width=cfg.width, height=cfg.height, fps=cfg.fps,
                              label=title)
         print(f"video: {video} ({info['frames']} frames, {info['seconds']:.1f} s, "

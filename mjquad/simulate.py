@@ -145,6 +145,9 @@ class FlightLog:
         d = {k: getattr(self, k) for k in ("time",) + self.ARRAYS}
         d.update(dt_control=np.float64(self.dt_control), dt_physics=np.float64(self.dt_physics),
                  status=np.array(self.status), reason=np.array(self.reason), t_fail=np.array(self.t_fail))
+        for k in ("label", "controller", "tuner", "scenario"):   # strings that name the flight (videos)
+            if isinstance(self.meta.get(k), str):
+                d[k] = np.array(self.meta[k])
         return d
 
 
