@@ -24,7 +24,7 @@ from mjquad.params import QuadParams
 
 GA_GAINS = DEFAULT_MODEL.parent / "gains" / "ga.json"
 #: Study sizes: the full run and --quick (fewer runs, shorter horizons, a coarser sweep, a smaller video).
-FULL = {"runs": 40, "step_horizon": 5.0, "helix_horizon": 15.0,
+FULL = {"runs": 50, "step_horizon": 5.0, "helix_horizon": 15.0,
         "sweep_k": (1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0)}
 QUICK = {"runs": 3, "step_horizon": 3.0, "helix_horizon": 6.0, "sweep_k": (2.0, 8.0, 32.0)}
 VIDEO_SIZE = {False: (640, 480), True: (320, 240)}
@@ -47,7 +47,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", help="address of a Dask distributed scheduler (overrides --workers)")
     p.add_argument("--gains", default=str(GA_GAINS), help="GA gains JSON {\"k\": [k1..k8]} (default "
                    "assets/gains/ga.json)")
-    p.add_argument("--runs", type=int, help="Monte-Carlo runs per random condition (default 40, --quick 3)")
+    p.add_argument("--runs", type=int, help="Monte-Carlo runs per random condition (default 50, --quick 3)")
     p.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
     p.add_argument("--no-video", action="store_true", help="skip the side-by-side video")
     return p
@@ -90,7 +90,11 @@ def config(ns) -> tuple[StudyConfig, dict]:
         size["runs"] = ns.runs
     cfg = StudyConfig(k=tuple(float(x) for x in g["k"]), position=position, seed=ns.seed, **size)
     raw = g["raw"]
-    desc = {"path": str(path), "k": list(cfg.k), "position": list(position), "cost": raw.get("cost"),
+    try:
+        shown = str(path.resolve().relative_to(DEFAULT_MODEL.parent.parent))   # relative to the repository
+    except ValueError:
+        shown = str(path)
+    desc = {"path": shown, "k": list(cfg.k), "position": list(position), "cost": raw.get("cost"),
             "meta": raw.get("meta", {})}
     return cfg, desc
 

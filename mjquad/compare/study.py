@@ -41,7 +41,7 @@ class StudyConfig:
 
     k: tuple
     position: tuple = DEFAULT_POSITION
-    runs: int = 40
+    runs: int = 50
     step_horizon: float = 5.0
     helix_horizon: float = 15.0
     sweep_k: tuple = (1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0)

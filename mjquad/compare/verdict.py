@@ -117,6 +117,14 @@ def _margins(rows: dict, chans, a_name: str, b_name: str) -> str:
     return "; ".join(parts)
 
 
+def _which(rows: dict, a_name: str, b_name: str) -> str:
+    """Which paper channels each outcome has, e.g. "better on φ, θ; worse on z"."""
+    by: dict = {}
+    for ch in PAPER_CHANNELS:
+        by.setdefault(_word(rows[ch]["outcome"], a_name, b_name), []).append(SYMBOL[ch])
+    return "; ".join(f"{o} on {', '.join(chs)}" for o, chs in by.items())
+
+
 def _sweep_text(flips: list[dict], a_name: str, b_name: str) -> str:
     if not flips:
         return f"none: {a_name} is better at every sweep point"
@@ -203,8 +211,9 @@ def claim2(res: dict) -> dict:
         "Not better: "
         f"{_robust_text(robust, 'better', *names)}."),
     ]
-    overall = (f"on the paper's plant it {status['ideal']}; on the default plant it {status['default']}; "
-               f"under perturbation fuzzy is better in {counts['better']} of {len(robust)} cells")
+    overall = (f"on the paper's plant it {status['ideal']} ({_which(rows['ideal'], *names)}); on the default "
+               f"plant it {status['default']} ({_which(rows['default'], *names)}); under perturbation fuzzy is "
+               f"better in {counts['better']} of {len(robust)} cells")
     return {"status": status, "summary": overall, "rows": rows, "sweep_flips": sweep, "robust": robust,
             "robust_counts": counts, "text": text}
 
