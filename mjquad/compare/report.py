@@ -140,8 +140,9 @@ def _setup(m: dict, v: dict) -> list[str]:
     g, r, j = m["gains"], m["rates"], m["jobs"]
     return [
         "## Setup", "",
-        (f"- Gains file: `{g['path']}`: k = {g['k']}, position gains {g['position']}; "
-         f"meta: `{json.dumps(g['meta'])}`."),
+        (f"- Gains file: `{g['path']}`: k = {[float(fmt(x)) for x in g['k']]}, position gains "
+         f"{g['position']}, cost {fmt(g['cost'])}; meta (scalars; all of it in results.json): "
+         f"`{json.dumps({k: x for k, x in g['meta'].items() if not isinstance(x, (dict, list))})}`."),
         (f"- Ideal plant (the paper's): MuJoCo, no motor lag, control every physics step "
          f"({fmt(r['ideal'])} Hz). Default plant: MuJoCo, first-order motor lag τ = {fmt(m['motor_tau'])} s, "
          f"control at {fmt(r['default'])} Hz, physics step {fmt(m['physics_dt'])} s."),
