@@ -211,9 +211,9 @@ def claim2(res: dict) -> dict:
         "Not better: "
         f"{_robust_text(robust, 'better', *names)}."),
     ]
-    overall = (f"on the paper's plant it {status['ideal']} ({_which(rows['ideal'], *names)}); on the default "
-               f"plant it {status['default']} ({_which(rows['default'], *names)}); under perturbation fuzzy is "
-               f"better in {counts['better']} of {len(robust)} cells")
+    overall = (f"on the paper's plant it {status['ideal']} ({_which(rows['ideal'], *names)}); on the "
+               f"default plant it {status['default']} ({_which(rows['default'], *names)}); under "
+               f"perturbation fuzzy is better in {counts['better']} of {len(robust)} cells")
     return {"status": status, "summary": overall, "rows": rows, "sweep_flips": sweep, "robust": robust,
             "robust_counts": counts, "text": text}
 
