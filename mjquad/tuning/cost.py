@@ -1,0 +1,370 @@
+"""The GA's tuning problem and its cost (MODEL_AND_CONTROL.md §6), evaluated on batches of vehicles.
+
+**Problem.** A candidate is k = [k1..k8] (back-stepping gains, §4.2). It flies the paper's four single-axis
+unit steps ("step-roll", "step-pitch", "step-yaw", "step-z": from level hover at rest at 1 m, position loop
+off) for ``horizon`` seconds on the default plant (MuJoCo, motor lag 0.02 s, control at 500 Hz, zero-order
+hold; ``ideal=True``: no lag, control every physics step, the paper's plant). Its cost is
+
+    J = sum_r J_r,   J_r = sum_c w_c / rbar_c^2 int_0^inf e_c^(r)(t)^2 dt + rho_sat t_sat^(r) / tau
+
+over the runs r and the error channels c in (phi, theta, psi, z) (e = reference - actual, yaw wrapped; the
+channels that are not stepped count too), trapezoidal rule on the control grid; rbar_c = 1 (unit steps);
+t_sat is the time (s) during which any rotor was clipped. A run that fails (NaN, |phi| or |theta| > 1.4 rad,
+cos(phi) cos(theta) < 0.2, |z - z_d| > 20 m, or the centre of mass below the floor) at t_f costs
+1e6 (1 + (T - t_f) / T): graded, so that the GA can still rank failures, and never NaN.
+
+**Infinite-horizon ISE (project decision, ``tail=True``).** The paper integrates over a finite T, and a GA
+exploits that: on the exact kinematics (MuJoCo, and §2.3) holding phi = 1 rad rotates the pitch and yaw
+axes into each other by 57 degrees, and gains with little phase margin make that hold unstable. Measured:
+the GA's best gains for T = 2 s and T = 3 s (k ~ (10, 27, 9-23, 12-28, 9, 5-7, 5-7, 5-7)) hold the roll
+step for a few seconds, then grow at 0.6-1.3 1/s into a saturated limit cycle with pitch and yaw swinging
++-0.4-0.7 rad; the hand-tuned defaults decay at 1.3 1/s. Truncating at T hides this. So each run's ISE is
+taken to infinity: the closed loop is linearised about the run's final hold (the reference at T, at rest,
+rotors at trim) over one control period, by central differences on the same plant and controller
+(:class:`HoldLinearisation`: the attitude and altitude states and the four rotor lag states; x and y do not
+feed back with the position loop off), and the tail after T is dx_T' P_c dx_T with P_c from the discrete
+Lyapunov equation of channel c. A run whose hold linearisation has a spectral radius >= 1, or that is
+still saturating at its last control step (not in the linear regime), counts as failed at t_f = T (cost
+1e6). The saturation time is divided by the paper's tau = 5 s, not by the simulated T, so the cost no
+longer depends on T and T can be short. Measured on 82 random and near-optimal candidates, T = 1 s against
+T = 8 s: the costs of the 36 that survive both agree to 1.5e-3 (median 1e-6); 3 that are still saturating
+at 1 s are lost (true costs 3.1, 9.6, 31) and 5 slow ones that fail only after 1 s are kept with costs
+3.2-4.6: all far from the optimum (about 0.7) and the hand-tuned defaults (1.32). On the ideal plant the
+cost of a step is the closed-form (infinite-horizon) ISE of §4.2. ``tail=False`` (with ``sat_scale=None``)
+gives the paper's finite-horizon cost.
+
+**The floor is part of the problem (decision).** The steps start 1 m above the floor, so an altitude loop
+that lets the vehicle sag by more than 1 m during an attitude step has crashed: that is a failure on a real
+vehicle, and it keeps the two plants equal (nothing in the MJCF collides, so without the rule a MuJoCo vehicle
+would fly on below z = 0 like the analytic one). In these four steps it hardly ever decides a candidate's
+fate: the altitude law divides by cos(phi) cos(theta), and none of a grid of weak, strong and lopsided
+altitude gains sagged 1 m. ``floor=False`` removes it.
+
+**Analytic plant.** ``--plant analytic`` uses the exact rigid-body model (§2.3) by default, not the paper's
+small-angle form (§2.4): only the exact one has the pitch-yaw coupling above (k = (30, 30, 30, 30, 14, 14,
+10, 10): roll step diverges at 1.148 s in MuJoCo, 1.146 s on the exact model, never on the paper model).
+
+**Batching.** :class:`BatchEvaluator` builds one plant of ``chunk * len(scenarios)`` vehicles once (for
+MuJoCo: one composed model, one mj_step for all) and flies a chunk of candidates on it with one
+:func:`mjquad.simulate.simulate` call, through the same controller code that flies one vehicle (gains
+(N, 8)). Vehicle ``i * R + r`` is candidate i in run r. Batching is exact: the vehicles do not interact, so a
+candidate's cost does not depend on its chunk, its place in it, or the chunk size (tests check this bit for
+bit); a short chunk is padded with copies of its last candidate.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from mjquad import metrics
+from mjquad import state as S
+from mjquad.controllers import BacksteppingController
+from mjquad.controllers import kernel as K
+from mjquad.errors import InputError
+from mjquad.mixer import Mixer
+from mjquad.plant import AnalyticPlant, MujocoPlant
+from mjquad.references import get_scenario, state_at
+from mjquad.simulate import Limits, control_substeps, simulate
+
+#: The paper's four single-axis unit-step runs (§6), in gain-pair order (phi, theta, psi, z).
+STEP_SCENARIOS = ("step-roll", "step-pitch", "step-yaw", "step-z")
+#: The error channels of the cost, in the order of the reference rows and of the gain pairs.
+COST_CHANNELS = ("phi", "theta", "psi", "z")
+#: Cost of a failed run at t_f = T; a run failing at t = 0 costs twice this.
+FAILURE_COST = 1.0e6
+PLANTS = ("mujoco", "analytic")
+#: Candidates per batch by plant: 5 x 4 runs = 20 MuJoCo vehicles is where a composed model is fastest per
+#: vehicle here (about 3 us per vehicle and step; beyond ~60 vehicles it slows down); the analytic plant's
+#: numpy model gains from wider batches.
+DEFAULT_CHUNK = {"mujoco": 5, "analytic": 20}
+
+
+@dataclasses.dataclass(frozen=True)
+class TuningProblem:
+    """What a candidate is scored on (hashable, picklable: it is sent to the workers).
+
+    plant: "mujoco" or "analytic" (numpy model with RK4 at the MJCF's time step).  analytic_model: "exact"
+    (§2.3, the default: it matches MuJoCo) or "paper" (§2.4).  ideal: no motor lag, control every physics
+    step.  horizon: simulated T, s.  control_rate: Hz (None: 500, or the physics rate when ideal).
+    rho_sat: weight of the saturation time.  sat_scale: s, t_sat is divided by it (§6's T = tau = 5 s, so
+    that the cost does not change with the simulated horizon; None: by the horizon).  weights: w_c of
+    (phi, theta, psi, z).  scenarios: the runs.  floor: a centre of mass below z = 0 m is a failure.
+    tail: add the linearised ISE after T and fail unstable holds (module doc).  model: MJCF file (None:
+    assets/quadrotor.xml).
+    """
+
+    plant: str = "mujoco"
+    analytic_model: str = "exact"
+    ideal: bool = False
+    horizon: float = 1.0
+    control_rate: float | None = None
+    rho_sat: float = 1.0
+    sat_scale: float | None = 5.0
+    weights: tuple[float, ...] = (1.0, 1.0, 1.0, 1.0)
+    scenarios: tuple[str, ...] = STEP_SCENARIOS
+    floor: bool = True
+    tail: bool = True
+    model: str | None = None
+
+    def __post_init__(self):
+        if self.plant not in PLANTS:
+            raise InputError(f"plant must be one of {', '.join(PLANTS)}, got '{self.plant}'")
+        if self.analytic_model not in ("exact", "paper"):
+            raise InputError(f"analytic_model must be 'exact' or 'paper', got '{self.analytic_model}'")
+        if not (np.isfinite(self.horizon) and self.horizon > 0):
+            raise InputError(f"horizon must be a positive number of seconds, got {self.horizon}")
+        if self.sat_scale is not None and not (np.isfinite(self.sat_scale) and self.sat_scale > 0):
+            raise InputError(f"sat_scale must be a positive number of seconds or None, got {self.sat_scale}")
+        if len(self.weights) != len(COST_CHANNELS) or not all(np.isfinite(w) and w >= 0 for w in self.weights):
+            raise InputError(f"weights must be {len(COST_CHANNELS)} numbers >= 0 for {COST_CHANNELS}, "
+                             f"got {self.weights}")
+        if not self.scenarios:
+            raise InputError("at least one scenario is needed")
+        for s in self.scenarios:
+            get_scenario(s)   # InputError naming the valid ones
+        object.__setattr__(self, "weights", tuple(float(w) for w in self.weights))
+        object.__setattr__(self, "scenarios", tuple(self.scenarios))
+
+    def make_plant(self, n_vehicles: int):
+        if self.plant == "mujoco":
+            return MujocoPlant(self.model, ideal=self.ideal, n_vehicles=n_vehicles)
+        params = timestep = None
+        if self.model is not None:
+            ref = MujocoPlant(self.model)
+            params, timestep = ref.params, ref.timestep
+        return AnalyticPlant(params, model=self.analytic_model, ideal=self.ideal, timestep=timestep,
+                             n_vehicles=n_vehicles)
+
+    def rate(self, physics_dt: float) -> float:
+        """Control rate, Hz."""
+        if self.control_rate is not None:
+            return float(self.control_rate)
+        return 1.0 / physics_dt if self.ideal else 500.0
+
+    def limits(self) -> Limits:
+        return Limits(floor=0.0 if self.floor else None)
+
+    def describe(self) -> dict:
+        """JSON-friendly description for result files."""
+        d = dataclasses.asdict(self)
+        d["scenarios"], d["weights"] = list(self.scenarios), list(self.weights)
+        return d
+
+
+@dataclasses.dataclass
+class CostBreakdown:
+    """Costs of P candidates over R runs.
+
+    cost (P,) total J;  run_cost (P, R) J_r;  ise (P, R, 4) int e^2 dt of (phi, theta, psi, z) in rad^2 s /
+    m^2 s, the tail included (NaN for a failed run);  tail (P, R, 4) its part after T (0 without tail);
+    sat_time (P, R) s;  t_fail (P, R) s, NaN where the run did not fail (T for an unstable hold);
+    growth (P, R) 1/s, the hold's slowest linear rate ln(spectral radius) / control period (NaN: not
+    computed), > 0 unstable.
+    """
+
+    cost: np.ndarray
+    run_cost: np.ndarray
+    ise: np.ndarray
+    tail: np.ndarray
+    sat_time: np.ndarray
+    t_fail: np.ndarray
+    growth: np.ndarray
+
+    def __getitem__(self, index) -> CostBreakdown:
+        return CostBreakdown(**{f.name: getattr(self, f.name)[index] for f in dataclasses.fields(self)})
+
+    @classmethod
+    def concat(cls, parts: list[CostBreakdown]) -> CostBreakdown:
+        return cls(**{f.name: np.concatenate([getattr(p, f.name) for p in parts])
+                      for f in dataclasses.fields(cls)})
+
+    def channel_ise(self, scenarios: tuple[str, ...] = STEP_SCENARIOS) -> np.ndarray:
+        """ISE of each stepped channel in its own step run, (P, R): run r = step of channel r."""
+        idx = [COST_CHANNELS.index(_stepped_channel(s)) for s in scenarios]
+        return self.ise[:, np.arange(len(scenarios)), idx]
+
+
+def _stepped_channel(scenario: str) -> str:
+    names = dict(zip(STEP_SCENARIOS, COST_CHANNELS))
+    if scenario not in names:
+        raise InputError(f"'{scenario}' is not one of the single-axis steps {', '.join(STEP_SCENARIOS)}")
+    return names[scenario]
+
+
+def run_costs(time: np.ndarray, errors: np.ndarray, saturated: np.ndarray, t_fail: np.ndarray, *,
+              horizon: float, weights=(1.0, 1.0, 1.0, 1.0), rho_sat: float = 1.0, sat_scale: float | None = None,
+              tail: np.ndarray | None = None):
+    """Cost of M runs from their logs (pure function).
+
+    time (T,) s control grid;  errors (M, T, 4) reference - actual of (phi, theta, psi, z);  saturated (M, T)
+    bool (the control computed at sample k is held until k + 1);  t_fail (M,) s or NaN;  horizon T, s;
+    sat_scale: s dividing t_sat (None: T);  tail (M, 4) ISE after the last sample (None: 0).
+    Returns (J_r (M,), ise (M, 4) with the tail, NaN for failed runs, t_sat (M,) s).
+    """
+    failed = np.isfinite(t_fail)
+    ise = metrics.ise(time, np.where(failed[:, None, None], 0.0, errors))
+    if tail is not None:
+        ise = ise + np.where(failed[:, None], 0.0, tail)
+    dt = np.diff(time)
+    t_sat = np.where(failed, np.nan, (saturated[:, :-1] * dt).sum(axis=-1))
+    good = (ise * np.asarray(weights)).sum(axis=-1) + rho_sat * t_sat / (sat_scale or horizon)
+    bad = FAILURE_COST * (1.0 + (horizon - np.where(failed, t_fail, 0.0)) / horizon)
+    ise[failed] = np.nan
+    return np.where(failed, bad, good), ise, t_sat
+
+
+class BatchEvaluator:
+    """Scores chunks of up to ``chunk`` candidates on one batch plant built once.
+
+    problem: the TuningProblem.  chunk: candidates per batch (the plant has chunk * R vehicles).
+    """
+
+    def __init__(self, problem: TuningProblem, chunk: int):
+        if int(chunk) < 1:
+            raise InputError(f"chunk must be >= 1 candidate, got {chunk}")
+        self.problem, self.chunk = problem, int(chunk)
+        R = len(problem.scenarios)
+        self.n_vehicles = self.chunk * R
+        self.plant = problem.make_plant(self.n_vehicles)
+        runs = [get_scenario(s).with_duration(problem.horizon) for s in problem.scenarios]
+        self._refs = runs * self.chunk          # vehicle i * R + r: candidate i, run r
+        self._rate = problem.rate(self.plant.timestep)
+        self._limits = problem.limits()
+        self._lin = HoldLinearisation(problem, self._rate) if problem.tail else None
+        self._holds = [state_at(sc.reference, problem.horizon) for sc in runs]
+
+    def __call__(self, k: np.ndarray) -> CostBreakdown:
+        """k: (n, 8) gains with 1 <= n <= chunk -> CostBreakdown of the n candidates."""
+        k = np.asarray(k, dtype=float)
+        n, R = len(k), len(self.problem.scenarios)
+        if k.ndim != 2 or k.shape[1] != 8 or not 1 <= n <= self.chunk:
+            raise InputError(f"expected (n, 8) gains with 1 <= n <= {self.chunk}, got shape {k.shape}")
+        padded = np.concatenate([k, np.repeat(k[-1:], self.chunk - n, axis=0)])
+        gains = np.repeat(padded, R, axis=0)
+        log = simulate(self.plant, _controller(self.plant.params, gains), self._refs,
+                       duration=self.problem.horizon, control_rate=self._rate, limits=self._limits)
+        N = self.n_vehicles
+        lead = (lambda a: a[None]) if N == 1 else (lambda a: a)   # a single vehicle's log has no batch axis
+        t_fail = np.atleast_1d(log.t_fail).copy()
+        tail, growth = np.zeros((N, 4)), np.full(N, np.nan)
+        if self._lin is not None:
+            X_end, w_end = lead(log.state)[:, -1], lead(log.omegas_actual)[:, -1]
+            sat_end = lead(log.saturated)[:, -2] if len(log.time) > 1 else np.zeros(N, bool)
+            for v in np.flatnonzero(np.isnan(t_fail[:n * R])):    # flown to the end; padding skipped
+                if sat_end[v]:            # still clipping at T: not in the hold's linear regime
+                    tail[v], growth[v] = np.nan, np.inf
+                    continue
+                tail[v], growth[v] = self._lin.tail(gains[v], self._holds[v % R], X_end[v], w_end[v])
+            t_fail[growth >= 0.0] = log.time[-1]   # unstable or unsettled hold: a failure at the end
+        J, ise, t_sat = run_costs(log.time, lead(log.errors)[..., :4], lead(log.saturated), t_fail,
+                                  horizon=self.problem.horizon, weights=self.problem.weights,
+                                  rho_sat=self.problem.rho_sat, sat_scale=self.problem.sat_scale, tail=tail)
+        shape = (self.chunk, R)
+        out = CostBreakdown(cost=J.reshape(shape).sum(axis=1), run_cost=J.reshape(shape),
+                            ise=ise.reshape(shape + (4,)), tail=tail.reshape(shape + (4,)),
+                            sat_time=t_sat.reshape(shape), t_fail=t_fail.reshape(shape),
+                            growth=growth.reshape(shape))
+        return out[:n]
+
+
+#: Sub-state of a linearised hold: attitude and altitude with their rates (x, y do not feed back with the
+#: position loop off), followed by the four rotor lag states Omega_i^2 (rad^2/s^2).
+_HOLD = np.array([S.PHI, S.DPHI, S.THETA, S.DTHETA, S.PSI, S.DPSI, S.Z, S.DZ])
+_HOLD_CHANNELS = (0, 2, 4, 6)     # phi, theta, psi, z within _HOLD
+_EPS = 1e-6                       # relative central-difference step
+
+
+class HoldLinearisation:
+    """The closed loop over one control period, linearised about a hold, by central differences.
+
+    A hold is a state X* (12,) at rest on a constant reference, with the rotors at the trim speeds that
+    give U = (m g / (cos phi cos theta), 0, 0, 0). The map s_k -> s_{k+1} of s = (X*[_HOLD], Omega^2) (12,)
+    is differentiated with 24 vehicles of a plant like the problem's, flying one control step of the same
+    controller from s* +- eps. (Omega_r of the previous step, the controller's only memory without the
+    position loop, enters the laws only through a2 x4 Omega_r and a4 x2 Omega_r, which vanish to first order
+    at rest, where Omega_r = 0.)
+    """
+
+    def __init__(self, problem: TuningProblem, rate: float):
+        self.n = len(_HOLD) + 4
+        self.plant = problem.make_plant(2 * self.n)
+        self.params = self.plant.params
+        self.mixer = Mixer(self.params)
+        self.n_sub = control_substeps(self.plant.timestep, rate)
+        self.dt = self.n_sub * self.plant.timestep
+
+    def trim(self, X_hold: np.ndarray) -> np.ndarray:
+        """Rotor speeds (4,) rad/s holding X_hold."""
+        p = self.params
+        U1 = p.mass * p.g / (np.cos(X_hold[S.PHI]) * np.cos(X_hold[S.THETA]))
+        return self.mixer.speeds(np.array([U1, 0.0, 0.0, 0.0])).omegas
+
+    def matrix(self, k: np.ndarray, X_hold: np.ndarray) -> np.ndarray:
+        """A (12, 12): ds_{k+1} = A ds_k about the hold X_hold (12,), for gains k (8,)."""
+        n = self.n
+        s0 = np.concatenate([X_hold[_HOLD], self.trim(X_hold) ** 2])
+        h = _EPS * np.maximum(1.0, np.abs(s0))
+        D = np.concatenate([np.diag(h), -np.diag(h)])
+        X = np.tile(X_hold, (2 * n, 1))
+        X[:, _HOLD] = s0[:len(_HOLD)] + D[:, :len(_HOLD)]
+        self.plant.reset(X, np.sqrt(s0[len(_HOLD):] + D[:, len(_HOLD):]))
+        ref = np.zeros((2 * n, 6, 3))
+        ref[:, :, 0] = X_hold[S.CHANNEL_INDEX]
+        ctrl = _controller(self.params, np.tile(np.asarray(k, dtype=float), (2 * n, 1)))
+        ctrl.reset(2 * n, dt=self.dt, position_loop=False)
+        Xn, W = np.empty((2 * n, 12)), np.empty((2 * n, 4))
+        self.plant.read_state(Xn)
+        out = ctrl.step(Xn, ref)
+        self.plant.step(out[:, K.OUT_OMEGA:K.OUT_OMEGA + 4], self.n_sub)
+        self.plant.read_state(Xn)
+        self.plant.read_rotor_speeds(W)
+        s1 = np.concatenate([Xn[:, _HOLD], W ** 2], axis=1)
+        return ((s1[:n] - s1[n:]) / (2.0 * h[:, None])).T
+
+    def tail(self, k, X_hold, X_end, w_end) -> tuple[np.ndarray, float]:
+        """(ISE after the sample X_end (12,), w_end (4,) rad/s per channel (4,), growth rate 1/s).
+
+        The tail is sum_{j >= 0} e_j' Q_c e_j dt minus half the first sample (the trapezoid up to T already
+        holds it); NaN and growth >= 0 when the hold is unstable.
+        """
+        A = self.matrix(k, X_hold)
+        rho = float(np.max(np.abs(np.linalg.eigvals(A))))
+        growth = float(np.log(rho) / self.dt) if rho > 0 else -np.inf
+        if not rho < 1.0:
+            return np.full(4, np.nan), max(growth, 0.0)
+        ds = np.concatenate([X_end[_HOLD] - X_hold[_HOLD], w_end ** 2 - self.trim(X_hold) ** 2])
+        ds[4] = S.wrap_angle(ds[4])
+        # channel c's tail is G[c, c] dt (minus half the first sample), G = sum_j A^j ds ds' A'^j
+        G = _gramian(A, np.outer(ds, ds))
+        idx = list(_HOLD_CHANNELS)
+        return (np.diag(G)[idx] - 0.5 * ds[idx] ** 2) * self.dt, growth
+
+
+def _gramian(A: np.ndarray, S0: np.ndarray, max_doublings: int = 64) -> np.ndarray:
+    """G = sum_{j >= 0} A^j S0 A'^j for a spectral radius < 1, by doubling (Smith's method):
+    G_{i+1} = G_i + A_i G_i A_i', A_{i+1} = A_i^2, so after i steps 2^i terms are summed."""
+    G, Ak = S0.copy(), A.copy()
+    for _ in range(max_doublings):
+        G = G + Ak @ G @ Ak.T
+        Ak = Ak @ Ak
+        if not np.abs(Ak).max() > 1e-18:
+            break
+    return G
+
+
+def _controller(params, gains: np.ndarray) -> BacksteppingController:
+    """Back-stepping controller with one gain row per vehicle, gains (N, 8).
+
+    The steps fly without the outer position loop, so its command filter is never used: filter_omega=None
+    gives the same flights (tests check it) and spares a matrix exponential at every reset.
+    """
+    return BacksteppingController(params, gains, filter_omega=None)
+
+
+def evaluate(k, problem: TuningProblem = TuningProblem(), *, chunk: int | None = None) -> CostBreakdown:
+    """Score gains k (8,) or (P, 8) in this process (no executor), in chunks of ``chunk`` candidates."""
+    k = np.atleast_2d(np.asarray(k, dtype=float))
+    chunk = min(chunk or DEFAULT_CHUNK[problem.plant], len(k))
+    ev = BatchEvaluator(problem, chunk)
+    return CostBreakdown.concat([ev(k[i:i + chunk]) for i in range(0, len(k), chunk)])

@@ -1,0 +1,115 @@
+"""Population evaluation through a ``concurrent.futures.Executor``: in-process, local processes, or Dask.
+
+    with make_executor(workers=2) as ex:                    # or scheduler="tcp://host:8786"
+        breakdown = evaluate_population(k, problem, executor=ex)
+
+The population (P, 8) is cut into chunks of ``chunk`` candidates in order, whatever the number of workers,
+and each chunk is one task: ``_evaluate_chunk(problem, chunk, k_chunk)``. A worker keeps one
+:class:`~mjquad.tuning.cost.BatchEvaluator` per (problem, chunk) and thread, so the batch plant (a composed
+MuJoCo model) is built once per worker, not per task; local process workers build it in their initializer.
+Because each candidate's cost does not depend on its chunk, the result is the same, bit for bit, for
+``executor=None``, any number of local processes, and a Dask cluster.
+
+``scheduler`` needs the optional extra ``distributed`` (``pip install mjquad[distributed]``); mjquad must be
+importable on the cluster's workers.
+"""
+from __future__ import annotations
+
+import contextlib
+import multiprocessing
+import signal
+import threading
+from concurrent.futures import Executor, ProcessPoolExecutor
+
+import numpy as np
+
+from mjquad.errors import InputError
+from mjquad.tuning.cost import DEFAULT_CHUNK, BatchEvaluator, CostBreakdown, TuningProblem
+
+# Per-thread cache of evaluators in a worker (a cache, not configuration: each entry is fully determined by
+# its key). Thread-local because a Dask worker may run several tasks at once in threads.
+_LOCAL = threading.local()
+
+
+def _evaluator(problem: TuningProblem, chunk: int) -> BatchEvaluator:
+    cache = _LOCAL.__dict__.setdefault("evaluators", {})
+    key = (problem, chunk)
+    if key not in cache:
+        cache.clear()   # one plant per worker thread at a time
+        cache[key] = BatchEvaluator(problem, chunk)
+    return cache[key]
+
+
+def _evaluate_chunk(problem: TuningProblem, chunk: int, k: np.ndarray) -> CostBreakdown:
+    return _evaluator(problem, chunk)(k)
+
+
+def _init_worker(problem: TuningProblem | None, chunk: int) -> None:
+    # Ctrl-C goes to the whole process group: the parent handles it (checkpoint, message), workers ignore it.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if problem is not None:
+        _evaluator(problem, chunk)
+
+
+def chunk_size(problem: TuningProblem, chunk: int | None = None) -> int:
+    """Candidates per task: ``chunk`` or the plant's default (DEFAULT_CHUNK)."""
+    c = DEFAULT_CHUNK[problem.plant] if chunk is None else int(chunk)
+    if c < 1:
+        raise InputError(f"chunk must be >= 1 candidate, got {chunk}")
+    return c
+
+
+def evaluate_population(k, problem: TuningProblem, *, executor: Executor | None = None,
+                        chunk: int | None = None) -> CostBreakdown:
+    """Costs of the candidates k (P, 8) (gains, not log10). executor None: in this process."""
+    k = np.atleast_2d(np.asarray(k, dtype=float))
+    c = chunk_size(problem, chunk)
+    pieces = [k[i:i + c] for i in range(0, len(k), c)]
+    if executor is None:
+        parts = [_evaluate_chunk(problem, c, p) for p in pieces]
+    else:
+        parts = list(executor.map(_evaluate_chunk, [problem] * len(pieces), [c] * len(pieces), pieces))
+    return CostBreakdown.concat(parts)
+
+
+def _context():
+    methods = multiprocessing.get_all_start_methods()
+    # fork starts a worker in milliseconds with mjquad, MuJoCo and the numba kernels already loaded
+    return multiprocessing.get_context("fork" if "fork" in methods else "spawn")
+
+
+@contextlib.contextmanager
+def make_executor(workers: int = 1, scheduler: str | None = None, *, problem: TuningProblem | None = None,
+                  chunk: int | None = None, connect_timeout: float = 10.0):
+    """Yield an Executor (or None for in-process evaluation) and shut it down afterwards.
+
+    workers: local processes (1: none, evaluate in this process).  scheduler: address of a Dask
+    ``distributed`` scheduler (e.g. "tcp://127.0.0.1:8786"); overrides workers.  problem, chunk: let local
+    workers build their batch plant as they start.  connect_timeout: s to reach the scheduler.
+    """
+    if scheduler is not None:
+        try:
+            from distributed import Client
+        except ImportError:
+            raise InputError("--scheduler needs Dask distributed: pip install 'mjquad[distributed]'") from None
+        try:
+            client = Client(scheduler, timeout=connect_timeout)
+        except (OSError, TimeoutError, ValueError) as exc:
+            raise InputError(f"cannot reach the Dask scheduler at '{scheduler}': {exc}") from None
+        try:
+            yield client.get_executor()
+        finally:
+            client.close()
+        return
+    if int(workers) < 1:
+        raise InputError(f"workers must be >= 1, got {workers}")
+    if int(workers) == 1:
+        yield None
+        return
+    c = chunk_size(problem, chunk) if problem is not None else 0
+    ex = ProcessPoolExecutor(max_workers=int(workers), mp_context=_context(), initializer=_init_worker,
+                             initargs=(problem, c))
+    try:
+        yield ex
+    finally:
+        ex.shutdown(wait=True, cancel_futures=True)

@@ -1,0 +1,501 @@
+"""Genetic algorithm for the back-stepping gains k1..k8 (MODEL_AND_CONTROL.md §6), on PyGAD.
+
+Real-coded over x = log10 k in [log10 0.1, log10 100] (the gains span three decades). One generation:
+tournament selection of size 3 (PyGAD's "tournament"), elitism of 2 (PyGAD's ``keep_elitism``), SBX
+crossover with p_c = 0.9 and eta_c = 15 (:func:`sbx_crossover`, passed to PyGAD as a callable: PyGAD's own
+"sbx" has no per-pair crossover probability and makes one child per pair), polynomial mutation with
+p_m = 1/8 per gene and eta_m = 20 (PyGAD's "polynomial", bounded). Population 40; the whole population is
+scored in one call (``fitness_batch_size`` = population), which the tuning driver sends through an Executor
+as batches of vehicles (mjquad.tuning.executor).
+
+**One seeded generator.** Every draw comes from one ``numpy.random.PCG64(seed)``: the initial population and
+SBX draw from a ``Generator`` on it, and PyGAD's ``numpy_random_generator`` is replaced by a ``RandomState``
+on the *same* bit generator (tournaments and mutation). PyGAD's Python ``random.Random`` is replaced by a
+guard that raises if anything draws from it.
+
+**Exact resume (why PyGAD still works here).** Between generations PyGAD's evolution depends only on the
+population, its fitness and the random state; its other attributes are caches (fitness reuse for elites
+and parents) and bookkeeping. A :class:`GAState` holds exactly those three, plus the history, and is saved
+as JSON after every generation (floats round-trip exactly). Resuming builds a new ``pygad.GA`` whose
+initial population is the saved one, restores the random state, and serves the saved costs for that
+population instead of re-simulating, so the run continues with the same draws and ends with the same result
+as an uninterrupted run (a test checks it bit for bit).
+
+**Defaults, by measurement (2 cores).** Population 40 and 60 generations (§6), simulated horizon 1 s
+(the cost's linearised tail carries the ISE to infinity, see mjquad.tuning.cost), ``--workers`` = the
+number of CPUs, 5 candidates (20 MuJoCo vehicles) per task. One generation costs about 0.8 s of CPU (38 new
+candidates x 4 runs x 1000 physics steps at ~5 us per vehicle-step, mostly mj_step, plus the hold
+linearisations); the default run took 26 s on an idle 2-core machine (75 s while other jobs loaded it).
+Its best cost was 3.0 % above the final one at generation 20, 1.6 % at 30 and 0.6 % at 50: still creeping
+down, so more generations buy a little (the same GA on the analytic plant found gains that score 1.3 % lower
+on MuJoCo). The shipped assets/gains/ga.json is that run.
+
+The tuning driver :func:`tune` (checkpoints, resume, Ctrl-C, result JSON, convergence plot) and
+:func:`ga_bench` (scripts/bench.py's GA figures) are below the GA.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+import pygad
+
+from mjquad.errors import InputError
+
+#: log10 of the gain bounds [0.1, 100].
+LOG_BOUNDS = (-1.0, 2.0)
+CHECKPOINT_VERSION = 1
+
+
+@dataclasses.dataclass(frozen=True)
+class GAConfig:
+    """GA settings (§6). population >= 2; generations >= 1; bounds in log10 units; p_mutation None: 1/n_genes."""
+
+    population: int = 40
+    generations: int = 60
+    seed: int = 0
+    n_genes: int = 8
+    bounds: tuple[float, float] = LOG_BOUNDS
+    tournament: int = 3
+    elitism: int = 2
+    p_crossover: float = 0.9
+    eta_crossover: float = 15.0
+    p_mutation: float | None = None
+    eta_mutation: float = 20.0
+
+    def __post_init__(self):
+        for name, lo in (("population", 2), ("generations", 1), ("n_genes", 1), ("tournament", 1)):
+            v = getattr(self, name)
+            if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < lo:
+                raise InputError(f"{name} must be an integer >= {lo}, got {v!r}")
+        if not isinstance(self.seed, (int, np.integer)) or not 0 <= self.seed < 2 ** 32:
+            raise InputError(f"seed must be an integer in [0, 2^32), got {self.seed!r}")
+        lo, hi = self.bounds
+        if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
+            raise InputError(f"bounds must be finite with low < high, got {self.bounds}")
+        object.__setattr__(self, "bounds", (float(lo), float(hi)))
+
+    @property
+    def mutation_rate(self) -> float:
+        return 1.0 / self.n_genes if self.p_mutation is None else float(self.p_mutation)
+
+    @property
+    def n_elite(self) -> int:
+        """Elites kept: at most population - 1, so that at least one child is made."""
+        return min(self.elitism, self.population - 1)
+
+    def same_run(self, other: GAConfig) -> bool:
+        """True if other continues the same run (everything equal except the number of generations)."""
+        return dataclasses.replace(self, generations=1) == dataclasses.replace(other, generations=1)
+
+
+@dataclasses.dataclass
+class GAState:
+    """The complete state between generations.
+
+    generation: generations completed (0: the initial population scored).  population (P, n) log10 genes;
+    cost (P,) their costs;  history: best cost after generation 0..generation;  rng_state: the state of
+    the run's one random stream (``RandomState.get_state(legacy=False)``).
+    """
+
+    generation: int
+    population: np.ndarray
+    cost: np.ndarray
+    history: list
+    rng_state: dict
+    elapsed_s: float = 0.0
+
+    @property
+    def best(self) -> int:
+        return int(np.argmin(self.cost))
+
+    @property
+    def best_x(self) -> np.ndarray:
+        return self.population[self.best].copy()
+
+    @property
+    def best_cost(self) -> float:
+        return float(self.cost[self.best])
+
+
+class _NoDraws:
+    """Stands in for PyGAD's Python random generator: all draws must come from the run's one stream."""
+
+    def __getattr__(self, name):
+        raise RuntimeError(f"PyGAD drew from its Python random generator ({name}); only the run's seeded "
+                           "numpy stream may be used")
+
+
+def sbx_crossover(parents: np.ndarray, n_offspring: int, rng: np.random.Generator, bounds, *,
+                  eta: float = 15.0, p_c: float = 0.9) -> np.ndarray:
+    """Simulated binary crossover, bounded form (Deb and Agrawal; as in NSGA-II).
+
+    parents (M, n): pairs (0, 1), (2, 3), ... each make two children; n_offspring <= M children are returned
+    in pair order. A pair crosses with probability p_c, each gene of a crossing pair with probability 1/2;
+    then the two children's values of a gene are swapped with probability 1/2. Children stay within bounds.
+    The same number of draws is made whatever happens (4 arrays), so the stream stays aligned.
+    """
+    lo, hi = bounds
+    M, n = parents.shape
+    pairs = M // 2
+    if n_offspring > 2 * pairs:
+        raise InputError(f"{M} parents make at most {2 * pairs} children, {n_offspring} requested")
+    p1, p2 = parents[0:2 * pairs:2], parents[1:2 * pairs:2]
+    cross = rng.random(pairs) < p_c
+    gene = rng.random((pairs, n)) < 0.5
+    u = rng.random((pairs, n))
+    swap = rng.random((pairs, n)) < 0.5
+    y1, y2 = np.minimum(p1, p2), np.maximum(p1, p2)
+    d = y2 - y1
+    active = cross[:, None] & gene & (d > 1e-14)
+    ds = np.where(active, d, 1.0)
+    e1 = 1.0 / (eta + 1.0)
+
+    def beta_q(beta):
+        alpha = 2.0 - beta ** -(eta + 1.0)
+        low = u <= 1.0 / alpha
+        return np.where(low, (u * alpha) ** e1, (1.0 / np.where(low, 1.0, 2.0 - u * alpha)) ** e1)
+
+    c1 = 0.5 * (y1 + y2 - beta_q(1.0 + 2.0 * (y1 - lo) / ds) * d)
+    c2 = 0.5 * (y1 + y2 + beta_q(1.0 + 2.0 * (hi - y2) / ds) * d)
+    c1, c2 = np.clip(c1, lo, hi), np.clip(c2, lo, hi)
+    a = np.where(active, np.where(swap, c2, c1), p1)
+    b = np.where(active, np.where(swap, c1, c2), p2)
+    children = np.empty((2 * pairs, n))
+    children[0::2], children[1::2] = a, b
+    return children[:n_offspring]
+
+
+def run_ga(cost_fn: Callable[[np.ndarray], np.ndarray], config: GAConfig, *, resume: GAState | None = None,
+           on_generation: Callable[[GAState], None] | None = None) -> GAState:
+    """Minimise cost_fn over log10 genes in config.bounds.
+
+    cost_fn: x (m, n) -> (m,) finite costs (called once per generation with the new candidates).
+    resume: a GAState to continue from (made with the same config apart from generations).
+    on_generation: called with the GAState after generation 0 (the initial population) and after every
+    generation (for checkpoints and progress). Returns the final GAState.
+    """
+    cfg = config
+    lo, hi = cfg.bounds
+    bitgen = np.random.PCG64(cfg.seed)
+    rng = np.random.Generator(bitgen)
+    legacy = np.random.RandomState(bitgen)      # PyGAD's draws, from the same stream
+    if resume is None:
+        pop = rng.uniform(lo, hi, size=(cfg.population, cfg.n_genes))
+        cost = _costs(cost_fn, pop)
+        state = GAState(0, pop, cost, [float(cost.min())], legacy.get_state(legacy=False))
+        if on_generation is not None:
+            on_generation(state)
+    else:
+        if resume.population.shape != (cfg.population, cfg.n_genes):
+            raise InputError(f"checkpoint population has shape {resume.population.shape}, expected "
+                             f"({cfg.population}, {cfg.n_genes})")
+        state = resume
+        legacy.set_state(resume.rng_state)
+    if state.generation >= cfg.generations:
+        return state
+
+    known = {row.tobytes(): c for row, c in zip(state.population, state.cost)}
+    base = state
+
+    def fitness(ga, x, idx):
+        x = np.atleast_2d(np.asarray(x, dtype=float))
+        out = np.array([known.get(row.tobytes(), np.nan) for row in x])
+        todo = np.isnan(out)
+        if todo.any():
+            out[todo] = _costs(cost_fn, x[todo])
+        return -out
+
+    def crossover(parents, size, ga):
+        return sbx_crossover(np.asarray(parents, dtype=float), size[0], rng, cfg.bounds,
+                             eta=cfg.eta_crossover, p_c=cfg.p_crossover)
+
+    history = list(base.history)
+
+    def after(ga):
+        nonlocal state
+        cost = -np.asarray(ga.last_generation_fitness, dtype=float)
+        history.append(float(cost.min()))
+        state = GAState(base.generation + ga.generations_completed, np.array(ga.population, dtype=float),
+                        cost, list(history), legacy.get_state(legacy=False), base.elapsed_s)
+        if on_generation is not None:
+            on_generation(state)
+
+    n_children = cfg.population - cfg.n_elite
+    ga = pygad.GA(num_generations=cfg.generations - base.generation,
+                  num_parents_mating=2 * math.ceil(n_children / 2), fitness_func=fitness,
+                  fitness_batch_size=cfg.population, initial_population=base.population.copy(),
+                  gene_type=float, init_range_low=lo, init_range_high=hi,
+                  parent_selection_type="tournament", K_tournament=cfg.tournament, keep_elitism=cfg.n_elite,
+                  crossover_type=crossover, mutation_type="polynomial", mutation_probability=cfg.mutation_rate,
+                  polynomial_mutation_eta=cfg.eta_mutation, on_generation=after, random_seed=cfg.seed,
+                  suppress_warnings=True, save_best_solutions=False, save_solutions=False)
+    ga.numpy_random_generator = legacy
+    ga.python_random_generator = _NoDraws()
+    ga.run()
+    return state
+
+
+def _costs(cost_fn, x: np.ndarray) -> np.ndarray:
+    c = np.asarray(cost_fn(x), dtype=float).reshape(-1)
+    if c.shape != (len(x),) or not np.all(np.isfinite(c)):
+        raise ValueError(f"cost function must return {len(x)} finite costs, got {c!r}")
+    return c
+
+
+# ------------------------------------------------------------------------------------------ checkpoints
+
+def write_json_atomic(path: str | Path, obj) -> None:
+    """Write JSON to path via a temporary file in the same folder and a rename."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(obj, f, indent=1)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def state_to_json(state: GAState, config: GAConfig, extra: dict | None = None) -> dict:
+    return {"version": CHECKPOINT_VERSION, "config": dataclasses.asdict(config),
+            "generation": state.generation, "population": state.population.tolist(),
+            "cost": state.cost.tolist(), "history": list(state.history), "rng_state": state.rng_state,
+            "elapsed_s": state.elapsed_s, **(extra or {})}
+
+
+def load_checkpoint(path: str | Path) -> tuple[GAState, GAConfig, dict]:
+    """Read a checkpoint -> (state, config it was made with, the whole JSON). InputError if unreadable."""
+    p = Path(path)
+    try:
+        d = json.loads(p.read_text())
+        if d.get("version") != CHECKPOINT_VERSION:
+            raise ValueError(f"version {d.get('version')!r}, expected {CHECKPOINT_VERSION}")
+        c = dict(d["config"])
+        c["bounds"] = tuple(c["bounds"])
+        config = GAConfig(**c)
+        state = GAState(int(d["generation"]), np.array(d["population"], dtype=float),
+                        np.array(d["cost"], dtype=float), [float(h) for h in d["history"]], d["rng_state"],
+                        float(d.get("elapsed_s", 0.0)))
+        if state.population.shape != (config.population, config.n_genes) or state.cost.shape != (
+                config.population,) or len(state.history) != state.generation + 1:
+            raise ValueError("population, cost and history do not fit together")
+        np.random.RandomState(np.random.PCG64(0)).set_state(state.rng_state)
+    except FileNotFoundError:
+        raise InputError(f"checkpoint '{p}' does not exist; run without --resume first") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, ValueError,
+            InputError) as exc:
+        raise InputError(f"checkpoint '{p}' is unreadable ({exc}); delete it or run without --resume") from None
+    return state, config, d
+
+
+# ------------------------------------------------------------------------------------------ tuning driver
+
+#: A gain is "interior" when its log10 is farther than this from both bounds (decades; 0.01 = 2.3 %).
+INTERIOR_TOL = 0.01
+
+
+class TuningInterrupted(Exception):
+    """Ctrl-C during tuning: the checkpoint of the last completed generation is on disk."""
+
+    def __init__(self, generation: int, checkpoint: Path):
+        super().__init__(f"interrupted after generation {generation}; checkpoint {checkpoint}")
+        self.generation, self.checkpoint = generation, checkpoint
+
+
+def checkpoint_path(out: str | Path) -> Path:
+    """The checkpoint next to the result file: ga.json -> ga.ckpt.json."""
+    out = Path(out)
+    return out.with_name(out.stem + ".ckpt.json")
+
+
+def convergence_path(out: str | Path) -> Path:
+    """The convergence plot next to the result file: ga.json -> ga.convergence.png."""
+    out = Path(out)
+    return out.with_name(out.stem + ".convergence.png")
+
+
+def interior_gains(k, bounds=LOG_BOUNDS, tol: float = INTERIOR_TOL) -> list[str]:
+    """Names of the gains k (8,) whose log10 lies inside the bounds by more than tol decades."""
+    from mjquad.controllers.gains import GAIN_NAMES
+    x = np.log10(np.asarray(k, dtype=float))
+    return [n for n, v in zip(GAIN_NAMES, x) if bounds[0] + tol < v < bounds[1] - tol]
+
+
+_COST_TEXT = ("MODEL_AND_CONTROL.md §6 over an infinite horizon: sum over the runs of ISE(phi, theta, psi, z), "
+              "flown for horizon_s and continued by the closed loop linearised about the run's final hold, "
+              "+ rho_sat t_sat / sat_scale; a run that fails at t_f, ends saturated or whose hold is linearly "
+              "unstable (t_f = T) costs 1e6 (1 + (T - t_f) / T); see mjquad/tuning/cost.py")
+_COST_TEXT_FINITE = ("MODEL_AND_CONTROL.md §6: sum over the runs of ISE(phi, theta, psi, z) over horizon_s + "
+                     "rho_sat t_sat / T; a run failing at t_f costs 1e6 (1 + (T - t_f) / T)")
+
+
+def _summary(b, scenarios) -> dict:
+    from mjquad.tuning.cost import COST_CHANNELS, STEP_SCENARIOS
+    if all(s in STEP_SCENARIOS for s in scenarios):
+        ise = b.channel_ise(scenarios)[0]
+        per = {COST_CHANNELS[STEP_SCENARIOS.index(s)]: float(v) for s, v in zip(scenarios, ise)}
+    else:
+        per = {}
+    return {"cost": float(b.cost[0]), "per_channel_ise": per,
+            "run_cost": {s: float(v) for s, v in zip(scenarios, b.run_cost[0])},
+            "saturation_s": {s: float(v) for s, v in zip(scenarios, b.sat_time[0])},
+            "hold_growth_per_s": {s: (float(v) if np.isfinite(v) else None) for s, v in zip(scenarios, b.growth[0])}}
+
+
+def tune(problem, config: GAConfig, *, out: str | Path, workers: int = 1, scheduler: str | None = None,
+         chunk: int | None = None, resume: bool = False, progress: Callable[[GAState], None] | None = None,
+         command: str | None = None, plot: bool = True) -> dict:
+    """Run (or resume) the GA on a TuningProblem and write the result JSON to ``out`` (atomically).
+
+    Checkpoint after every generation at checkpoint_path(out); resume=True continues from it to
+    config.generations. progress(state) is called after every generation. Ctrl-C raises TuningInterrupted
+    once the last completed generation is saved. Returns the result dict (also written to out).
+    """
+    import time
+
+    import mjquad
+    from mjquad.controllers.gains import DEFAULT_BACKSTEPPING
+    from mjquad.tuning.executor import chunk_size, evaluate_population, make_executor
+
+    out = Path(out)
+    if not out.parent.is_dir():
+        raise InputError(f"output folder '{out.parent}' does not exist")
+    ckpt = checkpoint_path(out)
+    described = problem.describe()
+    start = None
+    if resume:
+        start, saved, raw = load_checkpoint(ckpt)
+        if not config.same_run(saved) or raw.get("problem") != described:
+            raise InputError(f"checkpoint '{ckpt}' was made with other settings ({saved}, {raw.get('problem')}); "
+                             "rerun with the same --population/--seed/--plant or without --resume")
+        if start.generation > config.generations:
+            raise InputError(f"checkpoint '{ckpt}' is at generation {start.generation}, beyond --generations "
+                             f"{config.generations}")
+    c = chunk_size(problem, chunk)
+    t0, prior = time.perf_counter(), (start.elapsed_s if start else 0.0)
+    last: list[GAState] = [start] if start else []
+
+    def save(state: GAState) -> None:
+        state.elapsed_s = prior + time.perf_counter() - t0
+        write_json_atomic(ckpt, state_to_json(state, config, {"problem": described}))
+        last[:] = [state]
+        if progress is not None:
+            progress(state)
+
+    with make_executor(workers, scheduler, problem=problem, chunk=c) as ex:
+        def cost_fn(x):
+            return evaluate_population(10.0 ** x, problem, executor=ex, chunk=c).cost
+        try:
+            final = run_ga(cost_fn, config, resume=start, on_generation=save)
+        except KeyboardInterrupt:
+            if not last:
+                raise
+            write_json_atomic(ckpt, state_to_json(last[0], config, {"problem": described}))
+            raise TuningInterrupted(last[0].generation, ckpt) from None
+        k_best = 10.0 ** final.best_x
+        b = evaluate_population(np.array([k_best, DEFAULT_BACKSTEPPING]), problem, executor=ex, chunk=c)
+    best, ref = _summary(b[0:1], problem.scenarios), _summary(b[1:2], problem.scenarios)
+    result = {
+        "k": [float(v) for v in k_best], "cost": final.best_cost, "history": list(final.history),
+        "per_channel_ise": best["per_channel_ise"], "interior": interior_gains(k_best, config.bounds),
+        "run_cost": best["run_cost"], "saturation_s": best["saturation_s"],
+        "hold_growth_per_s": best["hold_growth_per_s"],
+        "reference": {"k": list(DEFAULT_BACKSTEPPING), "name": "DEFAULT_BACKSTEPPING (hand-tuned)", **ref},
+        "meta": {"seed": config.seed, "population": config.population, "generations": config.generations,
+                 "plant": problem.plant, "ideal": problem.ideal, "scenario": list(problem.scenarios),
+                 "horizon_s": problem.horizon, "problem": described, "ga": dataclasses.asdict(config),
+                 "wall_time_s": round(prior + time.perf_counter() - t0, 3), "workers": workers,
+                 "scheduler": scheduler, "chunk": c, "version": mjquad.__version__, "command": command,
+                 "cost": _COST_TEXT if problem.tail else _COST_TEXT_FINITE},
+    }
+    if best["cost"] != final.best_cost:   # batching is exact: only a heterogeneous cluster can cause this
+        result["meta"]["rescored_cost"] = best["cost"]
+    result = json.loads(json.dumps(result))   # what the file holds (tuples become lists)
+    write_json_atomic(out, result)
+    if plot:
+        save_convergence(result["history"], convergence_path(out), reference=ref["cost"],
+                         title=f"GA on the {problem.plant} plant, population {config.population}, seed "
+                               f"{config.seed}")
+    return result
+
+
+def save_convergence(history, path: str | Path, *, reference: float | None = None, title: str = "") -> None:
+    """Plot the best cost per generation (log scale) to a PNG; reference: the hand-tuned gains' cost."""
+    from mjquad import plots
+    fig, ax = plots.plt.subplots(figsize=(6, 3.5))
+    ax.semilogy(np.arange(len(history)), history, marker="o", ms=3, label="GA best")
+    if reference is not None and reference < 1e5:
+        ax.axhline(reference, ls="--", color="gray", label="hand-tuned defaults")
+        ax.legend(loc="upper right", fontsize=8)
+    ax.set_xlabel("generation")
+    ax.set_ylabel("best cost J (dimensionless)")
+    ax.grid(alpha=0.3, which="both")
+    ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    plots.save(fig, path)
+
+
+# ------------------------------------------------------------------------------------------ benchmark
+
+def ga_bench(quick: bool = False) -> dict:
+    """Figures for scripts/bench.py, measured in this run.
+
+    batch_speedup: the default problem (MuJoCo) scored for a seeded population (within a factor 2 of the
+    hand-tuned gains, so that every run flies its whole horizon) batched as in tuning (chunks of vehicles in
+    one composed model) vs one candidate at a time (each run its own single-vehicle plant), same candidates,
+    same numbers (checked), plants built beforehand, one process. batch_speedup_analytic: the same on the
+    analytic plant (fewer candidates: one numpy vehicle at a time is slow). default_run_s: wall time of
+    ``scripts/tune.py --method ga`` with its defaults, in process (quick: not run; default_generation_s is
+    the mean over 5 generations instead).
+    """
+    import tempfile
+    import time
+
+    from mjquad.controllers.gains import DEFAULT_BACKSTEPPING
+    from mjquad.tuning.cost import BatchEvaluator, TuningProblem
+    from mjquad.tuning.executor import chunk_size, evaluate_population
+
+    out: dict = {}
+    rng = np.random.default_rng(0)
+    for label, problem, n in (("", TuningProblem(), 10 if quick else 40),
+                              ("_analytic", TuningProblem(plant="analytic"), 4 if quick else 8)):
+        # candidates that fly the whole horizon (a single vehicle stops at its failure, a batch flies on):
+        # within a factor 2 of the hand-tuned gains
+        k = np.array(DEFAULT_BACKSTEPPING) * 10.0 ** rng.uniform(-0.3, 0.3, size=(n, 8))
+        c = min(chunk_size(problem), n)
+        evaluate_population(k[:c], problem, chunk=c)                    # build the batch plant once
+        singles = {s: BatchEvaluator(dataclasses.replace(problem, scenarios=(s,)), 1) for s in problem.scenarios}
+        t0 = time.perf_counter()
+        batched = evaluate_population(k, problem, chunk=c).cost
+        t_batch = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        one = np.array([[singles[s](k[i:i + 1]).cost[0] for s in problem.scenarios] for i in range(n)]).sum(1)
+        t_one = time.perf_counter() - t0
+        # MuJoCo: bit for bit; numpy: a single vehicle takes another BLAS kernel than a batch (1 ulp)
+        if not np.allclose(one, batched, rtol=0 if problem.plant == "mujoco" else 1e-12, atol=0):
+            raise RuntimeError(f"batched and one-at-a-time costs differ: {batched} vs {one}")
+        out[f"batch_speedup{label}"] = t_one / t_batch
+        out[f"batch_candidates{label}"] = n
+        out[f"batch_eval_s{label}"] = t_batch
+    workers = os.cpu_count() or 1
+    with tempfile.TemporaryDirectory() as tmp:
+        cfg = GAConfig(generations=5) if quick else GAConfig()
+        t0 = time.perf_counter()
+        r = tune(TuningProblem(), cfg, out=Path(tmp) / "ga.json", workers=workers, plot=False)
+        wall = time.perf_counter() - t0
+    out["workers"] = workers
+    if quick:
+        out["default_generation_s"] = wall / (cfg.generations + 1)
+    else:
+        out["default_run_s"] = wall
+        out["default_run_cost"] = r["cost"]
+    return out
