@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 fly: $(STAMP)
-	MUJOCO_GL=$${MUJOCO_GL:-egl} $(PY) scripts/crosscheck.py
+	MUJOCO_GL=$${MUJOCO_GL:-egl} $(PY) scripts/fly.py --tuner fuzzy
 
 test: $(STAMP)
 	MUJOCO_GL=$${MUJOCO_GL:-egl} $(PY) -m pytest -q

@@ -218,6 +218,12 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
     measured = np.empty((N, 12)) if noise is not None else None
     plant.reset(initial_state)
     controller.reset(N, dt=dt_c, position_loop=position_loop)
+    # compile (or load) the kernels before the clock starts, then start the controller afresh
+    scratch = np.empty((N, 12))
+    plant.read_state(scratch)
+    controller.step(scratch, R[:, 0], np.empty((N, K.OUT_SIZE)))
+    _check(scratch, R[:, 0, 3, 0], limits.vector(), np.zeros(N, dtype=np.int64), np.zeros(N))
+    controller.reset(N, dt=dt_c, position_loop=position_loop)
     X = np.full((N, T, 12), np.nan)
     OUT = np.full((N, T, K.OUT_SIZE), np.nan)
     OMA = np.full((N, T, 4), np.nan)

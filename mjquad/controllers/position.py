@@ -6,6 +6,8 @@ them with a critically damped second-order filter that also supplies their first
 """
 from __future__ import annotations
 
+import functools
+
 import numba
 import numpy as np
 from scipy.linalg import expm
@@ -22,12 +24,16 @@ def attitude_command(ax, ay, az, psi, g, tilt_max):
     return min(tilt_max, max(-tilt_max, ph)), min(tilt_max, max(-tilt_max, th))
 
 
+@functools.lru_cache(maxsize=32)
 def command_filter(omega: float, zeta: float, dt: float) -> tuple[np.ndarray, np.ndarray]:
     """Exact zero-order-hold discretisation of x'' = omega^2 (u - x) - 2 zeta omega x'.
 
     omega: rad/s, zeta: damping ratio, dt: s. Returns (Phi (2, 2), Gamma (2,)) with
-    [x, x']_{k+1} = Phi [x, x']_k + Gamma u_k.
+    [x, x']_{k+1} = Phi [x, x']_k + Gamma u_k. Cached: the arrays returned are shared and read-only.
     """
     A = np.array([[0.0, 1.0, 0.0], [-omega ** 2, -2.0 * zeta * omega, omega ** 2], [0.0, 0.0, 0.0]])
     E = expm(A * dt)
-    return np.ascontiguousarray(E[:2, :2]), np.ascontiguousarray(E[:2, 2])
+    Phi, Gam = np.ascontiguousarray(E[:2, :2]), np.ascontiguousarray(E[:2, 2])
+    Phi.flags.writeable = False
+    Gam.flags.writeable = False
+    return Phi, Gam
