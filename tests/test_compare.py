@@ -235,7 +235,8 @@ def _synthetic(ga=0.1, fuzzy=(0.09, 0.09, 0.09, 0.09), iofl_same=0.5, diff=1e-14
     sweep = {"k": [1.0, 2.0]}
     for plant in ("ideal", "default"):
         sweep[plant] = {m: {ch: [ga, ga] for ch in ("phi", "theta", "psi", "z")} for m in study.SWEEP_METHODS}
-    cell = {"runs": 4, "tuners": {t: {"median": 1.0, "success_rate": 1.0} for t in study.TUNERS},
+    tuners = {t: {"median": 1.0, "success_rate": 1.0, "completed": 4} for t in study.TUNERS}
+    cell = {"runs": 4, "tuners": tuners,
             "paired": {p: {"median_ratio": 1.0, "win_rate": 0.5}
                        for p in ("fuzzy_vs_ga", "ga_vs_iofl", "ga_vs_fixed")}}
     cell["tuners"]["fuzzy"]["success_rate"] = fuzzy_success
@@ -258,5 +259,10 @@ def test_verdicts_follow_the_numbers():
     assert v["claim1"]["status_same_numbers"] == "does not hold" and "NOT" in v["claim1"]["status"]
     assert v["claim2"]["robust"][0]["outcome"] == "worse"
     assert v["claim2"]["robust_counts"]["worse"] == 1
+    # equal success, but fewer runs lost: better
+    res = _synthetic()
+    res["robust"]["helix"]["gusts"]["tuners"]["ga"].update(completed=3)
+    res["robust"]["helix"]["gusts"]["paired"]["fuzzy_vs_ga"]["median_ratio"] = 1.5
+    assert verdict.verdicts(res)["claim2"]["robust"][0]["outcome"] == "better"
     # with equal sweep values nothing is "better": every sweep point is reported as a flip
     assert len(v["claim2"]["sweep_flips"]) == 2 * 4 * 2

@@ -78,7 +78,8 @@ def _sweep_flips(sweep: dict, a: str, b: str) -> list[dict]:
 
 
 def _robust_rows(rob: dict, a: str, b: str, pair: str) -> list[dict]:
-    """One row per (set, condition): a vs b by paired median ratio and success rate."""
+    """One row per (set, condition): a vs b by success rate, then by how many runs completed (were not
+    lost), then by the paired median ratio of the scores."""
     rows = []
     for sset, conds in rob.items():
         for cond, cell in conds.items():
@@ -86,17 +87,19 @@ def _robust_rows(rob: dict, a: str, b: str, pair: str) -> list[dict]:
             p = cell["paired"][pair]
             ratio = p["median_ratio"]
             sa, sb = ta["success_rate"], tb["success_rate"]
-            if sa > sb:
-                out = "better"
-            elif sa < sb:
-                out = "worse"
+            ca, cb = ta["completed"], tb["completed"]
+            if sa != sb:
+                out = "better" if sa > sb else "worse"
+            elif ca != cb:
+                out = "better" if ca > cb else "worse"
             elif ratio is None:
                 out = "both failed"
             else:
                 out = "better" if ratio < 1.0 - TIE else "worse" if ratio > 1.0 + TIE else "tie"
             rows.append({"set": sset, "condition": cond, "runs": cell["runs"], "median_a": ta["median"],
                          "median_b": tb["median"], "median_ratio": ratio, "win_rate": p["win_rate"],
-                         "success_a": sa, "success_b": sb, "outcome": out})
+                         "success_a": sa, "success_b": sb, "completed_a": ca, "completed_b": cb,
+                         "outcome": out})
     return rows
 
 
@@ -135,16 +138,26 @@ def _sweep_text(flips: list[dict], a_name: str, b_name: str) -> str:
                      for (p, c, o), ks in by.items())
 
 
-def _robust_text(rows: list[dict], want: str, a_name: str, b_name: str) -> str:
-    sel = [r for r in rows if r["outcome"] != want]
-    if not sel:
-        return "none"
-    out = []
-    for r in sel:
-        ratio = "" if r["median_ratio"] is None else f", median ratio {fmt(r['median_ratio'], 3)}"
-        out.append(f"{r['set']}/{r['condition']} ({_word(r['outcome'], a_name, b_name)}: success "
-                   f"{pct(r['success_a'])} vs {pct(r['success_b'])}{ratio})")
-    return "; ".join(out)
+def _robust_text(rows: list[dict], a_name: str, b_name: str) -> str:
+    """The cells grouped by outcome: the decided ones with their numbers, the ties by name only."""
+    groups = []
+    for outcome in ("better", "worse", "both failed", "tie"):
+        sel = [r for r in rows if r["outcome"] == outcome]
+        if not sel:
+            continue
+        if outcome == "tie":
+            groups.append(f"Tie: {', '.join(r['set'] + '/' + r['condition'] for r in sel)}")
+            continue
+        items = []
+        for r in sel:
+            ratio = "" if r["median_ratio"] is None else f", median ratio {fmt(r['median_ratio'], 3)}"
+            lost = (f", lost {r['runs'] - r['completed_a']} vs {r['runs'] - r['completed_b']} of {r['runs']}"
+                    if r["completed_a"] != r["runs"] or r["completed_b"] != r["runs"] else "")
+            items.append(f"{r['set']}/{r['condition']} (success {pct(r['success_a'])} vs "
+                         f"{pct(r['success_b'])}{lost}{ratio})")
+        word = _word(outcome, a_name, b_name)
+        groups.append(f"{word[0].upper() + word[1:]}: {'; '.join(items)}")
+    return ". ".join(groups)
 
 
 def claim1(res: dict) -> dict:
@@ -183,8 +196,8 @@ def claim1(res: dict) -> dict:
         "slower loop, not a worse method."),
         (f"Where back-stepping is not better than IOFL with the same numbers, gain sweep: "
         f"{_sweep_text(sweep, *names)}."),
-        (f"Robustness (GA back-stepping vs IOFL with the same numbers), conditions where back-stepping "
-        f"is not better: {_robust_text(robust, 'better', *names)}."),
+        (f"Robustness, GA back-stepping against IOFL with the same numbers, by cell (success rate, then "
+         f"runs lost, then the paired median ratio of the scores). {_robust_text(robust, *names)}."),
     ]
     return {"status": status, "status_same_numbers": status_same, "identical": identical, "same": same,
             "mapped": mapped, "sweep_flips": sweep, "robust": robust, "text": text}
@@ -207,9 +220,9 @@ def claim2(res: dict) -> dict:
         f"default {_margins(rows['default'], ('psi',), *names)}."),
         f"Gain sweep (stepped pair (k, k)), where fuzzy is not better: {_sweep_text(sweep, *names)}.",
         (f"Robustness, {len(robust)} cells (scenario set × condition): fuzzy better in {counts['better']}, "
-        f"tie in {counts['tie']}, worse in {counts['worse']}, lost by both in {counts['both failed']}. "
-        "Not better: "
-        f"{_robust_text(robust, 'better', *names)}."),
+         f"tie in {counts['tie']}, worse in {counts['worse']}, lost by both in {counts['both failed']}. "
+         f"By cell (success rate, then runs lost, then the paired median ratio of the scores): "
+         f"{_robust_text(robust, *names)}."),
     ]
     overall = (f"on the paper's plant it {status['ideal']} ({_which(rows['ideal'], *names)}); on the "
                f"default plant it {status['default']} ({_which(rows['default'], *names)}); under "
