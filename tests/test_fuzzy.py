@@ -274,3 +274,19 @@ def test_bench_reports_speed_and_deviation():
     assert out["dense_points"] == 13 ** 2
     assert 0.0 <= out["max_abs_dev"] < 3e-3 and out["max_abs_dev_timed_inputs"] < 3e-3
     assert out["speedup_vs_skfuzzy"] == pytest.approx(out["skfuzzy_us_per_call"] / out["fast_us_per_call"])
+
+
+def test_table_does_not_depend_on_the_blas_thread_count():
+    """Dask workers run with OPENBLAS_NUM_THREADS=1; the compiled table must be the same bits there."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import hashlib; from mjquad.tuning.fuzzy import FuzzyGainScheduler; "
+            "print(hashlib.sha256(FuzzyGainScheduler().table.tobytes()).hexdigest())")
+    digests = set()
+    for threads in ("1", "2"):
+        env = dict(os.environ, OPENBLAS_NUM_THREADS=threads, OMP_NUM_THREADS=threads)
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+        digests.add(out.stdout.strip())
+    assert len(digests) == 1

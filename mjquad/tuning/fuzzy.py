@@ -193,7 +193,8 @@ def evaluate_grid(system: ctrl.ControlSystem, sigma: np.ndarray, rho: np.ndarray
             clipped = np.minimum(cut[lo:hi, None], out_var[label].mf[None, span])
             np.maximum(agg[:, span], clipped, out=agg[:, span])
         with np.errstate(invalid="ignore", divide="ignore"):
-            y[lo:hi] = (agg @ w_moment) / (agg @ w_area)
+            # elementwise sums, not BLAS: the result must not depend on the BLAS thread count
+            y[lo:hi] = (agg * w_moment).sum(axis=1) / (agg * w_area).sum(axis=1)
     return y.reshape(shape)
 
 
