@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mjquad.cli import ArgumentParser
 from mjquad import DEFAULT_MODEL, __version__
 from mjquad.controllers import CONTROLLERS, BacksteppingController, IOFLController
 from mjquad.controllers.gains import (DEFAULT_BACKSTEPPING, DEFAULT_POSITION, iofl_from_backstepping,
@@ -27,6 +28,7 @@ from mjquad.references import DEFAULT_SCENARIO, get_scenario, scenario_names
 from mjquad.simulate import FlightLog, simulate
 
 TUNERS = ("fixed", "ga", "fuzzy")
+MAX_DURATION = 3600.0
 GA_GAINS = DEFAULT_MODEL.parent / "gains" / "ga.json"
 
 
@@ -50,12 +52,12 @@ class FlightConfig:
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = ArgumentParser(
         prog="fly.py", description="Fly the quadcopter in MuJoCo and write summary.json, flight.npz, "
         "tracking.png and flight.mp4 to --out.")
     p.add_argument("--controller", default="backstepping", help=f"one of {', '.join(CONTROLLERS)}")
     p.add_argument("--tuner", default="fixed", help="fixed (hand-tuned), ga (assets/gains/ga.json) or "
-                   "fuzzy (Table 2 scheduler on the GA gains)")
+                   "fuzzy (Table 2 scheduler on the GA gains; what make fly uses)")
     p.add_argument("--gains", help="gains JSON {\"k\": [k1..k8]} (overrides the tuner's base gains)")
     p.add_argument("--scenario", default=DEFAULT_SCENARIO, help=f"one of {', '.join(scenario_names())}")
     p.add_argument("--duration", type=float, help="seconds of flight (default: the scenario's)")
@@ -64,7 +66,8 @@ def parser() -> argparse.ArgumentParser:
                    "physics step")
     p.add_argument("--control-rate", type=float, help="control rate, Hz (default 500, or the physics rate "
                    "with --ideal); must divide the physics rate")
-    p.add_argument("--seed", type=int, default=0, help="seed of every random draw (the default flight has none)")
+    p.add_argument("--seed", type=int, default=0, help="seed of every random draw, recorded in the summary "
+                   "(the built-in scenarios draw nothing: same command, same flight)")
     p.add_argument("--out", default="runs/latest", help="output folder (default runs/latest)")
     v = p.add_mutually_exclusive_group()
     v.add_argument("--video", help="MP4 path (default OUT/flight.mp4)")
@@ -100,9 +103,16 @@ def build(cfg: FlightConfig) -> Built:
     scenario = get_scenario(cfg.scenario)
     if cfg.duration is not None and (not math.isfinite(cfg.duration) or cfg.duration <= 0):
         raise InputError(f"--duration must be a positive number of seconds, got {cfg.duration}")
-    for name, val, lo in (("--width", cfg.width, 16), ("--height", cfg.height, 16), ("--fps", cfg.fps, 1)):
-        if val < lo:
-            raise InputError(f"{name} must be >= {lo}, got {val}")
+    if cfg.duration is not None and cfg.duration > MAX_DURATION:
+        raise InputError(f"--duration must be at most {MAX_DURATION:g} s (the log is kept in memory), "
+                         f"got {cfg.duration:g}")
+    if not cfg.no_video:
+        from mjquad.render import check_options, check_output
+        try:
+            check_options(cfg.width, cfg.height, cfg.fps, "fast", "follow")
+            check_output(cfg.video or Path(cfg.out) / "flight.mp4", missing_dir_ok=True)
+        except InputError as exc:
+            raise InputError(f"--width/--height/--fps/--video: {exc}") from None
     if cfg.controller == "iofl" and cfg.tuner == "fuzzy":
         raise InputError("the fuzzy tuner schedules back-stepping gain pairs (MODEL_AND_CONTROL.md §7); use "
                          "--controller backstepping (IOFL with the mapped gains is the same controller)")
@@ -150,26 +160,37 @@ def summarize(cfg: FlightConfig, b: Built, log: FlightLog) -> dict:
                 base_gains=b.base_gains, gains_source=b.gains_source,
                 position_gains=np.asarray(b.controller.position_gains).tolist(),
                 params=dataclasses.asdict(b.plant.params), version=__version__)
+    if not b.scenario.position_loop:   # x and y are not controlled in the attitude/altitude steps
+        for ch in ("x", "y"):
+            m["metrics"][ch] = {k: None for k in m["metrics"][ch]}
+        m["position_rms_m"] = None
+        conf["uncontrolled"] = ["x", "y"]
     return {"status": log.status, "reason": log.reason, "duration_s": log.duration,
             "wall_time_s": log.wall_time_s,
             "realtime_factor": log.duration / log.wall_time_s if log.wall_time_s > 0 else None,
-            "config": conf, **m}
+            "config": conf, **m,
+            "units": {"ise": "u^2 s", "iae": "u s", "itae": "u s^2", "rms": "u", "max_abs": "u",
+                      "overshoot": "fraction of the step", "rise_time_s": "s", "settling_time_s": "s",
+                      "u": "rad for phi, theta, psi; m for z, x, y", "effort": "rad/s (RMS rotor-speed "
+                      "deviation from hover)", "position_rms_m": "m", "saturation_fraction": "1"}}
 
 
 def table(summary: dict) -> str:
     """A short human table of the summary."""
     lines = [f"status: {summary['status']}" + (f" ({summary['reason']})" if summary["reason"] else ""),
-             f"{'channel':8s} {'ISE':>10s} {'IAE':>10s} {'max|e|':>10s} {'RMS':>10s} {'settle (s)':>10s}"]
+             f"{'channel':12s} {'ISE (u²s)':>10s} {'IAE (u s)':>10s} {'max|e| (u)':>10s} {'RMS (u)':>10s} "
+             f"{'settle (s)':>10s}   u = the channel's unit"]
     units = {"phi": "rad", "theta": "rad", "psi": "rad", "z": "m", "x": "m", "y": "m"}
     def f(v, fmt="10.4g"):
         return f"{'-':>10s}" if v is None else format(v, fmt)
     for ch, m in summary["metrics"].items():
-        lines.append(f"{ch + ' (' + units[ch] + ')':8s} {f(m['ise'])} {f(m['iae'])} {f(m['max_abs'])} "
+        lines.append(f"{ch + ' (' + units[ch] + ')':12s} {f(m['ise'])} {f(m['iae'])} {f(m['max_abs'])} "
                      f"{f(m['rms'])} {f(m.get('settling_time_s'), '10.3f')}")
     sat = summary["saturation_fraction"]
-    lines.append(f"position RMS {f(summary['position_rms_m'], '.4f').strip()} m · saturated "
+    rms = summary["position_rms_m"]
+    lines.append(f"position RMS {'- (x, y not controlled)' if rms is None else f'{rms:.4f} m'} · saturated "
                  f"{f(None if sat is None else 100 * sat, '.1f').strip()} % of control steps · flight "
-                 f"{summary['duration_s']:.2f} s in {summary['wall_time_s']:.2f} s wall "
+                 f"{summary['duration_s']:.2f} s in {summary['wall_time_s']:.3f} s wall "
                  f"({f(summary['realtime_factor'], '.0f').strip()}x real time)")
     return "\n".join(lines)
 
@@ -211,6 +232,9 @@ def run(cfg: FlightConfig, *, stdout=None) -> int:
     summary = summarize(cfg, b, log)
     write_outputs(out, summary, log, omega_max=b.plant.params.omega_max, title=title)
     print(table(summary), file=stdout)
+    stale = out / "flight.mp4"
+    if stale.is_file() and video != stale:   # the folder describes one flight: no video of an older one
+        stale.unlink()
     if video is not None:
         from mjquad.render import render_flight
         video.parent.mkdir(parents=True, exist_ok=True)

@@ -297,7 +297,8 @@ def _scene_model(model_path, n: int, q: Quality, width: int, height: int) -> muj
     return model
 
 
-def _check_options(width, height, fps, quality, camera) -> Quality:
+def check_options(width, height, fps, quality, camera) -> Quality:
+    """Validate the video options before any work; the quality preset. Raises InputError."""
     for name, v in (("width", width), ("height", height)):
         if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 16 <= v <= MAX_SIZE or v % 2:
             raise InputError(f"{name} must be an even whole number of pixels in [16, {MAX_SIZE}] "
@@ -316,7 +317,7 @@ class _Scene:
 
     def __init__(self, replays: list[Replay], *, model_path=None, width=640, height=480, fps=30,
                  camera="follow", quality="fast", path=True, trail=True, overlay=True):
-        self.q = _check_options(width, height, fps, quality, camera)
+        self.q = check_options(width, height, fps, quality, camera)
         self.replays, self.fps, self.overlay = replays, float(fps), overlay
         n = len(replays)
         self.model = m = _scene_model(model_path, n, self.q, width, height)
@@ -483,14 +484,18 @@ def render_frames(log, **options) -> np.ndarray:
     return np.stack(list(iter_frames(log, **options)))
 
 
-def check_output(path) -> Path:
-    """The output video path, checked before any work: an .mp4 in an existing, writable directory."""
+def check_output(path, *, missing_dir_ok: bool = False) -> Path:
+    """The output video path, checked before any work: an .mp4 in an existing, writable directory
+    (missing_dir_ok: or in a directory still to be made under a writable one)."""
     p = Path(path)
     if p.suffix.lower() != ".mp4":
         raise InputError(f"video output '{p}' must end in .mp4")
-    if not p.parent.is_dir():
+    parent = p.parent
+    while missing_dir_ok and not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
         raise InputError(f"cannot write video '{p}': directory '{p.parent}' does not exist")
-    if p.is_dir() or not os.access(p.parent, os.W_OK):
+    if p.is_dir() or not os.access(parent, os.W_OK):
         raise InputError(f"cannot write video '{p}': not a writable file path")
     return p
 

@@ -1,16 +1,16 @@
 #!/usr/bin/env python
 """Performance figures as ratios measured in one run: python scripts/bench.py [--json FILE] [--quick]."""
-import argparse
 import json
 import os
 import sys
 import tempfile
 
+from mjquad.cli import ArgumentParser
 from mjquad import bench
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__)
+    p = ArgumentParser(description=__doc__)
     p.add_argument("--json", help="write the figures to this JSON file")
     p.add_argument("--quick", action="store_true", help="fewer repeats, shorter runs")
     p.add_argument("--only", help="comma-separated sections (closed_loop,fuzzy,ga,render)")

@@ -14,12 +14,13 @@ import sys
 import tempfile
 from pathlib import Path
 
+from mjquad.cli import ArgumentParser
 from mjquad import crosscheck
 from mjquad.errors import InputError
 
 
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
+    ap = ArgumentParser(
         prog="crosscheck.py",
         description="Cross-check the analytic quadcopter models (MODEL_AND_CONTROL.md §2.3, §2.4) against "
                     "MuJoCo: the §8 reference accelerations, gyroscopic cases, tilted hovers, the mixer and "

@@ -9,13 +9,13 @@ renderer or encoder cannot run.
 import argparse
 import sys
 
+from mjquad.cli import ArgumentParser
 from mjquad.errors import InputError, MjquadError
 from mjquad.render import QUALITIES, render_flight
 
 
 def parse(argv=None) -> argparse.Namespace:
-    p = argparse.ArgumentParser(prog="render.py", description=__doc__.splitlines()[0],
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p = ArgumentParser(prog="render.py", description=__doc__.splitlines()[0])
     p.add_argument("logs", nargs="+", metavar="LOG.npz", help="flight logs (flight.npz written by fly.py)")
     p.add_argument("out", metavar="OUT.mp4", help="video to write (atomically)")
     p.add_argument("--width", type=int, default=640, help="frame width, px (even)")

@@ -14,6 +14,7 @@ import shlex
 import sys
 from pathlib import Path
 
+from mjquad.cli import ArgumentParser
 from mjquad.errors import InputError
 from mjquad.tuning.cost import PLANTS, TuningProblem
 from mjquad.tuning.ga import GAConfig, TuningInterrupted, checkpoint_path, convergence_path, tune
@@ -23,7 +24,7 @@ DEFAULT_PROBLEM = TuningProblem()
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="tune.py", description=__doc__.split("\n\n")[0])
+    p = ArgumentParser(prog="tune.py", description=__doc__.split("\n\n")[0])
     p.add_argument("--method", default="ga", choices=["ga"], help="tuning method (only ga)")
     p.add_argument("--population", type=int, default=DEFAULTS.population,
                    help=f"candidates per generation (default {DEFAULTS.population})")

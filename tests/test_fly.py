@@ -69,6 +69,7 @@ def test_failed_flight_exits_1_and_still_writes_its_summary(tmp_path):
     (("--model", "nowhere.xml"), "nowhere.xml"),
     (("--controller", "iofl", "--tuner", "fuzzy"), "fuzzy"),
     (("--control-rate", "300"), "whole multiple"),
+    (("--duration", "1e7"), "at most 3600 s"),
 ])
 def test_bad_input_exit_2_names_the_value_and_writes_nothing(tmp_path, capsys, args, words):
     code, out = fly(tmp_path, *args)
@@ -123,3 +124,28 @@ def test_script_help_runs(capsys, monkeypatch):
         runpy.run_path(str(ROOT / "scripts" / "fly.py"), run_name="__main__")
     assert e.value.code == 0
     assert "--controller" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("args, words", [
+    (("--width", "641"), "even"),
+    (("--fps", "0"), "fps"),
+    (("--video", "clip.avi"), ".mp4"),
+])
+def test_bad_video_options_are_refused_before_flying(tmp_path, capsys, args, words):
+    out = tmp_path / "run"
+    args = tuple(str(tmp_path / a) if a.endswith(".avi") else a for a in args)
+    code = main([*args, "--out", str(out), "--duration", "1"])
+    err = capsys.readouterr()
+    assert code == 2 and words in err.err and len(err.err.strip().splitlines()) == 1
+    assert "status:" not in err.out and not out.exists()
+
+
+def test_no_stale_video_and_uncontrolled_position_in_steps(tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "flight.mp4").write_bytes(b"an older flight")
+    assert main(["--scenario", "step-roll", "--duration", "1", "--out", str(out), "--no-video"]) == 0
+    assert not (out / "flight.mp4").exists()
+    s = json.loads((out / "summary.json").read_text())
+    assert s["position_rms_m"] is None and s["metrics"]["x"]["ise"] is None
+    assert s["metrics"]["phi"]["ise"] > 0 and s["config"]["uncontrolled"] == ["x", "y"]

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import mujoco
 
+from mjquad.cli import ArgumentParser
 from mjquad import DEFAULT_MODEL, __version__
 from mjquad.compare import figures, report
 from mjquad.compare.study import StudyConfig, run_study
@@ -34,7 +35,7 @@ VIDEO = "ga_vs_fuzzy.mp4"
 
 
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
+    p = ArgumentParser(
         prog="compare.py", description="Reproduce the paper's comparisons (Figs. 2-4: back-stepping vs IOFL; "
         "Figs. 10-12: GA vs fuzzy gains) on the MuJoCo plant, with a gain sweep and a robustness "
         "Monte-Carlo; "
