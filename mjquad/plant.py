@@ -93,11 +93,13 @@ class Perturbation:
 @numba.njit(cache=True)
 def _prepare(omegas, ctrl, act, spin, signs, w_max, ideal, gyro):
     """Before a hold: ctrl = clip(omegas^2) (if omegas is given), act = ctrl when ideal, and the rotor
-    hinges at the actual speeds s_i sqrt(act_i) (0 without gyroscopics). Arrays (N, 4)."""
+    hinges at the actual speeds s_i sqrt(act_i) (0 without gyroscopics). Arrays (N, 4). Negative and NaN
+    commands are a stopped rotor."""
     for n in range(ctrl.shape[0]):
         for i in range(4):
             if omegas is not None:
-                w = max(omegas[n, i], 0.0)
+                w = omegas[n, i]
+                w = w if w > 0.0 else 0.0   # also maps NaN to 0: MuJoCo must never see a NaN control
                 ctrl[n, i] = min(w * w, w_max)
                 if ideal:
                     act[n, i] = ctrl[n, i]

@@ -199,11 +199,16 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
     t = np.arange(n_ctrl + 1) * dt_c
     T = n_ctrl + 1
     R = np.empty((N, T, 6, 3))
-    if len(fns) == 1:
-        R[:] = fns[0](t)
-    else:
-        for i, f in enumerate(fns):
-            R[i] = f(t)
+    try:
+        if len(fns) == 1:
+            R[:] = fns[0](t)
+        else:
+            for i, f in enumerate(fns):
+                R[i] = f(t)
+    except ValueError as exc:
+        raise InputError(f"a reference must return (T, 6, 3) values for T times: {exc}") from None
+    if not np.all(np.isfinite(R)):
+        raise InputError("the reference is not finite (NaN or infinite values) on the flight's time grid")
     if initial_state is None:
         if any(x is not None for x in x0s):
             initial_state = np.array([x if x is not None else hover_state() for x in x0s])
@@ -219,14 +224,13 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
     plant.reset(initial_state)
     controller.reset(N, dt=dt_c, position_loop=position_loop)
     # compile (or load) the kernels before the clock starts, then start the controller afresh
-    scratch = np.empty((N, 12))
-    plant.read_state(scratch)
-    controller.step(scratch, R[:, 0], np.empty((N, K.OUT_SIZE)))
-    _check(scratch, R[:, 0, 3, 0], limits.vector(), np.zeros(N, dtype=np.int64), np.zeros(N))
-    controller.reset(N, dt=dt_c, position_loop=position_loop)
     X = np.full((N, T, 12), np.nan)
     OUT = np.full((N, T, K.OUT_SIZE), np.nan)
     OMA = np.full((N, T, 4), np.nan)
+    plant.read_state(X[:, 0])     # with the very array layouts of the loop (strided views when N > 1)
+    controller.step(X[:, 0], R[:, 0], OUT[:, 0])
+    _check(X[:, 0], R[:, 0, 3, 0], limits.vector(), np.zeros(N, dtype=np.int64), np.zeros(N))
+    controller.reset(N, dt=dt_c, position_loop=position_loop)
     codes = np.zeros(N, dtype=np.int64)
     values = np.zeros(N)
     n_valid = np.full(N, T)

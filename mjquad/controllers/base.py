@@ -42,6 +42,12 @@ class Controller:
         self.position_gains = check_gains(self._position_default() if position_gains is None else position_gains,
                                           4, f"{self.name} position gains")
         self.scheduler = scheduler
+        for what, value, lo, hi in (("tilt_max (rad)", tilt_max, 0.0, np.pi / 2), ("min_cos", min_cos, 0.0, 1.0),
+                                    ("filter_zeta", filter_zeta, 0.0, np.inf),
+                                    ("filter_omega (rad/s)", 1.0 if filter_omega is None else filter_omega,
+                                     0.0, np.inf)):
+            if not (np.isfinite(value) and lo < value <= hi):
+                raise InputError(f"{self.name}: {what} must be in ({lo:g}, {hi:g}], got {value}")
         self.tilt_max = float(tilt_max)
         self.filter_omega = filter_omega
         self.filter_zeta = float(filter_zeta)
@@ -62,14 +68,19 @@ class Controller:
         position_loop: bool or (N,) bools; True flies the outer x/y loop (trajectory scenarios), False
         takes phi and theta from the reference (the paper's attitude steps).
         """
-        if dt <= 0:
+        # validate everything before changing anything
+        if not np.isfinite(dt) or dt <= 0:
             raise InputError(f"control period must be > 0 s, got {dt}")
         N = int(n_vehicles)
-        self.n_vehicles, self.dt = N, float(dt)
-        self._single = None
+        if N < 1:
+            raise InputError(f"{self.name}: n_vehicles must be >= 1, got {n_vehicles}")
         for what, a in (("gains", self.gains), ("position gains", self.position_gains)):
             if a.ndim == 2 and a.shape[0] != N:
                 raise InputError(f"{self.name}: {a.shape[0]} rows of {what} for {N} vehicles")
+        loop = np.asarray(position_loop, dtype=float)
+        if loop.shape not in ((), (N,)):
+            raise InputError(f"{self.name}: position_loop must be one bool or {N} bools, got shape {loop.shape}")
+        self.n_vehicles, self.dt = N, float(dt)
         g = np.empty((N, 12))
         g[:, :8] = self.gains
         g[:, 8:] = self.position_gains
@@ -92,7 +103,7 @@ class Controller:
                        if sch is not None else np.ones(8))
         self._cs = np.zeros((N, K.CS_SIZE))
         self._cs[:, K.CS_MU:K.CS_MU + 4] = 1.0
-        self._cs[:, K.CS_POSLOOP] = np.broadcast_to(np.asarray(position_loop, dtype=float), (N,))
+        self._cs[:, K.CS_POSLOOP] = np.broadcast_to(loop, (N,))
         self._buf = np.zeros((N, K.OUT_SIZE))
         self.last = self._buf
 
@@ -109,9 +120,13 @@ class Controller:
     def compute(self, t: float, X: np.ndarray, ref: np.ndarray) -> np.ndarray:
         """U = [U1 (N), U2 (N), U3 (N), U4 (N m)] for state X and reference ref at time t (s)."""
         X = np.asarray(X, dtype=float)
+        ref = np.asarray(ref, dtype=float)
         single = X.ndim == 1
+        if X.shape not in ((12,), (self.n_vehicles, 12)) or ref.shape not in ((6, 3), (self.n_vehicles, 6, 3)):
+            raise InputError(f"{self.name}: X must have shape (12,) or (N, 12) and ref (6, 3) or (N, 6, 3), "
+                             f"got {X.shape} and {ref.shape}")
         X2 = X.reshape(-1, 12)
-        ref2 = np.broadcast_to(np.asarray(ref, dtype=float), (X2.shape[0], 6, 3))
+        ref2 = np.broadcast_to(ref, (X2.shape[0], 6, 3))
         if X2.shape[0] != self.n_vehicles:
             raise InputError(f"{self.name}: state for {X2.shape[0]} vehicles, controller reset for "
                              f"{self.n_vehicles}")

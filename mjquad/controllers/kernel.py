@@ -85,6 +85,10 @@ def control_step(X, ref, gains, pv, Minv, M, wlim, cfg, Phi, Gam, table, sched, 
     U = np.empty((N, 4))
     mu = np.ones(4)
     kdot = np.zeros(4)
+    e = np.empty(3)
+    ed = np.empty(3)
+    rdd = np.empty(3)
+    v = np.empty(3)
     for n in range(N):
         x = X[n]
         first = cs[n, CS_INIT] < 0.5
@@ -129,13 +133,9 @@ def control_step(X, ref, gains, pv, Minv, M, wlim, cfg, Phi, Gam, table, sched, 
         out[n, OUT_REF + 0], out[n, OUT_REF + 1], out[n, OUT_REF + 2] = r_phi0, r_phi1, r_phi2
         out[n, OUT_REF + 3], out[n, OUT_REF + 4], out[n, OUT_REF + 5] = r_th0, r_th1, r_th2
         # roll, pitch, yaw
-        e = np.empty(3)
-        ed = np.empty(3)
-        rdd = np.empty(3)
         e[0], ed[0], rdd[0] = r_phi0 - x[0], r_phi1 - x[1], r_phi2
         e[1], ed[1], rdd[1] = r_th0 - x[2], r_th1 - x[3], r_th2
         e[2], ed[2], rdd[2] = e_psi, ref[n, 2, 1] - x[5], ref[n, 2, 2]
-        v = np.empty(3)
         for c in range(3):
             if fuzzy:
                 mu[c], kdot[c] = _schedule(cs[n], CS_MU + c, first, table, e[c], ed[c], sched[c], sched[4 + c],
