@@ -1,8 +1,8 @@
 #!/usr/bin/env python
-"""Fly the quadcopter: python scripts/fly.py --help. All logic lives in mjquad.flight."""
+"""Fly the quadcopter: python scripts/fly.py --help. All logic lives in mjquad.apps.fly."""
 import sys
 
-from mjquad.flight import main
+from mjquad.apps.fly import main
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -1,7 +1,7 @@
 """Shared pytest fixtures (import nothing from this file: pytest injects the fixtures by name)."""
 import pytest
 
-from mjquad.params import QuadParams
+from mjquad.vehicle.params import QuadParams
 
 
 @pytest.fixture(scope="session")

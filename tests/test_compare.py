@@ -10,12 +10,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mjquad import state as S
-from mjquad.compare import report, robust, study, verdict
-from mjquad.compare.cli import FIGURES, main
-from mjquad.compare.jobs import FlightJob, Perturber, Vehicle, make_plant, run_job, run_jobs
-from mjquad.compare.robust import CONDITION_NAMES, NOISE_STD, condition_runs
+from mjquad.plant.perturbations import Perturber
+from mjquad.study import report, robust, study, verdict
+from mjquad.study.cli import FIGURES, main
+from mjquad.study.jobs import FlightJob, Vehicle, make_plant, run_job, run_jobs
+from mjquad.study.robust import CONDITION_NAMES, NOISE_STD, condition_runs
 from mjquad.tuning.executor import make_executor
+from mjquad.vehicle import state as S
 
 ROOT = Path(__file__).resolve().parent.parent
 #: Unequal pairs, so that the map (ka + kb, 1 + ka kb) differs from the same numbers in every channel.

@@ -9,12 +9,12 @@ distinct and a swapped coefficient cannot hide (the default vehicle has a5 = 0, 
 import numpy as np
 import pytest
 
-from mjquad import state as S
 from mjquad.controllers import CONTROLLERS, BacksteppingController, IOFLController
 from mjquad.controllers import kernel as K
 from mjquad.controllers.position import attitude_command, command_filter
 from mjquad.errors import InputError
-from mjquad.mixer import Mixer
+from mjquad.vehicle import state as S
+from mjquad.vehicle.mixer import Mixer
 
 DT = 0.002          # control period used for the direct controller calls, s
 RNG_SEED = 20240611

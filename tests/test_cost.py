@@ -5,12 +5,11 @@ import dataclasses
 import numpy as np
 import pytest
 
-from mjquad import metrics
 from mjquad.controllers import BacksteppingController
 from mjquad.errors import InputError
 from mjquad.plant import MujocoPlant, hover_state
 from mjquad.references import get_scenario
-from mjquad.simulate import simulate
+from mjquad.sim import metrics, simulate
 from mjquad.tuning.cost import (
     FAILURE_COST,
     STEP_SCENARIOS,
@@ -108,7 +107,8 @@ def test_hold_linearisation_has_the_sampled_closed_loop_poles():
         c0, c1 = 1 + ka * kb, ka + kb
         M = np.array([[1 - c0 * dt ** 2 / 2, dt - c1 * dt ** 2 / 2], [-c0 * dt, 1 - c1 * dt]])
         disc = np.sqrt(complex(((ka - kb) / 2) ** 2 - 1))
-        order = lambda a: sorted(a, key=lambda x: (x.imag, x.real))
+        def order(a):
+            return sorted(a, key=lambda x: (x.imag, x.real))
         for z, s_ in zip(order(np.linalg.eigvals(M).astype(complex)), order([-c1 / 2 + disc, -c1 / 2 - disc])):
             assert np.min(np.abs(ev - z)) < 1e-8, (ka, kb, z)
             assert abs(z - np.exp(s_ * dt)) < 1e-4

@@ -1,4 +1,4 @@
-"""The analytic-vs-MuJoCo cross-check (mjquad.crosscheck) and its script.
+"""The analytic-vs-MuJoCo cross-check (mjquad.verify.crosscheck) and its script.
 
 Oracles: the printed numbers of MODEL_AND_CONTROL.md §8 for the closed forms the cases use; perturbed MJCF
 files that the cases must reject; the first-order error law that the implicitfast tolerances rely on; the
@@ -14,8 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mjquad import DEFAULT_MODEL, crosscheck
-from mjquad.params import QuadParams
+from mjquad import DEFAULT_MODEL
+from mjquad.vehicle.params import QuadParams
+from mjquad.verify import crosscheck
 
 ROOT = Path(__file__).resolve().parent.parent
 

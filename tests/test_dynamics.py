@@ -16,9 +16,9 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.spatial.transform import Rotation
 
-from mjquad import state as S
-from mjquad.dynamics import MODELS, exact_derivative, paper_derivative, rk4_step
-from mjquad.params import QuadParams
+from mjquad.vehicle import state as S
+from mjquad.vehicle.dynamics import MODELS, exact_derivative, paper_derivative, rk4_step
+from mjquad.vehicle.params import QuadParams
 
 P = QuadParams.from_mjcf()
 ACC = {"ddphi": S.DPHI, "ddtheta": S.DTHETA, "ddpsi": S.DPSI, "ddz": S.DZ, "ddx": S.DX, "ddy": S.DY}
@@ -40,7 +40,7 @@ class Row:
 
 
 def _state(**values: float) -> np.ndarray:
-    """Level, at rest, 1 m up, with the named entries of mjquad.state set (e.g. theta=0.1), (12,)."""
+    """Level, at rest, 1 m up, with the named entries of mjquad.vehicle.state set (e.g. theta=0.1), (12,)."""
     out = np.zeros(S.SIZE)
     out[S.Z] = 1.0
     for k, v in values.items():
@@ -50,7 +50,7 @@ def _state(**values: float) -> np.ndarray:
 
 def section8_rows(p: QuadParams) -> list[Row]:
     w, d, delta = p.hover_speed, 10.0, 2000.0
-    l, kp, kd, m, g = p.arm, p.kp, p.kd, p.mass, p.g
+    l, kp, kd, m, g = p.arm, p.kp, p.kd, p.mass, p.g  # noqa: E741 (l: the paper's arm length)
     hover = np.full(4, w)
     yaw_speeds = np.array([w + d, w - d, w + d, w - d])
     return [

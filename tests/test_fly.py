@@ -6,7 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mjquad.flight import main
+from mjquad.apps.fly import main
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from skfuzzy import control as ctrl
 
+from mjquad.controllers import schedule
 from mjquad.errors import InputError
 from mjquad.tuning import fuzzy
 
@@ -184,7 +185,7 @@ def test_lut_eval_is_callable_from_other_kernels(sched):
     def loop(table, s, r):
         acc = 0.0
         for m in range(s.size):
-            acc += fuzzy.y_to_mu(fuzzy.lut_eval(table, s[m], r[m]))
+            acc += schedule.y_to_mu(schedule.lut_eval(table, s[m], r[m]))
         return acc
 
     s, r = np.array([1.0, 0.0, 0.5]), np.array([0.0, 0.0, 0.0])
@@ -242,22 +243,22 @@ def test_inputs_need_four_channels(sched):
 
 def test_smooth_is_the_exact_first_order_hold_solution():
     tau, dt = 0.02, 0.002
-    assert fuzzy.smooth(1.3, 1.3, dt, tau) == 1.3
-    assert fuzzy.smooth(1.0, 2.0, tau, tau) == pytest.approx(1.0 + (1 - np.exp(-1.0)), abs=1e-15)
+    assert schedule.smooth(1.3, 1.3, dt, tau) == 1.3
+    assert schedule.smooth(1.0, 2.0, tau, tau) == pytest.approx(1.0 + (1 - np.exp(-1.0)), abs=1e-15)
     # n held steps equal the continuous solution mu_raw + (mu0 - mu_raw) exp(-t/tau)
     mu = np.array([1.0, 1.8, 0.7])
     raw = np.array([1.5, 0.7, 0.7])
     for _ in range(25):
-        mu = fuzzy.smooth(mu, raw, dt, tau)
+        mu = schedule.smooth(mu, raw, dt, tau)
     expected = raw + (np.array([1.0, 1.8, 0.7]) - raw) * np.exp(-25 * dt / tau)
     np.testing.assert_allclose(mu, expected, atol=1e-13)
     # two steps of dt equal one of 2 dt; the rate is the derivative at dt -> 0
-    assert fuzzy.smooth(fuzzy.smooth(1.0, 2.0, dt, tau), 2.0, dt, tau) == pytest.approx(
-        fuzzy.smooth(1.0, 2.0, 2 * dt, tau), abs=1e-14)
+    assert schedule.smooth(schedule.smooth(1.0, 2.0, dt, tau), 2.0, dt, tau) == pytest.approx(
+        schedule.smooth(1.0, 2.0, 2 * dt, tau), abs=1e-14)
     eps = 1e-7
-    assert (fuzzy.smooth(1.0, 2.0, eps, tau) - 1.0) / eps == pytest.approx(
-        fuzzy.smooth_rate(1.0, 2.0, tau), rel=1e-5)
-    assert fuzzy.smooth_rate(1.0, 2.0, tau) == pytest.approx(50.0)
+    assert (schedule.smooth(1.0, 2.0, eps, tau) - 1.0) / eps == pytest.approx(
+        schedule.smooth_rate(1.0, 2.0, tau), rel=1e-5)
+    assert schedule.smooth_rate(1.0, 2.0, tau) == pytest.approx(50.0)
 
 
 def test_scheduler_keeps_its_options():
@@ -268,7 +269,8 @@ def test_scheduler_keeps_its_options():
 
 
 def test_bench_reports_speed_and_deviation():
-    out = fuzzy.bench(grid=11, calls=20)
+    from mjquad.bench.fuzzy import fuzzy_bench
+    out = fuzzy_bench(grid=11, calls=20)
     assert {"speedup_vs_skfuzzy", "max_abs_dev", "skfuzzy_us_per_call", "fast_us_per_call",
             "table_build_s"} <= set(out)
     assert out["dense_points"] == 13 ** 2

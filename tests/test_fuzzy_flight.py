@@ -4,11 +4,11 @@ import numpy as np
 import pytest
 
 from mjquad.controllers import BacksteppingController
-from mjquad.params import QuadParams
 from mjquad.plant import AnalyticPlant, MujocoPlant
 from mjquad.references import get_scenario
-from mjquad.simulate import simulate
+from mjquad.sim import simulate
 from mjquad.tuning.fuzzy import FuzzyGainScheduler
+from mjquad.vehicle.params import QuadParams
 
 
 @pytest.fixture(scope="module")

@@ -164,10 +164,10 @@ def test_local_processes_give_the_in_process_answer():
 def test_dask_local_cluster_gives_the_local_answer(tmp_path):
     distributed = pytest.importorskip("distributed")
     cfg = GAConfig(population=6, generations=2, seed=11)
-    local = tune(TINY, cfg, out=tmp_path / "local.json", workers=1, plot=False)
+    local = tune(TINY, cfg, out=tmp_path / "local.json", workers=1)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
                                   silence_logs=40) as cluster:
-        remote = tune(TINY, cfg, out=tmp_path / "dask.json", scheduler=cluster.scheduler_address, plot=False)
+        remote = tune(TINY, cfg, out=tmp_path / "dask.json", scheduler=cluster.scheduler_address)
     assert remote["k"] == local["k"] and remote["history"] == local["history"]
     assert remote["cost"] == local["cost"] and remote["meta"]["scheduler"] == cluster.scheduler_address
 
@@ -184,7 +184,7 @@ def test_tune_writes_the_result_and_resume_equals_uninterrupted(tmp_path):
     cfg = GAConfig(population=6, generations=3, seed=2)
     full = tune(TINY, cfg, out=tmp_path / "full.json", command="test")
     assert json.loads((tmp_path / "full.json").read_text()) == full
-    assert convergence_path(tmp_path / "full.json").stat().st_size > 1000
+    assert not convergence_path(tmp_path / "full.json").exists()   # the tuner draws nothing; tune.py does
     assert set(full) >= {"k", "cost", "history", "per_channel_ise", "interior", "meta"}
     assert set(full["meta"]) >= {"seed", "population", "generations", "plant", "scenario", "wall_time_s",
                                  "version", "command"}
@@ -254,6 +254,7 @@ def test_script_end_to_end(tmp_path, capsys):
     r = json.loads(out.read_text())
     assert r["meta"]["command"].startswith("python scripts/tune.py --method ga --plant analytic")
     assert r["meta"]["plant"] == "analytic" and r["meta"]["population"] == 4
+    assert convergence_path(out).stat().st_size > 1000          # the command draws the convergence plot
     assert all(LOG_BOUNDS[0] <= np.log10(v) <= LOG_BOUNDS[1] for v in r["k"])
     printed = capsys.readouterr().out
     assert "best cost J" in printed and "k1 =" in printed

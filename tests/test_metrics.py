@@ -5,10 +5,10 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from mjquad import metrics as M
-from mjquad import state as S
 from mjquad.errors import InputError
-from mjquad.simulate import FlightLog
+from mjquad.sim import FlightLog
+from mjquad.sim import metrics as M
+from mjquad.vehicle import state as S
 
 HOVER = 225.678     # rad/s; any value: the synthetic logs are built around it
 
@@ -105,7 +105,8 @@ def test_underdamped_overshoot_rise_settling():
     assert m["overshoot"] == pytest.approx(np.exp(-zeta * np.pi / np.sqrt(1 - zeta ** 2)), abs=1e-8)
     # independent oracles by root finding on the analytic e(t); extrema at n pi / wd
     wd, sigma = wn * np.sqrt(1 - zeta ** 2), zeta * wn
-    f = lambda x, lvl: second_order_error(x, a, b) - lvl
+    def f(x, lvl):
+        return second_order_error(x, a, b) - lvl
     rise = brentq(f, 0, np.pi / wd, args=(0.1,)) - brentq(f, 0, np.pi / wd, args=(0.9,))
     assert m["rise_time_s"] == pytest.approx(rise, abs=1e-7)
     n_last = int(np.floor(np.log(1 / M.SETTLING_BAND) * wd / (sigma * np.pi)))   # last |extremum| > 2 %
@@ -229,7 +230,7 @@ def test_real_roll_step_matches_section_8():
     from mjquad.controllers import BacksteppingController
     from mjquad.plant import AnalyticPlant
     from mjquad.references import get_scenario
-    from mjquad.simulate import simulate
+    from mjquad.sim import simulate
 
     plant = AnalyticPlant(ideal=True)
     log = simulate(plant, BacksteppingController(plant.params, (4,) * 8), get_scenario("step-roll"),
@@ -239,7 +240,8 @@ def test_real_roll_step_matches_section_8():
     phi = out["metrics"]["phi"]
     assert phi["ise"] == pytest.approx(0.29736, abs=1e-4)
     # the sampled loop is within a few control periods of the continuous closed loop (4, 4)
-    f = lambda x, lvl: second_order_error(x, 8.0, 17.0) - lvl
+    def f(x, lvl):
+        return second_order_error(x, 8.0, 17.0) - lvl
     rise = brentq(f, 0, 2, args=(0.1,)) - brentq(f, 0, 2, args=(0.9,))
     assert phi["rise_time_s"] == pytest.approx(rise, abs=5e-3)
     assert phi["settling_time_s"] == pytest.approx(brentq(f, 0.1, 3, args=(M.SETTLING_BAND,)), abs=5e-3)

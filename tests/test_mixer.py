@@ -14,8 +14,8 @@ import pytest
 from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
-from mjquad.mixer import Mixer
-from mjquad.params import QuadParams, load_model
+from mjquad.vehicle.mixer import Mixer
+from mjquad.vehicle.params import QuadParams, load_model
 
 SETTINGS = settings(derandomize=True, max_examples=300, deadline=None)
 

@@ -14,8 +14,9 @@ import pytest
 
 from mjquad import DEFAULT_MODEL
 from mjquad.errors import InputError, MjquadError, ModelError
-from mjquad.params import SPIN_SIGNS, QuadParams, load_model
-from mjquad.plant import MujocoPlant, compose
+from mjquad.plant import MujocoPlant
+from mjquad.vehicle.model import compose
+from mjquad.vehicle.params import SPIN_SIGNS, QuadParams, load_model
 
 BASE_XML = DEFAULT_MODEL.read_text()
 
@@ -46,7 +47,7 @@ def sub_once(pattern: str, repl: str, text: str, count: int = 1, flags: int = 0)
     return new
 
 
-def composite_inertia(l: float, rotor_inertia: tuple[float, float, float]) -> tuple[float, float, float]:
+def composite_inertia(l: float, rotor_inertia: tuple[float, float, float]) -> tuple[float, float, float]:  # noqa: E741
     """Parallel-axis theorem: airframe + 4 rotors at (-l,0,0), (0,-l,0), (l,0,0), (0,l,0), kg m^2."""
     irx, iry, irz = rotor_inertia
     # rotors 2, 4 (on the y axis) are at distance l from the x axis; rotors 1, 3 at distance 0

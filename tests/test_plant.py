@@ -15,11 +15,11 @@ import pytest
 from test_dynamics import ACC, SECTION8_ROWS, _random_states, body_rate_derivative, check_row
 
 from mjquad import DEFAULT_MODEL
-from mjquad import state as S
 from mjquad.errors import InputError
-from mjquad.mixer import Mixer
-from mjquad.params import QuadParams
 from mjquad.plant import AnalyticPlant, MujocoPlant, hover_state
+from mjquad.vehicle import state as S
+from mjquad.vehicle.mixer import Mixer
+from mjquad.vehicle.params import QuadParams
 
 P = QuadParams.from_mjcf()
 W_H = P.hover_speed

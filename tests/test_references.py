@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from mjquad import references as R
-from mjquad import state as S
 from mjquad.errors import InputError
+from mjquad.vehicle import state as S
 
 NAMES = ("hover", "step-roll", "step-pitch", "step-yaw", "step-z", "circle", "helix", "figure8")
 STEPPED = {"step-roll": "phi", "step-pitch": "theta", "step-yaw": "psi", "step-z": "z"}
@@ -200,7 +200,7 @@ def test_registry():
     assert R.scenario_names() == NAMES
     assert tuple(R.SCENARIOS) == NAMES
     with pytest.raises(TypeError):
-        R.SCENARIOS["new"] = R.hover                                     # explicit, read-only
+        R.SCENARIOS["new"] = R.get_scenario                                  # explicit, read-only
     for name in NAMES:
         sc = R.get_scenario(name)
         assert sc.name == name and sc.description

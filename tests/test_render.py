@@ -1,4 +1,4 @@
-"""Offscreen tracking videos (mjquad.render, scripts/render.py), issue 6.
+"""Offscreen tracking videos (mjquad.viz.render, scripts/render.py), issue 6.
 
 Oracles: frames are compared with a pinhole projection of the reference path through the model's fixed
 camera (markers appear where the path is, and only there), the follow camera's look-at with the closed-form
@@ -20,15 +20,16 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjquad import DEFAULT_MODEL, render
-from mjquad import state as S
+from mjquad import DEFAULT_MODEL
 from mjquad.controllers import BacksteppingController
 from mjquad.controllers.gains import DEFAULT_BACKSTEPPING
 from mjquad.errors import InputError
-from mjquad.params import SPIN_SIGNS
 from mjquad.plant import MujocoPlant
 from mjquad.references import get_scenario
-from mjquad.simulate import simulate
+from mjquad.sim import simulate
+from mjquad.vehicle import state as S
+from mjquad.vehicle.params import SPIN_SIGNS
+from mjquad.viz import render
 
 W, H, FPS = 160, 120, 10
 ROOT = Path(__file__).resolve().parent.parent
@@ -343,7 +344,7 @@ def test_cli_renders_a_saved_log(log, tmp_path):
 
 def test_egl_is_chosen_when_unset_even_if_mujoco_was_imported_first():
     code = ("import os, mujoco, numpy as np\n"
-            "from mjquad import render\n"
+            "from mjquad.viz import render\n"
             "r = render.Replay.from_arrays([0.0, 0.1], np.zeros((2, 12)), np.zeros((2, 6, 3)), np.zeros((2, 4)),"
             " label='x')\n"
             "f = render.render_frames(r, width=32, height=24, fps=10)\n"

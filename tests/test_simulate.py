@@ -5,7 +5,7 @@ dV/dt = -k1 z1^2 - k2 z2^2, the yaw saturation threshold 1 + k5 k6 > 11.75, back
 whole flights, batch == single runs, and contract checks over every controller and every scenario on the
 default plant (MuJoCo, motor lag 0.02 s, 500 Hz control).
 
-ISE is computed here with np.trapezoid over log.errors (not with mjquad.metrics).
+ISE is computed here with np.trapezoid over log.errors (not with mjquad.sim.metrics).
 """
 import math
 import xml.etree.ElementTree as ET
@@ -15,14 +15,14 @@ import numpy as np
 import pytest
 
 from mjquad import DEFAULT_MODEL
-from mjquad import state as S
 from mjquad.controllers import CONTROLLERS, BacksteppingController, IOFLController
 from mjquad.controllers.gains import DEFAULT_BACKSTEPPING
 from mjquad.errors import InputError
-from mjquad.mixer import Mixer
 from mjquad.plant import AnalyticPlant, MujocoPlant
 from mjquad.references import SCENARIOS, ChannelReference, Step, get_scenario
-from mjquad.simulate import simulate
+from mjquad.sim import simulate
+from mjquad.vehicle import state as S
+from mjquad.vehicle.mixer import Mixer
 
 STEPS = {"step-roll": 0, "step-pitch": 1, "step-yaw": 2, "step-z": 3}     # scenario -> error column
 TRAJECTORIES = ("circle", "helix", "figure8")

@@ -4,10 +4,10 @@ import pytest
 
 from mjquad.controllers import BacksteppingController
 from mjquad.errors import InputError
-from mjquad.params import QuadParams
 from mjquad.plant import MujocoPlant, hover_state
 from mjquad.references import get_scenario
-from mjquad.simulate import simulate
+from mjquad.sim import simulate
+from mjquad.vehicle.params import QuadParams
 
 
 @pytest.fixture(scope="module")

@@ -15,8 +15,8 @@ from mjquad.controllers import kernel as K
 from mjquad.controllers.gains import DEFAULT_POSITION, check_gains
 from mjquad.controllers.position import command_filter
 from mjquad.errors import InputError
-from mjquad.mixer import Mixer
-from mjquad.params import SPIN_SIGNS, QuadParams
+from mjquad.vehicle.mixer import Mixer
+from mjquad.vehicle.params import SPIN_SIGNS, QuadParams
 
 _NO_TABLE = np.zeros((2, 2))
 

@@ -7,8 +7,12 @@ controllers fly the same outer loop. Back-stepping with (ka, kb) equals IOFL wit
 from __future__ import annotations
 
 from mjquad.controllers.base import Controller
-from mjquad.controllers.gains import (DEFAULT_BACKSTEPPING, DEFAULT_POSITION, critically_damped_iofl,
-                                      iofl_from_backstepping)
+from mjquad.controllers.gains import (
+    DEFAULT_BACKSTEPPING,
+    DEFAULT_POSITION,
+    critically_damped_iofl,
+    iofl_from_backstepping,
+)
 
 #: Default IOFL gains: critically damped with the natural frequencies of the back-stepping defaults.
 DEFAULT_IOFL = tuple(critically_damped_iofl(DEFAULT_BACKSTEPPING).tolist())
@@ -27,7 +31,7 @@ class IOFLController(Controller):
         return iofl_from_backstepping(DEFAULT_POSITION)
 
     @classmethod
-    def from_backstepping(cls, params, k, position_gains=DEFAULT_POSITION, **options) -> "IOFLController":
+    def from_backstepping(cls, params, k, position_gains=DEFAULT_POSITION, **options) -> IOFLController:
         """The IOFL controller algebraically identical to back-stepping with gains k (§5)."""
         return cls(params, iofl_from_backstepping(k), position_gains=iofl_from_backstepping(position_gains),
                    **options)

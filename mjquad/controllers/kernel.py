@@ -23,8 +23,8 @@ import numba
 import numpy as np
 
 from mjquad.controllers.position import attitude_command
-from mjquad.mixer import mix_into
-from mjquad.tuning.fuzzy import channel_inputs, lut_eval, smooth, smooth_rate, y_to_mu
+from mjquad.controllers.schedule import channel_inputs, lut_eval, smooth, smooth_rate, y_to_mu
+from mjquad.vehicle.mixer import mix_into
 
 # controller state columns
 CS_PHI_F, CS_DPHI_F, CS_TH_F, CS_DTH_F, CS_OMEGA_R = 0, 1, 2, 3, 4

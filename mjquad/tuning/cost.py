@@ -46,7 +46,7 @@ small-angle form (§2.4): only the exact one has the pitch-yaw coupling above (k
 
 **Batching.** :class:`BatchEvaluator` builds one plant of ``chunk * len(scenarios)`` vehicles once (for
 MuJoCo: one composed model, one mj_step for all) and flies a chunk of candidates on it with one
-:func:`mjquad.simulate.simulate` call, through the same controller code that flies one vehicle (gains
+:func:`mjquad.sim.simulate` call, through the same controller code that flies one vehicle (gains
 (N, 8)). Vehicle ``i * R + r`` is candidate i in run r. Batching is exact: the vehicles do not interact, so a
 candidate's cost does not depend on its chunk, its place in it, or the chunk size (tests check this bit for
 bit); a short chunk is padded with copies of its last candidate.
@@ -57,15 +57,14 @@ import dataclasses
 
 import numpy as np
 
-from mjquad import metrics
-from mjquad import state as S
 from mjquad.controllers import BacksteppingController
 from mjquad.controllers import kernel as K
 from mjquad.errors import InputError
-from mjquad.mixer import Mixer
 from mjquad.plant import AnalyticPlant, MujocoPlant
 from mjquad.references import get_scenario, state_at
-from mjquad.simulate import Limits, control_substeps, simulate
+from mjquad.sim import Limits, control_substeps, metrics, simulate
+from mjquad.vehicle import state as S
+from mjquad.vehicle.mixer import Mixer
 
 #: The paper's four single-axis unit-step runs (§6), in gain-pair order (phi, theta, psi, z).
 STEP_SCENARIOS = ("step-roll", "step-pitch", "step-yaw", "step-z")

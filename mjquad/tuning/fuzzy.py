@@ -36,16 +36,15 @@ gains k(t) = mu k^GA. The controller smooths mu with :func:`smooth` (tau = 0.02 
 from __future__ import annotations
 
 import contextlib
-import math
 import time
 import warnings
 
-import numba
 import numpy as np
 import skfuzzy as fuzz
 from skfuzzy import control as ctrl
 from skfuzzy.control.term import Term, TermAggregate
 
+from mjquad.controllers.schedule import _inputs_many, lut_evaluate, y_to_mu
 from mjquad.errors import InputError
 
 #: Linguistic terms, in order, of both inputs and the output.
@@ -61,8 +60,6 @@ TABLE2 = (
     ("MS", "S", "S", "S"),
 )
 SIGMA, RHO, OUTPUT = "sigma", "rho", "y"
-#: mu = MU_OFFSET + MU_GAIN * y*.
-MU_OFFSET, MU_GAIN = 0.5, 1.5
 #: Channels scheduled, in the order of the E and D options.
 SCHEDULED_CHANNELS = ("phi", "theta", "psi", "z")
 #: Default lookup-table resolution: cells per third of each axis (even; see the module doc).
@@ -228,99 +225,6 @@ def skfuzzy_reference(system: ctrl.ControlSystem, sigma, rho) -> np.ndarray:
 
 
 # ---------------------------------------------------------------------------------------------------------
-# Compiled kernels (callable from other numba kernels and from Python)
-
-
-@numba.njit(cache=True)
-def lut_eval(table, sigma, rho):
-    """y* at (sigma, rho), clipped to [0, 1], from a compile_table() table (3k+1, 3k+1); NaN in -> NaN out.
-
-    Piecewise-linear on triangles: each cell is split along the diagonal that the kinks of its
-    third-square follow (the anti-diagonal for cells on an anti-diagonal, the main diagonal otherwise).
-    """
-    if math.isnan(sigma) or math.isnan(rho):
-        return np.nan
-    n = table.shape[0] - 1
-    k = n // 3
-    x = min(max(sigma, 0.0), 1.0) * n
-    y = min(max(rho, 0.0), 1.0) * n
-    j = min(int(x), n - 1)
-    i = min(int(y), n - 1)
-    tx = x - j
-    ty = y - i
-    f00 = table[i, j]
-    f01 = table[i, j + 1]
-    f10 = table[i + 1, j]
-    f11 = table[i + 1, j + 1]
-    if (i % k) + (j % k) == k - 1:
-        if tx + ty <= 1.0:
-            return f00 + tx * (f01 - f00) + ty * (f10 - f00)
-        return f11 + (1.0 - tx) * (f10 - f11) + (1.0 - ty) * (f01 - f11)
-    if tx >= ty:
-        return f00 + tx * (f01 - f00) + ty * (f11 - f01)
-    return f00 + ty * (f10 - f00) + tx * (f11 - f10)
-
-
-@numba.njit(cache=True)
-def _lut_eval_many(table, sigma, rho, out):
-    for m in range(out.size):
-        out[m] = lut_eval(table, sigma[m], rho[m])
-
-
-def lut_evaluate(table: np.ndarray, sigma, rho):
-    """Vectorised :func:`lut_eval`: sigma, rho broadcastable arrays or scalars -> y* of the broadcast shape."""
-    if isinstance(sigma, float) and isinstance(rho, float):  # the cheap path for Python and NumPy floats
-        return lut_eval(table, sigma, rho)
-    if np.ndim(sigma) == 0 and np.ndim(rho) == 0:
-        return lut_eval(table, float(sigma), float(rho))
-    s, r = np.broadcast_arrays(np.asarray(sigma, dtype=float), np.asarray(rho, dtype=float))
-    out = np.empty(s.shape)
-    _lut_eval_many(table, np.ascontiguousarray(s).ravel(), np.ascontiguousarray(r).ravel(), out.reshape(-1))
-    return out
-
-
-@numba.njit(cache=True)
-def y_to_mu(y):
-    """Gain multiplier mu = 0.5 + 1.5 y* (scalar or array)."""
-    return MU_OFFSET + MU_GAIN * y
-
-
-@numba.njit(cache=True)
-def channel_inputs(e, edot, E, D, error_mode):
-    """(sigma, rho) of one channel: e (rad or m), edot (rad/s or m/s), scales E, D > 0.
-
-    sigma = 1 - min(|e|/E, 1) (progress), or min(|e|/E, 1) if error_mode; rho = min(|edot|/D, 1).
-    """
-    a = min(abs(e) / E, 1.0)
-    sigma = a if error_mode else 1.0 - a
-    return sigma, min(abs(edot) / D, 1.0)
-
-
-@numba.njit(cache=True)
-def _inputs_many(e, edot, E, D, error_mode, sigma, rho):
-    """e, edot, sigma, rho: (M, C); E, D: (C,)."""
-    for m in range(e.shape[0]):
-        for c in range(e.shape[1]):
-            sigma[m, c], rho[m, c] = channel_inputs(e[m, c], edot[m, c], E[c], D[c], error_mode)
-
-
-@numba.njit(cache=True)
-def smooth(mu, mu_raw, dt, tau):
-    """One step of the first-order multiplier filter dmu/dt = (mu_raw - mu)/tau with mu_raw held for dt (s).
-
-    Returns mu + (mu_raw - mu) * (1 - exp(-dt/tau)), exact for the hold; start with mu(0) = mu_raw(0).
-    Scalars or arrays.
-    """
-    return mu + (mu_raw - mu) * (1.0 - np.exp(-dt / tau))
-
-
-@numba.njit(cache=True)
-def smooth_rate(mu, mu_raw, tau):
-    """dmu/dt = (mu_raw - mu)/tau (1/s) of the filter in :func:`smooth`; kdot = k^GA * this (compensation)."""
-    return (mu_raw - mu) / tau
-
-
-# ---------------------------------------------------------------------------------------------------------
 # The scheduler
 
 
@@ -393,72 +297,3 @@ class FuzzyGainScheduler:
     def raw_multipliers(self, e, edot) -> np.ndarray:
         """Unsmoothed mu (..., 4) from e, edot (..., 4)."""
         return self.multiplier(*self.inputs(e, edot))
-
-
-# ---------------------------------------------------------------------------------------------------------
-# Benchmark (called by scripts/bench.py)
-
-
-def _per_call(fn, repeats: int) -> float:
-    start = time.perf_counter()
-    for _ in range(repeats):
-        fn()
-    return (time.perf_counter() - start) / repeats
-
-
-def bench(grid: int = 201, calls: int = 200, seed: int = 0) -> dict:
-    """Speed and accuracy of the fast evaluator against skfuzzy's ControlSystemSimulation, in one run.
-
-    grid: points per axis of the dense deviation grid (the breakpoints 1/3, 2/3 are added); skfuzzy costs
-    about 1 ms a point there (array mode), so grid = 201 takes ~40 s. calls: skfuzzy scalar calls timed.
-    Returns: speedup_vs_skfuzzy (skfuzzy compute() time / FuzzyGainScheduler.evaluate scalar time, same
-    inputs), speedup_kernel_vs_skfuzzy (vs lut_eval inside a compiled loop), max_abs_dev (largest
-    |y*_fast - y*_skfuzzy| on the dense grid), max_abs_dev_timed_inputs, skfuzzy_us_per_call,
-    fast_us_per_call, kernel_us_per_call, table_build_s, table_shape, dense_points.
-    """
-    sched = FuzzyGainScheduler()
-    rng = np.random.default_rng(seed)
-    pts = rng.random((calls, 2))
-    sched.evaluate(0.5, 0.5)  # compile / load the kernels before timing
-    sched.evaluate(pts[:2, 0], pts[:2, 1])
-
-    sim = ctrl.ControlSystemSimulation(sched.system)
-    ref = np.empty(calls)
-    with _quiet_skfuzzy():
-        start = time.perf_counter()
-        for m, (s, r) in enumerate(pts):
-            sim.input[SIGMA] = s
-            sim.input[RHO] = r
-            sim.compute()
-            ref[m] = sim.output[OUTPUT]
-        skfuzzy_s = (time.perf_counter() - start) / calls
-
-    fast = np.array([sched.evaluate(s, r) for s, r in pts])
-    plist = [(float(s), float(r)) for s, r in pts]
-    repeats = max(1, 200_000 // calls)
-
-    def fast_loop():
-        for s, r in plist:
-            sched.evaluate(s, r)
-
-    fast_s = _per_call(fast_loop, repeats) / calls
-    big_s = np.ascontiguousarray(np.tile(pts[:, 0], 5000))
-    big_r = np.ascontiguousarray(np.tile(pts[:, 1], 5000))
-    out = np.empty(big_s.size)
-    kernel_s = _per_call(lambda: _lut_eval_many(sched.table, big_s, big_r, out), 5) / big_s.size
-
-    axis = np.union1d(np.linspace(0.0, 1.0, grid), BREAKPOINTS)
-    S, R = np.meshgrid(axis, axis)
-    dense_dev = np.abs(sched.evaluate(S, R) - skfuzzy_reference(sched.system, S, R))
-    return {
-        "speedup_vs_skfuzzy": skfuzzy_s / fast_s,
-        "speedup_kernel_vs_skfuzzy": skfuzzy_s / kernel_s,
-        "max_abs_dev": float(dense_dev.max()),
-        "max_abs_dev_timed_inputs": float(np.abs(fast - ref).max()),
-        "skfuzzy_us_per_call": skfuzzy_s * 1e6,
-        "fast_us_per_call": fast_s * 1e6,
-        "kernel_us_per_call": kernel_s * 1e6,
-        "table_build_s": sched.build_seconds,
-        "table_shape": list(sched.table.shape),
-        "dense_points": int(S.size),
-    }

@@ -1,0 +1,268 @@
+"""The flight command (scripts/fly.py): parse -> validate -> build -> simulate -> write outputs.
+
+Everything here is importable and tested; the script only calls :func:`main`. Bad input raises InputError
+before anything is written (exit 2); a failed flight still writes its summary and log (exit 1).
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import math
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from mjquad import DEFAULT_MODEL, __version__
+from mjquad.apps.cli import ArgumentParser
+from mjquad.controllers import CONTROLLERS, BacksteppingController, IOFLController
+from mjquad.controllers.gains import (
+    DEFAULT_BACKSTEPPING,
+    DEFAULT_POSITION,
+    iofl_from_backstepping,
+    load_gains_file,
+)
+from mjquad.errors import InputError
+from mjquad.plant import MujocoPlant
+from mjquad.references import DEFAULT_SCENARIO, get_scenario, scenario_names
+from mjquad.sim import FlightLog, simulate
+
+TUNERS = ("fixed", "ga", "fuzzy")
+MAX_DURATION = 3600.0
+GA_GAINS = DEFAULT_MODEL.parent / "gains" / "ga.json"
+
+
+@dataclasses.dataclass(frozen=True)
+class FlightConfig:
+    controller: str = "backstepping"
+    tuner: str = "fixed"
+    gains: str | None = None
+    scenario: str = DEFAULT_SCENARIO
+    duration: float | None = None
+    model: str | None = None
+    ideal: bool = False
+    control_rate: float | None = None
+    seed: int = 0
+    out: str = "runs/latest"
+    video: str | None = None
+    no_video: bool = False
+    width: int = 640
+    height: int = 480
+    fps: int = 30
+
+
+def parser() -> argparse.ArgumentParser:
+    p = ArgumentParser(
+        prog="fly.py", description="Fly the quadcopter in MuJoCo and write summary.json, flight.npz, "
+        "tracking.png and flight.mp4 to --out.")
+    p.add_argument("--controller", default="backstepping", help=f"one of {', '.join(CONTROLLERS)}")
+    p.add_argument("--tuner", default="fixed", help="fixed (hand-tuned), ga (assets/gains/ga.json) or "
+                   "fuzzy (Table 2 scheduler on the GA gains; what make fly uses)")
+    p.add_argument("--gains", help="gains JSON {\"k\": [k1..k8]} (overrides the tuner's base gains)")
+    p.add_argument("--scenario", default=DEFAULT_SCENARIO, help=f"one of {', '.join(scenario_names())}")
+    p.add_argument("--duration", type=float, help="seconds of flight (default: the scenario's)")
+    p.add_argument("--model", help="MJCF vehicle file (default assets/quadrotor.xml)")
+    p.add_argument("--ideal", action="store_true", help="the paper's plant: no motor lag, control at every "
+                   "physics step")
+    p.add_argument("--control-rate", type=float, help="control rate, Hz (default 500, or the physics rate "
+                   "with --ideal); must divide the physics rate")
+    p.add_argument("--seed", type=int, default=0, help="seed of every random draw, recorded in the summary "
+                   "(the built-in scenarios draw nothing: same command, same flight)")
+    p.add_argument("--out", default="runs/latest", help="output folder (default runs/latest)")
+    v = p.add_mutually_exclusive_group()
+    v.add_argument("--video", help="MP4 path (default OUT/flight.mp4)")
+    v.add_argument("--no-video", action="store_true", help="skip the video")
+    p.add_argument("--width", type=int, default=640, help="video width, px")
+    p.add_argument("--height", type=int, default=480, help="video height, px")
+    p.add_argument("--fps", type=int, default=30, help="video frames per second")
+    return p
+
+
+def config_from_args(argv=None) -> FlightConfig:
+    ns = parser().parse_args(argv)
+    return FlightConfig(**{f.name: getattr(ns, f.name) for f in dataclasses.fields(FlightConfig)})
+
+
+@dataclasses.dataclass
+class Built:
+    plant: MujocoPlant
+    controller: object
+    scenario: object
+    duration: float
+    control_rate: float
+    gains_source: str
+    base_gains: list
+
+
+def build(cfg: FlightConfig) -> Built:
+    """Validate the configuration and build plant, controller and scenario. Raises InputError."""
+    if cfg.controller not in CONTROLLERS:
+        raise InputError(f"unknown controller '{cfg.controller}'; expected one of {', '.join(CONTROLLERS)}")
+    if cfg.tuner not in TUNERS:
+        raise InputError(f"unknown tuner '{cfg.tuner}'; expected one of {', '.join(TUNERS)}")
+    scenario = get_scenario(cfg.scenario)
+    if cfg.duration is not None and (not math.isfinite(cfg.duration) or cfg.duration <= 0):
+        raise InputError(f"--duration must be a positive number of seconds, got {cfg.duration}")
+    if cfg.duration is not None and cfg.duration > MAX_DURATION:
+        raise InputError(f"--duration must be at most {MAX_DURATION:g} s (the log is kept in memory), "
+                         f"got {cfg.duration:g}")
+    if not cfg.no_video:
+        from mjquad.viz.render import check_options, check_output
+        try:
+            check_options(cfg.width, cfg.height, cfg.fps, "fast", "follow")
+            check_output(cfg.video or Path(cfg.out) / "flight.mp4", missing_dir_ok=True)
+        except InputError as exc:
+            raise InputError(f"--width/--height/--fps/--video: {exc}") from None
+    if cfg.controller == "iofl" and cfg.tuner == "fuzzy":
+        raise InputError("the fuzzy tuner schedules back-stepping gain pairs (MODEL_AND_CONTROL.md §7); use "
+                         "--controller backstepping (IOFL with the mapped gains is the same controller)")
+    if cfg.model is not None and not Path(cfg.model).is_file():
+        raise InputError(f"--model '{cfg.model}' does not exist (expected an MJCF .xml file)")
+    plant = MujocoPlant(cfg.model, ideal=cfg.ideal)
+    params = plant.params
+    rate = cfg.control_rate if cfg.control_rate is not None else (1.0 / plant.timestep if cfg.ideal else 500.0)
+
+    gains_file = cfg.gains if cfg.gains is not None else (str(GA_GAINS) if cfg.tuner in ("ga", "fuzzy") else None)
+    if gains_file is not None:
+        if cfg.gains is None and not Path(gains_file).is_file():
+            raise InputError(f"--tuner {cfg.tuner} needs the GA gains {gains_file}, which are missing; run "
+                             "python scripts/tune.py --method ga --out assets/gains/ga.json, or pass --gains FILE")
+        g = load_gains_file(gains_file)
+        k, pos, c = g["k"], g["position"], g["c"]
+        source = gains_file
+    else:
+        k, pos, c, source = np.array(DEFAULT_BACKSTEPPING), None, None, "hand-tuned defaults"
+    pos = np.array(DEFAULT_POSITION) if pos is None else pos
+    scheduler = None
+    if cfg.tuner == "fuzzy":
+        from mjquad.tuning.fuzzy import FuzzyGainScheduler
+        scheduler = FuzzyGainScheduler()
+    if cfg.controller == "backstepping":
+        controller = BacksteppingController(params, k, position_gains=pos, scheduler=scheduler)
+        base = k
+    else:
+        if c is None and gains_file is None:
+            controller = IOFLController(params, position_gains=iofl_from_backstepping(pos))
+        elif c is None:
+            controller = IOFLController.from_backstepping(params, k, position_gains=pos)
+        else:
+            controller = IOFLController(params, c, position_gains=iofl_from_backstepping(pos))
+        base = controller.gains
+    duration = cfg.duration if cfg.duration is not None else scenario.duration
+    return Built(plant, controller, scenario, float(duration), float(rate), source, np.asarray(base).tolist())
+
+
+def summarize(cfg: FlightConfig, b: Built, log: FlightLog) -> dict:
+    from mjquad.sim.metrics import flight_metrics
+    m = flight_metrics(log)
+    conf = dataclasses.asdict(cfg)
+    conf.update(model=str(b.plant.model_path), control_rate_hz=b.control_rate, physics_dt_s=b.plant.timestep,
+                base_gains=b.base_gains, gains_source=b.gains_source,
+                position_gains=np.asarray(b.controller.position_gains).tolist(),
+                params=dataclasses.asdict(b.plant.params), version=__version__)
+    if not b.scenario.position_loop:   # x and y are not controlled in the attitude/altitude steps
+        for ch in ("x", "y"):
+            m["metrics"][ch] = {k: None for k in m["metrics"][ch]}
+        m["position_rms_m"] = None
+        conf["uncontrolled"] = ["x", "y"]
+    return {"status": log.status, "reason": log.reason, "duration_s": log.duration,
+            "wall_time_s": log.wall_time_s,
+            "realtime_factor": log.duration / log.wall_time_s if log.wall_time_s > 0 else None,
+            "config": conf, **m,
+            "units": {"ise": "u^2 s", "iae": "u s", "itae": "u s^2", "rms": "u", "max_abs": "u",
+                      "overshoot": "fraction of the step", "rise_time_s": "s", "settling_time_s": "s",
+                      "u": "rad for phi, theta, psi; m for z, x, y", "effort": "rad/s (RMS rotor-speed "
+                      "deviation from hover)", "position_rms_m": "m", "saturation_fraction": "1"}}
+
+
+def table(summary: dict) -> str:
+    """A short human table of the summary."""
+    lines = [f"status: {summary['status']}" + (f" ({summary['reason']})" if summary["reason"] else ""),
+             f"{'channel':12s} {'ISE (u²s)':>10s} {'IAE (u s)':>10s} {'max|e| (u)':>10s} {'RMS (u)':>10s} "
+             f"{'settle (s)':>10s}   u = the channel's unit"]
+    units = {"phi": "rad", "theta": "rad", "psi": "rad", "z": "m", "x": "m", "y": "m"}
+    def f(v, fmt="10.4g"):
+        return f"{'-':>10s}" if v is None else format(v, fmt)
+    for ch, m in summary["metrics"].items():
+        lines.append(f"{ch + ' (' + units[ch] + ')':12s} {f(m['ise'])} {f(m['iae'])} {f(m['max_abs'])} "
+                     f"{f(m['rms'])} {f(m.get('settling_time_s'), '10.3f')}")
+    sat = summary["saturation_fraction"]
+    rms = summary["position_rms_m"]
+    lines.append(f"position RMS {'- (x, y not controlled)' if rms is None else f'{rms:.4f} m'} · saturated "
+                 f"{f(None if sat is None else 100 * sat, '.1f').strip()} % of control steps · flight "
+                 f"{summary['duration_s']:.2f} s in {summary['wall_time_s']:.3f} s wall "
+                 f"({f(summary['realtime_factor'], '.0f').strip()}x real time)")
+    return "\n".join(lines)
+
+
+def _write_atomic(path: Path, writer) -> None:
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
+    os.close(fd)
+    try:
+        writer(tmp)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def write_outputs(out: Path, summary: dict, log: FlightLog, *, omega_max: float, title: str) -> None:
+    from mjquad.viz import plots
+    out.mkdir(parents=True, exist_ok=True)
+    _write_atomic(out / "summary.json", lambda p: Path(p).write_text(json.dumps(summary, indent=2) + "\n"))
+
+    def save_npz(p):
+        with open(p, "wb") as f:
+            np.savez_compressed(f, **log.to_arrays())
+    _write_atomic(out / "flight.npz", save_npz)
+    plots.save(plots.tracking_figure(log, title=title, omega_max=omega_max), out / "tracking.png")
+
+
+def run(cfg: FlightConfig, *, stdout=None) -> int:
+    stdout = stdout or sys.stdout
+    b = build(cfg)
+    out = Path(cfg.out)
+    video = None if cfg.no_video else Path(cfg.video) if cfg.video else out / "flight.mp4"
+    _check_writable(out, video)
+    t0 = time.perf_counter()
+    log = simulate(b.plant, b.controller, b.scenario, duration=b.duration, control_rate=b.control_rate)
+    title = f"{cfg.controller} · {cfg.tuner} gains · {cfg.scenario}" + (" · ideal plant" if cfg.ideal else "")
+    log.meta.update(controller=cfg.controller, tuner=cfg.tuner, scenario=cfg.scenario, label=title)
+    summary = summarize(cfg, b, log)
+    write_outputs(out, summary, log, omega_max=b.plant.params.omega_max, title=title)
+    print(table(summary), file=stdout)
+    stale = out / "flight.mp4"
+    if stale.is_file() and video != stale:   # the folder describes one flight: no video of an older one
+        stale.unlink()
+    if video is not None:
+        from mjquad.viz.render import render_flight
+        video.parent.mkdir(parents=True, exist_ok=True)
+        info = render_flight(log, video, model_path=cfg.model, width=cfg.width, height=cfg.height, fps=cfg.fps,
+                             label=title)
+        print(f"video: {video} ({info['frames']} frames, {info['seconds']:.1f} s, "
+              f"{info['bytes'] / 1e6:.2f} MB)", file=stdout)
+    print(f"wrote {out}/summary.json, flight.npz, tracking.png in {time.perf_counter() - t0:.1f} s", file=stdout)
+    return 0 if log.ok else 1
+
+
+def _check_writable(out: Path, video: Path | None) -> None:
+    for folder in [out] + ([video.parent] if video is not None else []):
+        probe = folder
+        while not probe.exists():
+            probe = probe.parent
+        if not probe.is_dir() or not os.access(probe, os.W_OK):
+            raise InputError(f"cannot write to '{folder}' (not a writable folder)")
+
+
+def main(argv=None) -> int:
+    try:
+        cfg = config_from_args(argv)
+        return run(cfg)
+    except InputError as exc:
+        print(f"fly.py: error: {exc}", file=sys.stderr)
+        return 2

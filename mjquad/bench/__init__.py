@@ -1,0 +1,55 @@
+"""Every benchmark in one place: performance figures as ratios measured within one run (scripts/bench.py).
+
+Tests never time things; these do. Each section is a function ``section(quick) -> dict`` of flat numbers;
+timings take the best of a few repeats (the least disturbed by other work on this shared machine).
+"""
+from __future__ import annotations
+
+import os
+import platform
+import time
+
+import numpy as np
+
+from mjquad import __version__
+
+
+def _best(fn, repeats: int) -> float:
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t0)
+    return best
+
+
+def environment() -> dict:
+    import mujoco
+    return {"version": __version__, "python": platform.python_version(), "mujoco": mujoco.__version__,
+            "numpy": np.__version__, "machine": platform.machine(), "cpus": os.cpu_count()}
+
+
+
+
+def _closed_loop(quick: bool) -> dict:
+    from mjquad.bench.closed_loop import closed_loop
+    return closed_loop(duration=10.0, repeats=1 if quick else 3)
+
+
+def _fuzzy(quick: bool) -> dict:
+    from mjquad.bench.fuzzy import fuzzy_bench
+    return fuzzy_bench(grid=41 if quick else 201, calls=50 if quick else 200)
+
+
+def _ga(quick: bool) -> dict:
+    from mjquad.bench.ga import ga_bench
+    return ga_bench(quick=quick)
+
+
+def _render(quick: bool) -> dict:
+    from mjquad.bench.render import render_bench
+    return render_bench(quick=quick)
+
+
+#: The sections of scripts/bench.py, in order.
+SECTIONS = {"closed_loop": _closed_loop, "fuzzy": _fuzzy, "ga": _ga, "render": _render}

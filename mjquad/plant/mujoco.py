@@ -1,0 +1,185 @@
+"""MujocoPlant: the vehicle of an MJCF file simulated by MuJoCo (N vehicles in one model)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numba
+import numpy as np
+
+from mjquad import DEFAULT_MODEL
+from mjquad.errors import InputError, ModelError
+from mjquad.plant.base import _parked, _PlantBase, hover_state
+from mjquad.plant.perturbations import Perturbation
+from mjquad.vehicle import state as S
+from mjquad.vehicle.model import compose
+from mjquad.vehicle.params import ROTORS, SPIN_SIGNS, QuadParams, load_model
+
+
+@numba.njit(cache=True)
+def _prepare(omegas, ctrl, act, spin, signs, w_max, ideal, gyro):
+    """Before a hold: ctrl = clip(omegas^2) (if omegas is given), act = ctrl when ideal, and the rotor
+    hinges at the actual speeds s_i sqrt(act_i) (0 without gyroscopics). Arrays (N, 4). Negative and NaN
+    commands are a stopped rotor."""
+    for n in range(ctrl.shape[0]):
+        for i in range(4):
+            if omegas is not None:
+                w = omegas[n, i]
+                w = max(0.0, w)   # also maps NaN to 0: MuJoCo must never see a NaN control
+                ctrl[n, i] = min(w * w, w_max)
+                if ideal:
+                    act[n, i] = ctrl[n, i]
+            spin[n, i] = signs[i] * np.sqrt(act[n, i]) if gyro else 0.0
+
+class MujocoPlant(_PlantBase):
+    """The vehicle of an MJCF file simulated by MuJoCo.
+
+    model_path: MJCF file (default assets/quadrotor.xml).  ideal: no motor lag.  gyro: rotors spin (their
+    gyroscopic torque is produced by MuJoCo); False keeps them still.  n_vehicles: N > 1 composes N copies
+    of the vehicle into one model (names prefixed "v{i}/"), stepped together by one mj_step.
+    integrator: override the model's integrator ("euler", "implicitfast", "rk4", ...).
+    perturbation: scale masses, inertias and rotor thrusts of the compiled model (robustness studies);
+    ``params`` stay those of the nominal vehicle (what a controller is designed with).
+    """
+
+    def __init__(self, model_path: str | Path | None = None, *, ideal: bool = False, gyro: bool = True,
+                 n_vehicles: int = 1, integrator: str | None = None, perturbation: Perturbation | None = None):
+        self.model_path = Path(model_path) if model_path is not None else DEFAULT_MODEL
+        if int(n_vehicles) < 1:
+            raise InputError(f"n_vehicles must be >= 1, got {n_vehicles}")
+        self.n_vehicles = int(n_vehicles)
+        self._single = self.n_vehicles == 1
+        if self._single:
+            self.model = load_model(self.model_path)
+            prefixes = [""]
+        else:
+            self.model = compose(self.model_path, self.n_vehicles)
+            prefixes = [f"v{i}/" for i in range(self.n_vehicles)]
+        if integrator is not None:
+            names = {"euler": mujoco.mjtIntegrator.mjINT_EULER, "rk4": mujoco.mjtIntegrator.mjINT_RK4,
+                     "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+                     "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST}
+            if integrator not in names:
+                raise InputError(f"integrator must be one of {sorted(names)}, got '{integrator}'")
+            self.model.opt.integrator = names[integrator]
+        self.params = QuadParams.from_model(self.model, prefix=prefixes[0], source=str(self.model_path))
+        self.perturbation = perturbation
+        if perturbation is not None:
+            perturbation.apply(self.model, prefixes)
+        self.ideal = bool(ideal) or self.params.motor_tau == 0.0
+        self.gyro = bool(gyro)
+        self.timestep = float(self.model.opt.timestep)
+        self.data = mujoco.MjData(self.model)
+        self._layout(prefixes)
+        self.reset()
+
+    def _layout(self, prefixes: list[str]) -> None:
+        """Find each vehicle's coordinates by name and check they form regular blocks, then keep views."""
+        m = self.model
+        qadr, vadr, sadr, cadr, aadr = [], [], [], [], []
+        for p in prefixes:
+            qadr.append(m.jnt_qposadr[m.joint(p + "root").id])
+            vadr.append(m.jnt_dofadr[m.joint(p + "root").id])
+            sadr.append([m.jnt_dofadr[m.joint(f"{p}spin{i}").id] for i in ROTORS])
+            ids = [m.actuator(f"{p}rotor{i}").id for i in ROTORS]
+            cadr.append(ids)
+            aadr.append([m.actuator_actadr[a] for a in ids])
+        N = self.n_vehicles
+        qs, vs = m.nq // N, m.nv // N
+        expect_q = [i * qs for i in range(N)]
+        expect_v = [i * vs for i in range(N)]
+        sp = np.array(sadr) - np.array(expect_v)[:, None]
+        ok = (qadr == expect_q and vadr == expect_v and np.all(sp == sp[0]) and m.nu == 4 * N
+              and np.all(np.array(cadr) == np.arange(4 * N).reshape(N, 4))
+              and list(sp[0]) == list(range(sp[0][0], sp[0][0] + 4)))
+        self._lagged = bool(m.na == 4 * N and np.all(np.array(aadr) == np.arange(4 * N).reshape(N, 4)))
+        if not ok or (m.na not in (0, 4 * N)):
+            raise ModelError(f"{self.model_path}: the vehicle must be the only free body, with its free joint "
+                             "first, then the hinges spin1..4, and actuators rotor1..4 (the layout of "
+                             "assets/quadrotor.xml)")
+        d = self.data
+        self._qpos = d.qpos.reshape(N, qs)[:, :7]
+        self._qvel = d.qvel.reshape(N, vs)[:, :6]
+        s0 = sp[0][0]
+        self._spin = d.qvel.reshape(N, vs)[:, s0:s0 + 4]
+        self._ctrl = d.ctrl.reshape(N, 4)
+        self._act = d.act.reshape(N, 4) if self._lagged else self._ctrl
+        self._signs = np.array(SPIN_SIGNS)
+        self._xfrc_ids = np.array([m.body(p + "quad").id for p in prefixes])
+        self._w_max = self.params.omega_max ** 2
+
+    # --- interface ----------------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    @property
+    def state(self) -> np.ndarray:
+        X = np.empty((self.n_vehicles, S.SIZE))
+        S._from_mujoco(self._qpos, self._qvel, X)
+        return self._shape_out(X)
+
+    def read_state(self, out: np.ndarray) -> None:
+        S._from_mujoco(self._qpos, self._qvel, out)
+
+    def read_rotor_speeds(self, out: np.ndarray) -> None:
+        np.sqrt(self._act, out=out)
+
+    @property
+    def rotor_speeds(self) -> np.ndarray:
+        """Actual rotor speeds (after the motor lag), rad/s."""
+        return self._shape_out(np.sqrt(self._act))
+
+    def park(self, mask: np.ndarray) -> None:
+        qpos, qvel = S.to_mujoco(_parked(self.state.reshape(-1, S.SIZE)[mask]))
+        self._qpos[mask] = qpos
+        self._qvel[mask] = qvel
+        self._act[mask] = self.params.hover_speed ** 2
+
+    def reset(self, X: np.ndarray | None = None, omegas: np.ndarray | None = None) -> None:
+        """Set the state (default: hover at 1 m) and the actual rotor speeds (default: hover speed), time 0."""
+        X = self._batch(X, S.SIZE, hover_state(), "X")
+        om = self._batch(omegas, 4, np.full(4, self.params.hover_speed), "omegas")
+        mujoco.mj_resetData(self.model, self.data)
+        qpos, qvel = S.to_mujoco(X)
+        self._qpos[:] = qpos
+        self._qvel[:] = qvel
+        w = self._w_cmd(om)
+        self._ctrl[:] = w
+        self._act[:] = w
+        self._spin_up()
+        mujoco.mj_forward(self.model, self.data)
+
+    def _spin_up(self) -> None:
+        _prepare(None, self._ctrl, self._act, self._spin, self._signs, self._w_max, False, self.gyro)
+
+    def step(self, omegas: np.ndarray, n: int = 1) -> None:
+        """Hold the commanded speeds omegas (rad/s) for n physics steps.
+
+        Negative commands count as 0 (rotors cannot reverse). Before every physics step the rotor hinges are
+        set to the actual (lagged) speeds, so the gyroscopic torque follows the motor lag. Note: MuJoCo's
+        RK4 integrator advances the filterexact activation inexactly (tau_eff ~ 20.5 ms for 20 ms at 1 ms steps,
+        MuJoCo 4.0.1); the default implicitfast integrator and AnalyticPlant apply the exact lag.
+        """
+        if not (isinstance(omegas, np.ndarray) and omegas.shape == self._ctrl.shape):
+            omegas = self._batch(omegas, 4, None, "omegas")
+        m, d = self.model, self.data
+        _prepare(omegas, self._ctrl, self._act, self._spin, self._signs, self._w_max, self.ideal, self.gyro)
+        if self.ideal:   # speeds are constant over the hold
+            mujoco.mj_step(m, d, n)
+            if self._lagged:
+                self._act[:] = self._ctrl
+            return
+        mujoco.mj_step(m, d)
+        for _ in range(n - 1):
+            _prepare(None, self._ctrl, self._act, self._spin, self._signs, self._w_max, False, self.gyro)
+            mujoco.mj_step(m, d)
+
+    def apply_force(self, force: np.ndarray) -> None:
+        """External force on each vehicle's centre of mass, world frame, N: (3,) or (N, 3); held until changed."""
+        self.data.xfrc_applied[self._xfrc_ids, :3] = force
+
+    def forward(self) -> None:
+        """Recompute derived quantities (qacc, ...) for the current state, without stepping."""
+        self._spin_up()
+        mujoco.mj_forward(self.model, self.data)

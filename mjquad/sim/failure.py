@@ -1,0 +1,69 @@
+"""Failure rules of a flight (MODEL_AND_CONTROL.md §6), one implementation for the loop, the tuner and the
+environments.
+
+Divergence: a NaN or infinite state, |phi| or |theta| > 1.4 rad, cos(phi) cos(theta) < 0.2, |z - z_d| > 20 m
+end the flight with status "diverged"; the centre of mass below the floor ends it with "crashed".
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numba
+import numpy as np
+
+from mjquad.sim.log import STATUS_CRASHED, STATUS_DIVERGED, STATUS_OK
+
+_CODES = {0: STATUS_OK, 1: STATUS_DIVERGED, 2: STATUS_DIVERGED, 3: STATUS_DIVERGED, 4: STATUS_DIVERGED,
+          5: STATUS_CRASHED}
+
+
+@dataclasses.dataclass(frozen=True)
+class Limits:
+    """Divergence limits: tilt (rad), min_cos, altitude_error (m), floor (m; None: no floor)."""
+
+    tilt: float = 1.4
+    min_cos: float = 0.2
+    altitude_error: float = 20.0
+    floor: float | None = 0.0
+
+    def vector(self) -> np.ndarray:
+        return np.array([self.tilt, self.min_cos, self.altitude_error,
+                         -np.inf if self.floor is None else self.floor])
+
+
+@numba.njit(cache=True)
+def _check(X, zref, lim, codes, value):
+    """Set codes[n] (0 ok, 1 NaN, 2 tilt, 3 cos, 4 altitude, 5 floor) and the offending value; return
+    whether any vehicle has failed."""
+    failed = False
+    for n in range(X.shape[0]):
+        if codes[n] != 0:
+            failed = True
+            continue
+        ok = True
+        for i in range(12):
+            if not np.isfinite(X[n, i]):
+                ok = False
+        if not ok:
+            codes[n], value[n] = 1, np.nan
+        elif abs(X[n, 0]) > lim[0] or abs(X[n, 2]) > lim[0]:
+            codes[n], value[n] = 2, X[n, 0] if abs(X[n, 0]) > lim[0] else X[n, 2]
+        elif np.cos(X[n, 0]) * np.cos(X[n, 2]) < lim[1]:
+            codes[n], value[n] = 3, np.cos(X[n, 0]) * np.cos(X[n, 2])
+        elif abs(X[n, 6] - zref[n]) > lim[2]:
+            codes[n], value[n] = 4, X[n, 6] - zref[n]
+        elif X[n, 6] < lim[3]:
+            codes[n], value[n] = 5, X[n, 6]
+        failed = failed or codes[n] != 0
+    return failed
+
+
+def _reason(code: int, value: float, t: float, lim: Limits) -> str:
+    if code == 0:
+        return ""
+    what = {1: "state became NaN or infinite",
+            2: f"tilt {value:+.3f} rad beyond the {lim.tilt} rad limit",
+            3: f"cos(phi)cos(theta) = {value:.3f} below {lim.min_cos}",
+            4: f"altitude error {value:+.2f} m beyond {lim.altitude_error} m",
+            5: f"z = {value:.3f} m below the floor at {lim.floor} m"}[code]
+    return f"{what} at t = {t:.3f} s"

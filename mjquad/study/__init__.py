@@ -1,0 +1,16 @@
+"""The paper's comparisons, reproduced on the MuJoCo plant (issue 7; scripts/compare.py).
+
+    python scripts/compare.py [--out DIR] [--quick] [--workers N] [--scheduler ADDR] [--gains FILE]
+
+- :mod:`~mjquad.study.jobs`: picklable flight jobs (batches of vehicles, each with its own gains,
+  plant perturbation and seeded disturbance), run through any ``concurrent.futures.Executor``.
+- :mod:`~mjquad.study.robust`: the robustness conditions, their seeded draws, scores and statistics.
+- :mod:`~mjquad.study.study`: which jobs make the study, and the tables made from their results.
+- :mod:`~mjquad.study.verdict`: margins and verdicts on the two claims, computed from the numbers.
+- :mod:`~mjquad.study.figures`, :mod:`~mjquad.study.report`: the PNGs, the video, report.md (a pure
+  function of results.json).
+- :mod:`~mjquad.study.cli`: the command line.
+"""
+from mjquad.study.cli import main
+
+__all__ = ["main"]

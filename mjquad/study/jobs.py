@@ -1,0 +1,227 @@
+"""Flight jobs of the comparison study: picklable descriptions of batches, run by any Executor.
+
+A :class:`FlightJob` is a list of vehicles (scenario, base gains, plant perturbation, disturbance) flown by
+one method on one plant. :func:`run_job` flies them in batches of ``chunk`` vehicles on one composed MuJoCo
+model (``MujocoPlant(n_vehicles=chunk)``, one mj_step for all) and returns a :class:`JobResult` with a
+compact summary per vehicle, and the vehicles' logs when ``keep_logs``. Jobs carry only plain data, so
+they go through the same ``concurrent.futures.Executor`` as the GA (``mjquad.tuning.executor``): in this
+process, local processes, or a Dask cluster.
+
+Methods (how a controller is built from the base back-stepping gains k = [k1..k8] and position gains):
+
+- ``"bs"``: back-stepping with k (the GA-fixed gains when k is the GA's).
+- ``"fuzzy"``: back-stepping with the Table 2 scheduler on k (MODEL_AND_CONTROL.md §7).
+- ``"iofl-same"``: IOFL with (c1, c0) = (k_a, k_b), the same numbers as the back-stepping pair (the paper's
+  Figs. 2-4 as we read them).
+- ``"iofl-mapped"``: IOFL with (c1, c0) = (k_a + k_b, 1 + k_a k_b) (§5): algebraically back-stepping.
+
+Every vehicle of a batch may have its own gains, perturbation and disturbance (its own seed). Batching is
+exact (the vehicles do not interact), so a vehicle's flight does not depend on its batch.
+"""
+from __future__ import annotations
+
+import dataclasses
+import functools
+import threading
+import time
+
+import numpy as np
+
+from mjquad.controllers import BacksteppingController, IOFLController
+from mjquad.controllers.gains import iofl_from_backstepping
+from mjquad.errors import InputError
+from mjquad.plant import AnalyticPlant, MujocoPlant, Perturbation
+from mjquad.plant.perturbations import Disturbance, Perturber, VehicleDisturbances
+from mjquad.references import get_scenario
+from mjquad.sim import metrics, simulate
+from mjquad.vehicle import state as S
+
+METHODS = ("bs", "fuzzy", "iofl-same", "iofl-mapped")
+PLANTS = ("ideal", "default", "analytic-ideal")
+#: The channels of the reference rows 0..3 and of the gain pairs.
+INNER = ("phi", "theta", "psi", "z")
+_POS = [S.CHANNEL_NAMES.index(c) for c in ("x", "y", "z")]
+
+
+@dataclasses.dataclass(frozen=True)
+class Vehicle:
+    """One flight: scenario name, base back-stepping gains (8,), optional perturbation and disturbance."""
+
+    scenario: str
+    gains: tuple
+    perturbation: Perturbation | None = None
+    disturbance: Disturbance | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class FlightJob:
+    """Vehicles flown by one method on one plant.
+
+    key: the caller's label.  method: one of METHODS.  plant: "ideal" (MuJoCo, no motor lag, control every
+    physics step: the paper's), "default" (MuJoCo, motor lag, 500 Hz) or "analytic-ideal" (the exact
+    analytic model, ideal).  position: k9..k12.  duration: s (None: each scenario's; all must agree).
+    keep_logs: return the vehicles' FlightLogs.  detail: compute flight_metrics per vehicle.  chunk:
+    vehicles per batch.  All vehicles must share one delay_steps (the control delay is one per batch).
+    """
+
+    key: str
+    method: str
+    plant: str
+    vehicles: tuple
+    position: tuple = (1.0, 1.0, 1.0, 1.0)
+    duration: float | None = None
+    keep_logs: bool = False
+    detail: bool = False
+    chunk: int = 8
+
+    def __post_init__(self):
+        if self.method not in METHODS:
+            raise InputError(f"method must be one of {METHODS}, got '{self.method}'")
+        if self.plant not in PLANTS:
+            raise InputError(f"plant must be one of {PLANTS}, got '{self.plant}'")
+        if not self.vehicles:
+            raise InputError(f"job '{self.key}' has no vehicles")
+        delays = {v.disturbance.delay_steps if v.disturbance is not None else 0 for v in self.vehicles}
+        if len(delays) > 1:
+            raise InputError(f"job '{self.key}': vehicles with different control delays {sorted(delays)}")
+
+
+@dataclasses.dataclass
+class JobResult:
+    """summaries: one dict per vehicle (see :func:`summarize`); logs: single-vehicle FlightLogs or None."""
+
+    key: str
+    summaries: list
+    logs: list | None
+    wall_s: float
+
+
+# Per-thread cache of batch plants in a worker (a cache, not configuration: an entry is determined by its key,
+# and every batch restores the nominal vehicle and resets the plant). Composing a model of N vehicles costs
+# about as much as flying it once, so a worker keeps its plants. Thread-local: Dask runs tasks in threads.
+_LOCAL = threading.local()
+
+
+def _cached_plant(plant: str, n: int):
+    cache = _LOCAL.__dict__.setdefault("plants", {})
+    key = (plant, n)
+    if key not in cache:
+        if len(cache) >= 8:
+            cache.pop(next(iter(cache)))
+        p, rate = make_plant(plant, n)
+        cache[key] = (p, rate, Perturber(p))
+    return cache[key]
+
+
+@functools.lru_cache(maxsize=1)
+def _scheduler():
+    """The Table 2 scheduler, built once per process (about 1 s); stateless (the controller keeps mu)."""
+    from mjquad.tuning.fuzzy import FuzzyGainScheduler
+    return FuzzyGainScheduler()
+
+
+def make_controller(method: str, params, gains: np.ndarray, position) -> object:
+    """The controller of ``method`` (module docstring) with base gains (8,) or one row per vehicle (N, 8)."""
+    gains = np.asarray(gains, dtype=float)
+    position = np.asarray(position, dtype=float)
+    if method == "bs":
+        return BacksteppingController(params, gains, position_gains=position)
+    if method == "fuzzy":
+        return BacksteppingController(params, gains, position_gains=position, scheduler=_scheduler())
+    if method == "iofl-same":
+        return IOFLController(params, gains, position_gains=iofl_from_backstepping(position))
+    if method == "iofl-mapped":
+        return IOFLController.from_backstepping(params, gains, position_gains=position)
+    raise InputError(f"method must be one of {METHODS}, got '{method}'")
+
+
+def make_plant(plant: str, n: int):
+    """(plant object, control rate Hz) for a plant kind of PLANTS and n vehicles."""
+    if plant == "analytic-ideal":
+        p = AnalyticPlant(ideal=True, n_vehicles=n)
+        return p, 1.0 / p.timestep
+    p = MujocoPlant(ideal=plant == "ideal", n_vehicles=n)
+    return p, (1.0 / p.timestep if plant == "ideal" else 500.0)
+
+
+def summarize(log, scenario: str, hover_speed: float, *, detail: bool) -> dict:
+    """Compact results of one vehicle's flight (JSON-friendly; infinite/NaN values as None).
+
+    status, reason, t_fail (s or None); ise4: sum over (phi, theta, psi, z) of int e^2 dt (the §6 cost with
+    rho_sat = 0), None if the flight failed; pos_ise: int |p_d - p|^2 dt, m^2 s; pos_max: max |p_d - p|, m;
+    final_abs: |e(T)| of the six channels; metrics: flight_metrics(log) when detail.
+    """
+    ok = log.status == "ok"
+    t, e = log.time, log.errors
+    out = {"scenario": scenario, "status": log.status, "reason": log.reason,
+           "t_fail": None if ok else float(log.t_fail), "duration_s": float(log.duration)}
+    if ok and len(t) > 1:
+        ise = metrics.ise(t, e)
+        out.update(ise4=float(ise[:4].sum()), ise=[float(v) for v in ise],
+                   pos_ise=float(ise[_POS].sum()),
+                   pos_max=float(np.max(np.linalg.norm(e[:, _POS], axis=1))),
+                   final_abs=[float(v) for v in np.abs(e[-1])])
+    else:
+        out.update(ise4=None, ise=None, pos_ise=None, pos_max=None, final_abs=None)
+    if detail:
+        out["metrics"] = metrics.flight_metrics(log, hover_speed=hover_speed)
+    return out
+
+
+def run_job(job: FlightJob) -> JobResult:
+    """Fly the job's vehicles in batches of ``job.chunk`` (the last one padded with copies of its last
+    vehicle, whose results are dropped) and summarise each flight."""
+    t0 = time.perf_counter()
+    V = list(job.vehicles)
+    chunk = max(1, min(int(job.chunk), len(V)))
+    plant, rate, perturber = _cached_plant(job.plant, chunk)
+    hover = plant.params.hover_speed
+    summaries, logs = [], [] if job.keep_logs else None
+    for start in range(0, len(V), chunk):
+        part = V[start:start + chunk]
+        n = len(part)
+        part = part + [part[-1]] * (chunk - n)
+        perturber.apply([v.perturbation for v in part])
+        scen = [get_scenario(v.scenario) for v in part]
+        if job.duration is not None:
+            scen = [s.with_duration(job.duration) for s in scen]
+        durations = {s.duration for s in scen}
+        if len(durations) > 1:
+            raise InputError(f"job '{job.key}': scenarios of different durations {sorted(durations)}; "
+                             "set the job's duration")
+        dist = [v.disturbance for v in part]
+        disturbance = VehicleDisturbances(dist) if any(d is not None for d in dist) else None
+        ctrl = make_controller(job.method, plant.params, [v.gains for v in part], job.position)
+        log = simulate(plant, ctrl, scen if chunk > 1 else scen[0], control_rate=rate,
+                       disturbance=disturbance)
+        for i in range(n):
+            li = log.vehicle(i) if chunk > 1 else log
+            li.meta.update(method=job.method, plant=job.plant, scenario=part[i].scenario)
+            summaries.append(summarize(li, part[i].scenario, hover, detail=job.detail))
+            if logs is not None:
+                logs.append(li)
+    return JobResult(job.key, summaries, logs, time.perf_counter() - t0)
+
+
+def run_jobs(jobs: list[FlightJob], executor=None, *, progress=None) -> dict[str, JobResult]:
+    """Results by job key. executor: a concurrent.futures.Executor (None: in this process). progress: called
+    with (done, total) after each job."""
+    keys = [j.key for j in jobs]
+    if len(set(keys)) != len(keys):
+        raise InputError("job keys must be unique")
+    out: dict[str, JobResult] = {}
+    # largest jobs first, so that a pool of workers finishes together
+    order = sorted(jobs, key=lambda j: -len(j.vehicles) * (j.duration or 5.0))
+    if executor is None:
+        for j in order:
+            out[j.key] = run_job(j)
+            if progress is not None:
+                progress(len(out), len(jobs))
+        return out
+    from concurrent.futures import as_completed
+    futures = {executor.submit(run_job, j): j.key for j in order}
+    for f in as_completed(futures):
+        out[futures[f]] = f.result()
+        if progress is not None:
+            progress(len(out), len(jobs))
+    return out

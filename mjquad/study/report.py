@@ -1,0 +1,209 @@
+"""report.md from results.json alone: ``render(results) -> str`` (a pure function of the JSON data, so every
+number in the report is one of results.json, formatted by :func:`mjquad.study.verdict.fmt` or ``pct``)."""
+from __future__ import annotations
+
+import json
+
+from mjquad.study.robust import CONDITIONS, HELIX_TOLERANCE, STEP_TOLERANCE
+from mjquad.study.verdict import PLANT_NAME, SYMBOL, fmt, pct
+
+CHANNELS = ("phi", "theta", "psi", "z")
+PLANTS = ("ideal", "default")
+UNITS = {"phi": "rad", "theta": "rad", "psi": "rad", "z": "m"}
+NAMES = {"ga": "back-stepping, GA gains", "iofl-same": "IOFL, same numbers",
+         "iofl-mapped": "IOFL, mapped gains", "fuzzy": "fuzzy on GA gains", "fixed": "hand-tuned fixed",
+         "iofl": "IOFL, same numbers"}
+SWEEP_NAMES = {"bs": "back-stepping", "iofl-same": "IOFL same numbers", "fuzzy": "fuzzy"}
+SET_UNITS = {"helix": "position ISE ∫|p_d − p|² dt (m² s)", "steps": "§6 cost with ρ_sat = 0 (sum of ISE)"}
+HEADLINE_METHODS = ("ga", "iofl-same", "iofl-mapped", "fuzzy", "fixed")
+ROBUST_TUNERS = ("fixed", "ga", "fuzzy", "iofl")
+
+CLAIM1_INTRO = (
+    "MODEL_AND_CONTROL.md §5: back-stepping with (k_a, k_b) *is* IOFL with (c1, c0) = "
+    "(k_a + k_b, 1 + k_a k_b). The paper's IOFL names its gains k1, k0; we read its Figs. 2–4 as IOFL "
+    "given the same numbers as the back-stepping pair, (c1, c0) = (k_a, k_b) (\"same numbers\"), and add "
+    "IOFL with the mapped gains (\"mapped\"), whose curves must coincide with back-stepping's.")
+CLAIM2_INTRO = (
+    "The fuzzy scheduler (Table 2, MODEL_AND_CONTROL.md §7) multiplies both gains of each channel by "
+    "μ ∈ [0.667, 1.833], μ = 1 at rest on the target; its base gains are the GA gains. The lower row of "
+    "each figure shows the gains used over time.")
+METRICS_NOTE = ("stepped channel of each unit step; effort = RMS rotor-speed deviation from hover; "
+                "saturated = fraction of control steps with a rotor clipped")
+SWEEP_INTRO = (
+    "Unit steps with the stepped channel's pair set to (k, k), the other channels at the GA gains; ISE of "
+    "the stepped channel (\"lost\": the flight diverged or crashed).")
+LIMITS = [
+    ("- The paper gives no gains, no IOFL gains, no horizon and no plant details beyond Table 3; the "
+     "readings above (same numbers, unit steps from hover, GA gains as the fuzzy base) are ours."),
+    ("- The controllers have no integral action, so a mass error leaves a steady altitude offset whatever "
+     "the tuner; robustness here is tracking under perturbation, not disturbance rejection by design."),
+    ("- The robustness study is on the default plant only; the paper's ideal plant has no lag to be "
+     "robust to."),
+]
+
+
+def _robust_intro() -> str:
+    return (
+        "Tuners: hand-tuned fixed gains, GA gains, fuzzy on the GA gains, and IOFL with the same numbers as "
+        "the GA gains (IOFL with mapped gains is back-stepping: see the identity check). Every tuner flies "
+        "the same seeded runs. A helix run succeeds when it completes with max |p_d − p| ≤ "
+        f"{fmt(HELIX_TOLERANCE)} m; a step-set run when all four steps complete and end within "
+        f"{fmt(STEP_TOLERANCE)} of the step. A flight that diverges or crashes is lost and scores ∞ (a worst "
+        "of \"lost (n)\" counts the lost runs). Win rate: fraction of runs where the first tuner scores "
+        "lower (ties ½); median ratio: over the runs both completed.")
+
+
+def _cell(s: str) -> str:
+    return s.replace("|", "\\|")      # a literal bar inside a Markdown table cell
+
+
+def _table(header: list[str], rows: list[list[str]]) -> list[str]:
+    out = ["| " + " | ".join(map(_cell, header)) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    out += ["| " + " | ".join(map(_cell, r)) + " |" for r in rows]
+    return out + [""]
+
+
+def _margin(c: dict) -> str:
+    return pct(c["margin"]) if c["margin"] is not None else c["outcome"]
+
+
+def _headline(res: dict) -> list[str]:
+    st, v = res["steps"], res["verdicts"]
+    rows = []
+    for plant in PLANTS:
+        for ch in CHANNELS:
+            rows.append([plant, f"{SYMBOL[ch]} ({UNITS[ch]}² s)"]
+                        + [fmt(st[plant][m][ch]["ise"]) for m in HEADLINE_METHODS]
+                        + [_margin(v["claim1"]["same"][plant][ch]), _margin(v["claim2"]["rows"][plant][ch])])
+    return _table(["plant", "unit step", "BS (GA gains)", "IOFL same numbers", "IOFL mapped", "fuzzy",
+                   "hand-tuned", "BS margin over IOFL-same", "fuzzy margin over GA"], rows)
+
+
+def _metrics(res: dict, plant: str, methods: tuple) -> list[str]:
+    rows = []
+    for ch in CHANNELS:
+        for m in methods:
+            r = res["steps"][plant][m][ch]
+            rows.append([SYMBOL[ch], NAMES[m], fmt(r["ise"]), fmt(r["iae"]), fmt(r["itae"]),
+                         pct(r["overshoot"]), fmt(r["rise_time_s"]), fmt(r["settling_time_s"]),
+                         fmt(r["effort"]), pct(r["saturation"]), r["status"]])
+    return _table(["step", "method", "ISE", "IAE", "ITAE", "overshoot", "rise (s)", "settling (s)",
+                   "effort (rad/s)", "saturated", "status"], rows)
+
+
+def _identity(res: dict) -> list[str]:
+    idt = res["identity"]
+    rows = [[p, str(d["samples"]), fmt(d["max_state_diff"], 3), fmt(d["max_u_diff"], 3),
+             fmt(d.get("max_state_diff_same_numbers"), 3)] for p, d in idt.items()]
+    return _table(["plant", "samples", "max |X_BS − X_IOFL-mapped|", "max |U_BS − U_IOFL-mapped| (N, N m)",
+                   "max |X_BS − X_IOFL-same|"], rows)
+
+
+def _poles(res: dict) -> list[str]:
+    rows = []
+    for ch in CHANNELS:
+        p = res["poles"][ch]
+        b, s = p["bs"], p["iofl-same"]
+        rows.append([SYMBOL[ch], f"({fmt(p['ka'])}, {fmt(p['kb'])})",
+                     f"s² + {fmt(b['c1'])} s + {fmt(b['c0'])}", fmt(b["wn"], 3), fmt(b["zeta"], 3),
+                     f"s² + {fmt(s['c1'])} s + {fmt(s['c0'])}", fmt(s["wn"], 3), fmt(s["zeta"], 3)])
+    return _table(["channel", "(k_a, k_b)", "back-stepping", "ω_n (rad/s)", "ζ", "IOFL same numbers",
+                   "ω_n (rad/s)", "ζ"], rows)
+
+
+def _sweep(res: dict) -> list[str]:
+    sw = res["sweep"]
+    rows = [[plant, SWEEP_NAMES[m], SYMBOL[ch]] + [fmt(x) if x is not None else "lost"
+                                                   for x in sw[plant][m][ch]]
+            for plant in PLANTS for m in SWEEP_NAMES for ch in CHANNELS]
+    return _table(["plant", "method", "step"] + [f"k = {fmt(k)}" for k in sw["k"]], rows)
+
+
+def _pair(p: dict) -> str:
+    return f"{pct(p['win_rate'])} · {fmt(p['median_ratio'], 3)}"
+
+
+def _robust(res: dict, sset: str) -> list[str]:
+    rows = []
+    for cond, cell in res["robust"][sset].items():
+        row = [cond, str(cell["runs"])]
+        for t in ROBUST_TUNERS:
+            c = cell["tuners"][t]
+            worst = fmt(c["worst"]) if c["worst"] is not None else f"lost ({c['runs'] - c['completed']})"
+            row.append(f"{pct(c['success_rate'])} · {fmt(c['median'])} · {worst}")
+        rows.append(row + [_pair(cell["paired"]["fuzzy_vs_ga"]), _pair(cell["paired"]["ga_vs_iofl"])])
+    return _table(["condition", "runs"] + [f"{NAMES[t]}: success · median · worst" for t in ROBUST_TUNERS]
+                  + ["fuzzy vs GA: win rate · median ratio", "GA vs IOFL: win rate · median ratio"], rows)
+
+
+def _setup(m: dict, v: dict) -> list[str]:
+    g, r, j = m["gains"], m["rates"], m["jobs"]
+    return [
+        "## Setup", "",
+        (f"- Gains file: `{g['path']}`: k = {[float(fmt(x)) for x in g['k']]}, position gains "
+         f"{g['position']}, cost {fmt(g['cost'])}; meta (scalars; all of it in results.json): "
+         f"`{json.dumps({k: x for k, x in g['meta'].items() if not isinstance(x, (dict, list))})}`."),
+        (f"- Ideal plant (the paper's): MuJoCo, no motor lag, control every physics step "
+         f"({fmt(r['ideal'])} Hz). Default plant: MuJoCo, first-order motor lag τ = {fmt(m['motor_tau'])} s, "
+         f"control at {fmt(r['default'])} Hz, physics step {fmt(m['physics_dt'])} s."),
+        (f"- Unit steps of 1 rad or 1 m from hover at 1 m, {fmt(m['step_horizon'])} s; helix "
+         f"{fmt(m['helix_horizon'])} s. Robustness: {m['runs']} seeded runs per random condition, "
+         f"seed {m['seed']}."),
+        f"- A margin is 1 − ISE(claimed better) / ISE(other); |margin| ≤ {pct(v['tie'])} is a tie.",
+        (f"- Wall time: {fmt(m['wall_time_s'], 3)} s with {m['executor']}; {j['count']} jobs, "
+         f"{j['flights']} flights, {fmt(j['cpu_s'], 3)} s of flight jobs summed over workers."),
+        ""]
+
+
+def _verdict(label: str, headline: str, text: list[str]) -> list[str]:
+    return [f"**Verdict, {label}:** {headline}.", ""] + [f"- {t}" for t in text] + [""]
+
+
+def render(res: dict) -> str:
+    """The report (Markdown) for the results dict as loaded from results.json."""
+    res = json.loads(json.dumps(res))   # the JSON data only, whatever was passed
+    m, v = res["meta"], res["verdicts"]
+    c1, c2 = v["claim1"], v["claim2"]
+    L = ["# The paper's comparisons on mjquad: back-stepping vs IOFL, GA vs fuzzy gains", "",
+         (f"Generated by `{m['command']}` (mjquad {m['version']}, MuJoCo {m['mujoco']}). Every number "
+          "below is in `results.json` next to this file; the verdicts are computed from those numbers by "
+          "`mjquad/compare/verdict.py`."), ""]
+    L += _setup(m, v)
+    L += ["## Headline", "", "ISE of the stepped channel in its own unit step (rad² s or m² s):", ""]
+    L += _headline(res)
+    L += [f"- **Claim 1 (Figs. 2–4), back-stepping tracks better than IOFL:** {c1['status']}.",
+          (f"- **Claim 2 (Figs. 10–12), fuzzy-adapted gains track better than GA-fixed gains:** "
+           f"{c2['summary']}."),
+          ""]
+    L += ["## Claim 1 — back-stepping vs input–output feedback linearisation (Figs. 2–4)", "",
+          CLAIM1_INTRO, ""]
+    L += [x for plant in PLANTS for x in (f"![Figs. 2–4, {plant} plant](bs_vs_iofl_{plant}.png)", "")]
+    L += ["Identity check (every step flight, every sample):", ""] + _identity(res)
+    L += ["Nominal closed-loop error dynamics of each channel:", ""] + _poles(res)
+    for plant in PLANTS:
+        L += [f"Metrics, {PLANT_NAME[plant]} ({METRICS_NOTE}):", ""]
+        L += _metrics(res, plant, ("ga", "iofl-same", "iofl-mapped"))
+    L += _verdict("claim 1", c1["status"], c1["text"])
+    L += ["## Claim 2 — GA-fixed vs fuzzy-adapted gains (Figs. 10–12)", "", CLAIM2_INTRO, ""]
+    L += [x for plant in PLANTS for x in (f"![Figs. 10–12, {plant} plant](ga_vs_fuzzy_{plant}.png)", "")]
+    for plant in PLANTS:
+        L += [f"Metrics, {PLANT_NAME[plant]}:", ""] + _metrics(res, plant, ("ga", "fuzzy", "fixed"))
+    L += _verdict("claim 2", c2["summary"], c2["text"])
+    L += ["## Gain sweep: where the margins flip", "", SWEEP_INTRO, "", "![gain sweep](sweep.png)", ""]
+    L += _sweep(res)
+    L += ["## Robustness (default plant)", "", _robust_intro(), ""]
+    present = next(iter(res["robust"].values()))
+    L += _table(["condition", "what", "random"], [[c.name, c.description, "yes" if c.random else "no"]
+                                                   for c in CONDITIONS if c.name in present])
+    for sset in res["robust"]:
+        L += [f"### {sset}: {SET_UNITS[sset]}", "", f"![robustness, {sset}](robust_{sset}.png)", ""]
+        L += _robust(res, sset)
+    video = m.get("video") or {"reason": "not requested"}
+    L += ["## Video", ""]
+    if video.get("path"):
+        L += [(f"[{video['file']}]({video['file']}): {video['what']} ({video['frames']} frames, "
+              f"{fmt(video['seconds'], 3)} s)."), ""]
+    else:
+        L += [f"No video: {video['reason']}.", ""]
+    L += ["## Limits of this study", ""] + LIMITS + [""]
+    return "\n".join(L)

@@ -1,0 +1,169 @@
+"""The robustness Monte-Carlo: conditions, their seeded draws, success criteria and statistics.
+
+**Conditions** (:data:`CONDITIONS`), all on the default plant (motor lag 0.02 s, control at 500 Hz):
+
+- ``nominal``; ``heavy`` / ``light``: mass and inertia of every body x1.3 / x0.7 (the corners of the
+  +-30 % box, deterministic: one run);
+- ``mass-inertia``: mass and inertia scales drawn independently, uniform in [0.7, 1.3], per run;
+- ``weak-motor``: one rotor at 80 % of its thrust (and drag) coefficient, each of the four rotors in turn
+  (four deterministic runs);
+- ``gusts``: 3 one-minus-cosine force pulses of 1 N peak (0.16 of the weight), 1 s each, on the centre of
+  mass, random times and directions per run;
+- ``noise``: Gaussian noise on the state the controller sees (:data:`NOISE_STD`: 0.01 rad or m on angles
+  and positions, 0.05 rad/s or m/s on rates), per run;
+- ``delay``: the rotor command applied one control period (2 ms) late, deterministic;
+- ``combined``: random mass and inertia, a random weak rotor, gusts, noise and the delay, per run.
+
+**Seeds.** Run r of condition c draws from ``np.random.SeedSequence([seed, c, r])`` (c: the condition's
+index in CONDITIONS), and flight f of that run seeds its Disturbance from ``SeedSequence([seed, c, r, f])``.
+So a run is the same whatever the number of runs, the batch it flies in, or the executor; every tuner
+flies the same runs (common random numbers, which makes the paired comparison meaningful).
+
+**Scenario sets.** ``helix`` (15 s trajectory tracking with the outer position loop: the task where
+robustness matters) scores a run by the position ISE int |p_d - p|^2 dt (m^2 s); it succeeds when the
+flight completes and max |p_d - p| <= :data:`HELIX_TOLERANCE`. ``steps`` (the paper's four unit steps, the
+GA's task) scores a run by the §6 cost with rho_sat = 0 (sum over the four runs and four channels of the
+ISE); it succeeds when all four flights complete and each stepped channel ends within
+:data:`STEP_TOLERANCE` of its reference. A flight that diverges or crashes scores +inf.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from mjquad.plant import Perturbation
+from mjquad.plant.perturbations import Disturbance, Gusts
+
+#: Sensor noise std of each state entry [phi, dphi, theta, dtheta, psi, dpsi, z, dz, x, dx, y, dy].
+NOISE_STD = (0.01, 0.05, 0.01, 0.05, 0.01, 0.05, 0.01, 0.05, 0.01, 0.05, 0.01, 0.05)
+GUSTS = Gusts(count=3, peak=1.0, length=1.0)
+SCALE_RANGE = (0.7, 1.3)
+WEAK_THRUST = 0.8
+HELIX_TOLERANCE = 1.0     # m, max position error of a successful helix
+STEP_TOLERANCE = 0.1      # rad or m, final error of a stepped channel (10 % of the unit step)
+STEP_SET = ("step-roll", "step-pitch", "step-yaw", "step-z")
+SETS = {"helix": ("helix",), "steps": STEP_SET}
+
+
+@dataclasses.dataclass(frozen=True)
+class Condition:
+    """mass: None | "heavy" | "light" | "random"; motor: None | "each" | "random"; gusts, noise: bool;
+    delay: control periods."""
+
+    name: str
+    description: str
+    mass: str | None = None
+    motor: str | None = None
+    gusts: bool = False
+    noise: bool = False
+    delay: int = 0
+
+    @property
+    def random(self) -> bool:
+        return self.mass == "random" or self.motor == "random" or self.gusts or self.noise
+
+
+CONDITIONS = (
+    Condition("nominal", "the nominal vehicle"),
+    Condition("heavy", "mass and inertia x1.3", mass="heavy"),
+    Condition("light", "mass and inertia x0.7", mass="light"),
+    Condition("mass-inertia", "mass and inertia scales each uniform in [0.7, 1.3]", mass="random"),
+    Condition("weak-motor", "one rotor at 80 % thrust, each rotor in turn", motor="each"),
+    Condition("gusts", "3 gusts of 1 N peak, 1 s each, random times and directions", gusts=True),
+    Condition("noise", "Gaussian noise on the measured state (0.01 rad|m, 0.05 rad/s|m/s)", noise=True),
+    Condition("delay", "rotor commands one control period (2 ms) late", delay=1),
+    Condition("combined", "random mass and inertia, a random weak rotor, gusts, noise and the delay",
+              mass="random", motor="random", gusts=True, noise=True, delay=1),
+)
+CONDITION_NAMES = tuple(c.name for c in CONDITIONS)
+
+
+@dataclasses.dataclass(frozen=True)
+class Run:
+    """One Monte-Carlo run: the plant perturbation and one disturbance per flight of the run."""
+
+    perturbation: Perturbation | None
+    disturbances: tuple
+    label: str
+
+
+def _weak(rotor: int) -> tuple:
+    s = [1.0, 1.0, 1.0, 1.0]
+    s[rotor] = WEAK_THRUST
+    return tuple(s)
+
+
+def condition_runs(name: str, n_random: int, seed: int, flights: int = 1) -> list[Run]:
+    """The runs of condition ``name``: n_random of them for a random condition, 4 for "weak-motor", else 1.
+    flights: flights per run (4 for the step set), each with its own disturbance seed."""
+    index = CONDITION_NAMES.index(name)
+    cond = CONDITIONS[index]
+    n = n_random if cond.random else (4 if cond.motor == "each" else 1)
+    runs = []
+    for r in range(n):
+        rng = np.random.default_rng(np.random.SeedSequence([seed, index, r]))
+        mass = inertia = 1.0
+        thrust = (1.0, 1.0, 1.0, 1.0)
+        label = []
+        if cond.mass == "random":
+            mass, inertia = rng.uniform(*SCALE_RANGE, size=2)
+            label.append(f"m x{mass:.3f} I x{inertia:.3f}")
+        elif cond.mass is not None:
+            mass = inertia = SCALE_RANGE[1] if cond.mass == "heavy" else SCALE_RANGE[0]
+        if cond.motor is not None:
+            rotor = r if cond.motor == "each" else int(rng.integers(4))
+            thrust = _weak(rotor)
+            label.append(f"rotor {rotor + 1} at {WEAK_THRUST:.0%}")
+        pert = None if (mass, inertia, thrust) == (1.0, 1.0, (1.0, 1.0, 1.0, 1.0)) else \
+            Perturbation(mass_scale=float(mass), inertia_scale=float(inertia), thrust_scale=thrust)
+        dists = []
+        for f in range(flights):
+            if cond.gusts or cond.noise or cond.delay:
+                s = int(np.random.SeedSequence([seed, index, r, f]).generate_state(1)[0])
+                dists.append(Disturbance(noise_std=NOISE_STD if cond.noise else 0.0,
+                                         gusts=GUSTS if cond.gusts else None, delay_steps=cond.delay, seed=s))
+            else:
+                dists.append(None)
+        runs.append(Run(pert, tuple(dists), "; ".join(label) or cond.description))
+    return runs
+
+
+def run_score(summaries: list[dict], scenario_set: str) -> tuple[float, bool, bool]:
+    """(score, completed, success) of one run from its flights' summaries (jobs.summarize), module rules."""
+    completed = all(s["status"] == "ok" for s in summaries)
+    if not completed:
+        return np.inf, False, False
+    if scenario_set == "helix":
+        s = summaries[0]
+        return s["pos_ise"], True, s["pos_max"] <= HELIX_TOLERANCE
+    score = sum(s["ise4"] for s in summaries)
+    ok = all(s["final_abs"][STEP_SET.index(s["scenario"])] <= STEP_TOLERANCE for s in summaries)
+    return score, True, ok
+
+
+def _finite(x: float) -> float | None:
+    return float(x) if np.isfinite(x) else None
+
+
+def statistics(scores: np.ndarray, completed: np.ndarray, success: np.ndarray) -> dict:
+    """Per-cell statistics (JSON-friendly: an infinite value is None). scores (R,) with +inf for failures."""
+    done = scores[np.isfinite(scores)]
+    return {"runs": len(scores), "completed": int(completed.sum()), "success": int(success.sum()),
+            "success_rate": float(success.mean()), "median": _finite(np.median(scores)),
+            "worst": _finite(np.max(scores)), "best": _finite(np.min(scores)),
+            "worst_completed": float(done.max()) if len(done) else None,
+            "scores": [_finite(v) for v in scores]}
+
+
+def paired(a: np.ndarray, b: np.ndarray) -> dict:
+    """Paired comparison of tuner a against b over the same runs (scores, +inf for failures).
+
+    win_rate: fraction of runs where a scores lower (ties count one half); median_ratio: median of a/b over
+    the runs both completed (None if none); n_both: how many that is.
+    """
+    both = np.isfinite(a) & np.isfinite(b)
+    wins = np.mean(np.where(a < b, 1.0, np.where(a == b, 0.5, 0.0)))
+    ratio = a[both] / b[both] if both.any() else np.array([])
+    return {"win_rate": float(wins), "median_ratio": float(np.median(ratio)) if len(ratio) else None,
+            "n_both": int(both.sum())}

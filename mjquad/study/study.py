@@ -1,0 +1,227 @@
+"""The comparison study: which flights to fly (as FlightJobs), and the numbers made from them.
+
+Parts, each a set of jobs run through one Executor:
+
+- ``steps``: the paper's unit steps (phi, theta, psi, z; Figs. 2-4 and 10-12) on the ideal plant (the
+  paper's: no motor lag, control every physics step) and the default plant (motor lag, 500 Hz), for
+  back-stepping with the GA gains ("ga"), IOFL with the same numbers ("iofl-same"), IOFL with the mapped
+  gains ("iofl-mapped"), the fuzzy scheduler on the GA gains ("fuzzy") and the hand-tuned gains ("fixed");
+  plus back-stepping vs mapped IOFL on the analytic model (identity check off MuJoCo).
+- ``sweep``: the same unit steps with the stepped channel's pair set to (k, k) for k in a list (the other
+  channels keep the GA gains), for "bs", "iofl-same" and "fuzzy", on both plants: where a margin flips.
+- ``robust``: the Monte-Carlo of :mod:`mjquad.study.robust` for the tuners fixed, ga, fuzzy and iofl
+  (IOFL with the same numbers as the GA gains), on the helix and on the step set.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from mjquad.controllers.gains import DEFAULT_BACKSTEPPING, DEFAULT_POSITION
+from mjquad.errors import InputError
+from mjquad.study import robust
+from mjquad.study.jobs import INNER, FlightJob, Vehicle, run_jobs
+
+STEPS = robust.STEP_SET
+STEP_PLANTS = ("ideal", "default")
+#: label -> (method, which base gains: "ga" file or "fixed" hand-tuned defaults)
+STEP_METHODS = {"ga": ("bs", "ga"), "iofl-same": ("iofl-same", "ga"), "iofl-mapped": ("iofl-mapped", "ga"),
+                "fuzzy": ("fuzzy", "ga"), "fixed": ("bs", "fixed")}
+SWEEP_METHODS = ("bs", "iofl-same", "fuzzy")
+#: Monte-Carlo tuners: label -> (method, base gains)
+TUNERS = {"fixed": ("bs", "fixed"), "ga": ("bs", "ga"), "fuzzy": ("fuzzy", "ga"), "iofl": ("iofl-same", "ga")}
+
+
+@dataclasses.dataclass(frozen=True)
+class StudyConfig:
+    """k, position: the GA gains (8,) and position gains (4,).  runs: Monte-Carlo runs of each random
+    condition.  step_horizon, helix_horizon: s.  sweep_k: the (k, k) pairs of the sweep.  seed: of every
+    draw.  chunk: vehicles per batch.  conditions, sets: subsets of the robustness study."""
+
+    k: tuple
+    position: tuple = DEFAULT_POSITION
+    runs: int = 50
+    step_horizon: float = 5.0
+    helix_horizon: float = 15.0
+    sweep_k: tuple = (1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0)
+    seed: int = 0
+    chunk: int = 8
+    conditions: tuple = robust.CONDITION_NAMES
+    sets: tuple = tuple(robust.SETS)
+
+    def __post_init__(self):
+        if len(self.k) != 8 or len(self.position) != 4:
+            raise InputError("the study needs 8 gains k and 4 position gains")
+        if int(self.runs) < 1:
+            raise InputError(f"runs must be >= 1, got {self.runs}")
+        for c in self.conditions:
+            if c not in robust.CONDITION_NAMES:
+                raise InputError(f"unknown condition '{c}'; expected one of "
+                                 f"{', '.join(robust.CONDITION_NAMES)}")
+
+    def gains(self, which: str) -> tuple:
+        return tuple(self.k) if which == "ga" else tuple(DEFAULT_BACKSTEPPING)
+
+    def position_gains(self, which: str) -> tuple:
+        return tuple(self.position) if which == "ga" else tuple(DEFAULT_POSITION)
+
+
+# ------------------------------------------------------------------------------------------------- plans
+def step_jobs(cfg: StudyConfig) -> list[FlightJob]:
+    jobs = []
+    for plant in STEP_PLANTS:
+        for label, (method, which) in STEP_METHODS.items():
+            veh = tuple(Vehicle(s, cfg.gains(which)) for s in STEPS)
+            jobs.append(FlightJob(f"steps/{plant}/{label}", method, plant, veh, cfg.position_gains(which),
+                                  cfg.step_horizon, keep_logs=True, detail=True, chunk=len(STEPS)))
+    for label in ("ga", "iofl-mapped"):
+        method, which = STEP_METHODS[label]
+        veh = tuple(Vehicle(s, cfg.gains(which)) for s in STEPS)
+        jobs.append(FlightJob(f"steps/analytic-ideal/{label}", method, "analytic-ideal", veh,
+                              cfg.position_gains(which), cfg.step_horizon, keep_logs=True, chunk=len(STEPS)))
+    return jobs
+
+
+def sweep_gains(k_ga, channel: int, k: float) -> tuple:
+    g = list(k_ga)
+    g[2 * channel] = g[2 * channel + 1] = float(k)
+    return tuple(g)
+
+
+def sweep_jobs(cfg: StudyConfig) -> list[FlightJob]:
+    veh = tuple(Vehicle(STEPS[c], sweep_gains(cfg.k, c, k)) for c in range(len(STEPS)) for k in cfg.sweep_k)
+    return [FlightJob(f"sweep/{plant}/{m}", m, plant, veh, tuple(cfg.position), cfg.step_horizon,
+                      chunk=len(cfg.sweep_k)) for plant in STEP_PLANTS for m in SWEEP_METHODS]
+
+
+def robust_jobs(cfg: StudyConfig) -> list[FlightJob]:
+    jobs = []
+    for sset in cfg.sets:
+        scen = robust.SETS[sset]
+        horizon = cfg.helix_horizon if sset == "helix" else cfg.step_horizon
+        for cond in cfg.conditions:
+            runs = robust.condition_runs(cond, cfg.runs, cfg.seed, flights=len(scen))
+            for tuner, (method, which) in TUNERS.items():
+                veh = tuple(Vehicle(s, cfg.gains(which), r.perturbation, d)
+                            for r in runs for s, d in zip(scen, r.disturbances))
+                jobs.append(FlightJob(f"robust/{sset}/{cond}/{tuner}", method, "default", veh,
+                                      cfg.position_gains(which), horizon, chunk=cfg.chunk))
+    return jobs
+
+
+def all_jobs(cfg: StudyConfig) -> list[FlightJob]:
+    return step_jobs(cfg) + sweep_jobs(cfg) + robust_jobs(cfg)
+
+
+# -------------------------------------------------------------------------------------------- reductions
+def _stepped(summary: dict) -> int:
+    return STEPS.index(summary["scenario"])
+
+
+def step_table(results: dict) -> dict:
+    """steps[plant][label][channel] = metrics of the stepped channel in its own step run, with the
+    flight's effort (rad/s), saturation fraction, status and the §6 cost of the run (ise4)."""
+    out: dict = {}
+    for plant in STEP_PLANTS:
+        out[plant] = {}
+        for label in STEP_METHODS:
+            res = results[f"steps/{plant}/{label}"]
+            row = {}
+            for s in res.summaries:
+                ch = INNER[_stepped(s)]
+                m = s["metrics"]
+                row[ch] = {**m["metrics"][ch], "effort": m["effort"], "saturation": m["saturation_fraction"],
+                           "status": s["status"], "t_fail": s["t_fail"], "ise4": s["ise4"]}
+                if s["status"] != "ok":       # a failed flight's partial integrals are not scores
+                    for key in ("ise", "iae", "itae"):
+                        row[ch][key] = None
+            out[plant][label] = row
+    return out
+
+
+def _max_diff(a: list, b: list, attr: str) -> float:
+    d = 0.0
+    for la, lb in zip(a, b):
+        x, y = getattr(la, attr), getattr(lb, attr)
+        if x.shape != y.shape:
+            return float("inf")
+        d = max(d, float(np.nanmax(np.abs(x - y))))
+    return d
+
+
+def identity(results: dict) -> dict:
+    """identity[plant]: max |X_bs - X_iofl-mapped| over every step flight and sample (state entries in rad,
+    rad/s, m, m/s), the same for the applied inputs U (N, N m), and for the IOFL with the same numbers."""
+    out = {}
+    for plant in STEP_PLANTS + ("analytic-ideal",):
+        a = results[f"steps/{plant}/ga"].logs
+        b = results[f"steps/{plant}/iofl-mapped"].logs
+        out[plant] = {"max_state_diff": _max_diff(a, b, "state"), "max_u_diff": _max_diff(a, b, "u_applied"),
+                      "samples": int(sum(len(x.time) for x in a))}
+        if plant in STEP_PLANTS:
+            c = results[f"steps/{plant}/iofl-same"].logs
+            out[plant]["max_state_diff_same_numbers"] = _max_diff(a, c, "state")
+    return out
+
+
+def poles(k) -> dict:
+    """Nominal closed-loop error dynamics s^2 + c1 s + c0 of each channel: back-stepping (k_a, k_b) gives
+    (k_a + k_b, 1 + k_a k_b); the paper's IOFL with the same numbers gives (k_a, k_b). wn rad/s, zeta."""
+    out = {}
+    for i, ch in enumerate(INNER):
+        ka, kb = float(k[2 * i]), float(k[2 * i + 1])
+        rows = {}
+        for label, (c1, c0) in (("bs", (ka + kb, 1.0 + ka * kb)), ("iofl-same", (ka, kb))):
+            wn = float(np.sqrt(c0))
+            rows[label] = {"c1": c1, "c0": c0, "wn": wn, "zeta": c1 / (2.0 * wn)}
+        out[ch] = {"ka": ka, "kb": kb, **rows}
+    return out
+
+
+def sweep_table(results: dict, cfg: StudyConfig) -> dict:
+    """sweep[plant][method][channel] = stepped-channel ISE per k of cfg.sweep_k (None: the flight failed)."""
+    out: dict = {"k": [float(k) for k in cfg.sweep_k]}
+    nk = len(cfg.sweep_k)
+    for plant in STEP_PLANTS:
+        out[plant] = {}
+        for m in SWEEP_METHODS:
+            S = results[f"sweep/{plant}/{m}"].summaries
+            out[plant][m] = {ch: [S[c * nk + j]["ise"][c] if S[c * nk + j]["ise"] is not None else None
+                                  for j in range(nk)] for c, ch in enumerate(INNER)}
+    return out
+
+
+def robust_table(results: dict, cfg: StudyConfig) -> dict:
+    """robust[set][condition] = {"runs", "tuners": {tuner: statistics}, "paired": {...}}."""
+    out: dict = {}
+    for sset in cfg.sets:
+        per = len(robust.SETS[sset])
+        out[sset] = {}
+        for cond in cfg.conditions:
+            scores, cells = {}, {}
+            for tuner in TUNERS:
+                S = results[f"robust/{sset}/{cond}/{tuner}"].summaries
+                runs = [robust.run_score(S[i:i + per], sset) for i in range(0, len(S), per)]
+                sc = np.array([r[0] for r in runs], dtype=float)
+                scores[tuner] = sc
+                cells[tuner] = robust.statistics(sc, np.array([r[1] for r in runs]),
+                                                 np.array([r[2] for r in runs]))
+            out[sset][cond] = {
+                "runs": cells["ga"]["runs"], "tuners": cells,
+                "paired": {"fuzzy_vs_ga": robust.paired(scores["fuzzy"], scores["ga"]),
+                           "ga_vs_iofl": robust.paired(scores["ga"], scores["iofl"]),
+                           "ga_vs_fixed": robust.paired(scores["ga"], scores["fixed"])}}
+    return out
+
+
+def run_study(cfg: StudyConfig, executor=None, *, progress=None) -> tuple[dict, dict]:
+    """Fly every job; return (numbers, raw job results). numbers has keys steps, identity, poles, sweep,
+    robust, wall (seconds of flight jobs summed over workers)."""
+    jobs = all_jobs(cfg)
+    res = run_jobs(jobs, executor, progress=progress)
+    numbers = {"steps": step_table(res), "identity": identity(res), "poles": poles(cfg.k),
+               "sweep": sweep_table(res, cfg), "robust": robust_table(res, cfg),
+               "jobs": {"count": len(jobs), "flights": int(sum(len(j.vehicles) for j in jobs)),
+                        "cpu_s": float(sum(r.wall_s for r in res.values()))}}
+    return numbers, res

@@ -1,0 +1,1 @@
+"""The vehicle: parameters read from the compiled model, the state layout, the mixer, the analytic dynamics."""

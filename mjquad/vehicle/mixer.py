@@ -1,0 +1,143 @@
+"""The mixer U <-> Omega^2 (MODEL_AND_CONTROL.md §3): the only place the matrix exists.
+
+U = [U1 (N), U2 (N), U3 (N), U4 (N m)] = M w with w = [Omega_1^2 .. Omega_4^2] (rad^2/s^2);
+U2 and U3 are force differences, the body moments are [l U2, l U3, U4] (erratum E5). Saturation is
+choice C3: w* = M^-1 U is clipped entrywise to [Omega_min^2, Omega_max^2] (never the square root of a
+negative), and everything downstream uses the *applied* U_a = M w.
+
+The optional priority mode keeps U1, then scales U4 by the largest feasible alpha in [0, 1], then
+(U2, U3) by beta, and only then clips.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import numba
+import numpy as np
+
+from mjquad.vehicle.params import SPIN_SIGNS, QuadParams
+
+
+def mixer_matrix(kp: float, kd: float) -> np.ndarray:
+    """M (4, 4) of §3 for the layout of choice C2."""
+    return np.array([
+        [kp, kp, kp, kp],
+        [0.0, -kp, 0.0, kp],
+        [kp, 0.0, -kp, 0.0],
+        [kd, -kd, kd, -kd],
+    ])
+
+
+def mixer_inverse(kp: float, kd: float) -> np.ndarray:
+    """M^-1 (4, 4) in closed form (§3), with exact zeros where the layout has them."""
+    a, b, c = 1.0 / (4.0 * kp), 1.0 / (2.0 * kp), 1.0 / (4.0 * kd)
+    return np.array([
+        [a, 0.0, b, c],
+        [a, -b, 0.0, -c],
+        [a, 0.0, -b, c],
+        [a, b, 0.0, -c],
+    ])
+
+
+@numba.njit(cache=True)
+def _max_scale(base, extra, lo, hi):
+    """Largest s in [0, 1] with lo <= base + s * extra <= hi entrywise, for base within [lo, hi]."""
+    s = 1.0
+    for i in range(4):
+        if extra[i] > 0.0 and base[i] + extra[i] > hi:
+            s = min(s, max(0.0, (hi - base[i]) / extra[i]))
+        elif extra[i] < 0.0 and base[i] + extra[i] < lo:
+            s = min(s, max(0.0, (lo - base[i]) / extra[i]))
+    return s
+
+
+@numba.njit(cache=True)
+def mix_into(U, Minv, M, w_lo, w_hi, priority, omegas, applied):
+    """Mix a batch: U (N, 4) -> omegas (N, 4) rad/s and applied U (N, 4). Returns saturated flags (N,).
+
+    Minv, M: (4, 4). w_lo, w_hi: bounds on Omega^2. priority: the §3 priority mode.
+    """
+    n = U.shape[0]
+    sat = np.zeros(n, dtype=np.bool_)
+    w = np.empty(4)
+    for k in range(n):
+        if priority:
+            base = np.empty(4)
+            yaw = np.empty(4)
+            att = np.empty(4)
+            for i in range(4):
+                base[i] = Minv[i, 0] * U[k, 0]
+                yaw[i] = Minv[i, 3] * U[k, 3]
+                att[i] = Minv[i, 1] * U[k, 1] + Minv[i, 2] * U[k, 2]
+            alpha = _max_scale(base, yaw, w_lo, w_hi)
+            for i in range(4):
+                base[i] += alpha * yaw[i]
+            beta = _max_scale(base, att, w_lo, w_hi)
+            for i in range(4):
+                w[i] = base[i] + beta * att[i]
+            if alpha < 1.0 or beta < 1.0:
+                sat[k] = True
+        else:
+            for i in range(4):
+                w[i] = Minv[i, 0] * U[k, 0] + Minv[i, 1] * U[k, 1] + Minv[i, 2] * U[k, 2] + Minv[i, 3] * U[k, 3]
+        for i in range(4):
+            if w[i] < w_lo:
+                w[i] = w_lo
+                sat[k] = True
+            elif w[i] > w_hi:
+                w[i] = w_hi
+                sat[k] = True
+            omegas[k, i] = np.sqrt(w[i])
+        for j in range(4):
+            applied[k, j] = M[j, 0] * w[0] + M[j, 1] * w[1] + M[j, 2] * w[2] + M[j, 3] * w[3]
+    return sat
+
+
+@dataclasses.dataclass(frozen=True)
+class MixResult:
+    """omegas: (..., 4) rotor speeds, rad/s.  applied: (..., 4) U actually produced.  saturated: (...,) bool."""
+
+    omegas: np.ndarray
+    applied: np.ndarray
+    saturated: np.ndarray
+
+
+class Mixer:
+    """U <-> rotor speeds for one vehicle type.
+
+    params: the vehicle.  omega_min: lower speed limit, rad/s (default 0: rotors cannot reverse).
+    priority: use the §3 priority mode (keep U1, then yaw, then roll/pitch) before clipping.
+    """
+
+    def __init__(self, params: QuadParams, *, omega_min: float = 0.0, priority: bool = False):
+        self.params = params
+        self.matrix = mixer_matrix(params.kp, params.kd)
+        self.inverse = mixer_inverse(params.kp, params.kd)
+        self.w_lo = float(omega_min) ** 2
+        self.w_hi = float(params.omega_max) ** 2
+        self.priority = bool(priority)
+        self.spin_signs = np.array(SPIN_SIGNS)
+
+    def inputs(self, omegas: np.ndarray) -> np.ndarray:
+        """U (..., 4) produced by rotor speeds omegas (..., 4) rad/s."""
+        w = np.square(np.asarray(omegas, dtype=float))
+        return w @ self.matrix.T
+
+    def speeds(self, U: np.ndarray) -> MixResult:
+        """Rotor speeds for the requested U (..., 4), clipped to the speed limits, with the applied U."""
+        U = np.asarray(U, dtype=float)
+        lead = U.shape[:-1]
+        U2 = np.ascontiguousarray(U.reshape(-1, 4))
+        om = np.empty_like(U2)
+        ap = np.empty_like(U2)
+        sat = mix_into(U2, self.inverse, self.matrix, self.w_lo, self.w_hi, self.priority, om, ap)
+        return MixResult(om.reshape(lead + (4,)), ap.reshape(lead + (4,)), sat.reshape(lead))
+
+    def omega_r(self, omegas: np.ndarray) -> np.ndarray:
+        """Net rotor speed along z_b, Omega_r = -O1 + O2 - O3 + O4 (erratum E10), rad/s, shape (...)."""
+        return np.asarray(omegas, dtype=float) @ self.spin_signs
+
+    def body_wrench(self, omegas: np.ndarray) -> np.ndarray:
+        """[Fz (N), tau_x, tau_y, tau_z (N m)] in the body frame, shape (..., 4)."""
+        U = self.inputs(omegas)
+        return U * np.array([1.0, self.params.arm, self.params.arm, 1.0])

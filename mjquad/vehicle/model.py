@@ -1,0 +1,28 @@
+"""Model composition with MjSpec: N copies of a vehicle in one scene (batches, side-by-side videos)."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+
+from mjquad.errors import ModelError
+
+
+def compose(model_path: str | Path, n: int, *, spacing: float = 1.0) -> mujoco.MjModel:
+    """One model holding n copies of the vehicle (prefixes "v0/".."v{n-1}/"), with the file's scene."""
+    try:
+        parent = mujoco.MjSpec.from_file(str(model_path))
+        parent.delete(parent.body("quad"))
+        for k in list(parent.keys):
+            parent.delete(k)
+        for i in range(n):
+            child = mujoco.MjSpec.from_file(str(model_path))
+            for k in list(child.keys):
+                child.delete(k)
+            for s in list(child.sensors):
+                child.delete(s)
+            frame = parent.worldbody.add_frame(pos=[spacing * i, 0.0, 0.0])
+            frame.attach_body(child.body("quad"), f"v{i}/", "")
+        return parent.compile()
+    except Exception as exc:
+        raise ModelError(f"{model_path}: cannot compose {n} vehicles: {exc}") from None

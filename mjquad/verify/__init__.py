@@ -1,0 +1,1 @@
+"""Verification of the analytic models against MuJoCo (the cross-check)."""

@@ -1,0 +1,603 @@
+"""Analytic models vs MuJoCo: named cases with explained tolerances (MODEL_AND_CONTROL.md §2.3-2.5, §8).
+
+Every case compares one quantity, in one unit, between MuJoCo (assets/quadrotor.xml or ``model_path``) and an
+independent reference: the closed-form numbers of §8, the analytic models of mjquad.vehicle.dynamics, the mixer, or
+AnalyticPlant. The tolerance of each case is computed from the physics and the numerics, never picked to
+pass; ``Case.why`` says how. The ingredients:
+
+- Round-off floor: ``ULPS`` units in the last place of the largest term that enters the quantity (e.g.
+  l kp Omega_max^2 / Ixx for an angular acceleration, g + 4 kp Omega_max^2 / m for a linear one).
+- Rotor armature: the rotor hinges carry an armature A (a stand-in for an ideal speed-controlled motor) that
+  couples them to the airframe's yaw: MuJoCo's yaw inertia is Izz - sum Jr^2 / (A + Jr), so its yaw
+  acceleration is larger by the factor 1 / (1 - eps), eps = sum Jr^2 / ((A + Jr) Izz) (1.1e-9 here). The
+  acceleration cases predict that factor exactly; the ideal RK4 trajectories allow eps * int |r - r0| dt.
+- Discretisation: trajectories are run at the MJCF timestep h and at h / 2 with the same zero-order hold; a
+  method of order p has error ~ 2^p / (2^p - 1) |X_h - X_h/2| (Richardson). The tolerance is ``MARGIN``
+  times the sum of both plants' estimates (the estimate is the leading term only).
+- Paper model (§2.4): its rate rows are the exact body-rate equations, so its only error is eta_dot := omega;
+  the angle deviation is bounded by int |eta_dot - omega| dt along the true trajectory, an O(A^2) quantity.
+
+Findings measured on MuJoCo 4.0.1 that shape the lagged cases: with the Euler and implicitfast integrators
+MuJoCo's filterexact activation after one step is exactly c + (a - c) e^(-h/tau), with the thrust held at the
+start-of-step activation, which is what AnalyticPlant does. With RK4 the stage activations drive the thrust
+(a continuous lag inside the step), but the step's activation update passes the RK4-weighted act_dot through
+filterexact's factor tau (1 - e^(-h/tau)) as well: the per-step gain is P(x) (1 - e^(-x)), x = h / tau,
+P(x) = 1 - x/2 + x^2/6 - x^3/24, instead of 1 - e^(-x). The motor is then slower (tau_eff = 20.5 ms for
+tau = 20 ms at h = 1 ms): a first-order error that vanishes as h -> 0, checked by the lagged RK4 cases.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+from functools import partial
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from mjquad import DEFAULT_MODEL
+from mjquad.plant import AnalyticPlant, MujocoPlant, hover_state
+from mjquad.vehicle import state as S
+from mjquad.vehicle.dynamics import exact_derivative, paper_derivative
+from mjquad.vehicle.mixer import Mixer
+from mjquad.vehicle.params import ROTORS, QuadParams
+
+EPS = float(np.finfo(float).eps)
+#: Round-off floor, in units in the last place of the largest term of the quantity compared.
+ULPS = 64
+#: Factor on leading-order (Richardson) error estimates, for their neglected higher-order remainder.
+MARGIN = 1.5
+#: Largest relative yaw-inertia error the rotor armature may cause (eps above). The analytic model is the
+#: limit A -> infinity; 1e-8 keeps the effect below 1e-8 rad per rad of yaw.
+ARMATURE_BUDGET = 1e-8
+DURATION = 1.0  # s, every open-loop trajectory
+D_SPEED = 10.0  # rad/s, the §8 speed differential d
+DELTA_W2 = 2000.0  # rad^2/s^2, the §8 Omega^2 differential delta
+
+
+@dataclasses.dataclass(frozen=True)
+class Case:
+    """One named comparison. run(ctx) -> (max_error, tolerance, detail), both numbers in ``unit``.
+
+    The tolerance is computed when the case runs (from the vehicle, the timestep and the measured error
+    estimates); ``why`` states the rule.
+    """
+
+    name: str
+    description: str
+    unit: str
+    why: str
+    run: Callable[[_Context], tuple[float, float, str]]
+
+
+@dataclasses.dataclass(frozen=True)
+class CaseResult:
+    name: str
+    max_error: float
+    tolerance: float
+    unit: str
+    passed: bool
+    detail: str
+
+
+# --- shared state of one run (no module-level mutable state) -------------------------------------------
+class _Context:
+    def __init__(self, model_path: str | Path | None):
+        self.model_path = Path(model_path) if model_path is not None else DEFAULT_MODEL
+        self.params = QuadParams.from_mjcf(self.model_path)  # ModelError (an InputError) on a bad file
+        self.mj = MujocoPlant(self.model_path, ideal=True)
+        self.h = self.mj.timestep
+        self.mixer = Mixer(self.params)
+        m = self.mj.model
+        arm = [m.dof_armature[m.jnt_dofadr[m.joint(f"spin{i}").id]] for i in ROTORS]
+        p = self.params
+        #: relative yaw-inertia deficit of MuJoCo's airframe caused by the hinge armature
+        self.eps_arm = float(sum(p.Jr ** 2 / (a + p.Jr) for a in arm) / p.Izz)
+        self._cache: dict = {}
+
+    def once(self, key, fn):
+        if key not in self._cache:
+            self._cache[key] = fn()
+        return self._cache[key]
+
+    def scale_angular(self) -> float:
+        """Largest angular-acceleration term, rad/s^2: one rotor's moment plus the drag torques."""
+        p = self.params
+        return p.arm * p.kp * p.omega_max ** 2 / min(p.Ixx, p.Iyy) + 4 * p.kd * p.omega_max ** 2 / p.Izz
+
+    def scale_linear(self) -> float:
+        p = self.params
+        return p.g + 4 * p.kp * p.omega_max ** 2 / p.mass
+
+
+def _floor(scale: float) -> float:
+    return ULPS * EPS * scale
+
+
+def _maxabs(a) -> float:
+    return float(np.max(np.abs(a)))
+
+
+# --- accelerations at one state (§8 rows, gyro rows, tilted hovers) --------------------------------------
+@dataclasses.dataclass(frozen=True)
+class _Accel:
+    """X: paper state; speeds(w): rotor speeds from the hover speed w; expected(p): closed-form
+    ([ax, ay, az] world m/s^2, [dp, dq, dr] body rad/s^2) from §8."""
+
+    X: tuple
+    speeds: Callable[[float], tuple]
+    expected: Callable[[QuadParams], tuple]
+    gyro: bool = True
+
+
+def _state(**kw) -> tuple:
+    X = hover_state()
+    for k, v in kw.items():
+        X[getattr(S, k.upper())] = v
+    # the analytic models return Euler second derivatives; they equal the body angular accelerations
+    # only where W = I with at most one rate (W' eta' = 0), or at rest
+    n_rates = np.count_nonzero(X[[S.DPHI, S.DTHETA, S.DPSI]])
+    assert n_rates == 0 or (n_rates == 1 and not np.any(X[[S.PHI, S.THETA]])), kw
+    return tuple(X)
+
+
+def _accelerations(ctx: _Context, spec: _Accel) -> dict:
+    p = ctx.params
+    X, om = np.array(spec.X), np.array(spec.speeds(p.hover_speed))
+    ctx.mj.gyro = spec.gyro
+    ctx.mj.reset(X, om)
+    ctx.mj.forward()
+    qacc = ctx.mj.data.qacc[:6].copy()
+    out = {"MuJoCo": (qacc[:3], qacc[3:])}
+    for label, f in (("exact", exact_derivative), ("paper", paper_derivative)):
+        dX = f(X, om, p, gyro=spec.gyro)
+        out[label] = (dX[[S.DX, S.DY, S.DZ]], dX[[S.DPHI, S.DTHETA, S.DPSI]])
+    lin, ang = (np.asarray(v, dtype=float) for v in spec.expected(p))
+    out["closed form"] = (lin, ang)
+    return out
+
+
+def _accel_run(spec: _Accel, part: str, ctx: _Context) -> tuple[float, float, str]:
+    res = ctx.once(("accel", id(spec)), lambda: _accelerations(ctx, spec))
+    k = 0 if part == "linear" else 1
+    ref = res["closed form"][k]
+    # MuJoCo's yaw acceleration is larger by 1 / (1 - eps_arm) (hinge armature, module doc): predicted exactly
+    mj_ref = ref.copy()
+    if part == "angular":
+        mj_ref[2] = ref[2] / (1.0 - ctx.eps_arm)
+    errs = {"MuJoCo": _maxabs(res["MuJoCo"][k] - mj_ref),
+            "exact": _maxabs(res["exact"][k] - ref), "paper": _maxabs(res["paper"][k] - ref)}
+    tol = _floor(ctx.scale_linear() if part == "linear" else ctx.scale_angular())
+    unit = "m/s^2" if part == "linear" else "rad/s^2"
+    detail = (f"closed form {np.array2string(ref, precision=6)} {unit}; |error| " +
+              ", ".join(f"{k}: {v:.2e}" for k, v in errs.items()))
+    if part == "angular" and ref[2] != 0.0:
+        detail += f"; armature effect on MuJoCo's yaw: {abs(mj_ref[2] - ref[2]):.3e} rad/s^2 (predicted)"
+    return max(errs.values()), tol, detail
+
+
+def _lin(ax=0.0, ay=0.0, az=0.0):
+    return (ax, ay, az)
+
+
+# closed-form pieces of §8 (w = hover speed, d = D_SPEED)
+def _climb(p, k):  # z'' of k rotors at w + d or w - d in pairs, m/s^2
+    return k * p.kp * D_SPEED ** 2 / p.mass
+
+
+def _tilt(p, angle):  # thrust m g tilted by angle: (horizontal, vertical - g), m/s^2
+    return p.g * math.sin(angle), p.g * (math.cos(angle) - 1)
+
+
+def _roll_acc(p):  # rad/s^2
+    return 4 * p.arm * p.kp * p.hover_speed * D_SPEED / p.Ixx
+
+
+def _yaw_acc(p):  # rad/s^2, the yaw differential
+    return 8 * p.kd * p.hover_speed * D_SPEED / p.Izz
+
+
+def _W(w):
+    return (w, w, w, w)
+def _YAW(w):
+    return (w + D_SPEED, w - D_SPEED, w + D_SPEED, w - D_SPEED)
+_BOTH = ("linear", "angular")
+_ACCEL_ROWS: tuple[tuple[str, str, _Accel, tuple[str, ...]], ...] = (
+    ("hover_level", "Omega_i = w, level: all accelerations 0",
+     _Accel(_state(), _W, lambda p: (_lin(), (0, 0, 0))), _BOTH),
+    ("roll_diff", "(w, w-d, w, w+d): phi'' = 4 l kp w d / Ixx, psi'' = -2 kd d^2 / Izz, z'' = 2 kp d^2 / m",
+     _Accel(_state(), lambda w: (w, w - D_SPEED, w, w + D_SPEED),
+            lambda p: (_lin(az=_climb(p, 2)), (_roll_acc(p), 0, -2 * p.kd * D_SPEED ** 2 / p.Izz))), _BOTH),
+    ("roll_delta", "Omega_4^2 = w^2 + delta, Omega_2^2 = w^2 - delta: phi'' = 2 l kp delta / Ixx, rest 0",
+     _Accel(_state(), lambda w: (w, math.sqrt(w * w - DELTA_W2), w, math.sqrt(w * w + DELTA_W2)),
+            lambda p: (_lin(), (2 * p.arm * p.kp * DELTA_W2 / p.Ixx, 0, 0))), _BOTH),
+    ("pitch_diff", "(w+d, w, w-d, w): theta'' = 4 l kp w d / Iyy, psi'' = +2 kd d^2 / Izz, z'' = 2 kp d^2 / m",
+     _Accel(_state(), lambda w: (w + D_SPEED, w, w - D_SPEED, w),
+            lambda p: (_lin(az=_climb(p, 2)), (0, _roll_acc(p) * p.Ixx / p.Iyy, 2 * p.kd * D_SPEED ** 2 / p.Izz))),
+     _BOTH),
+    ("yaw_diff", "(w+d, w-d, w+d, w-d): psi'' = 8 kd w d / Izz, z'' = 4 kp d^2 / m, Omega_r = -4 d",
+     _Accel(_state(), _YAW, lambda p: (_lin(az=_climb(p, 4)), (0, 0, _yaw_acc(p)))), _BOTH),
+    ("gyro_yaw_diff_pitch_rate", "yaw differential with theta' = 1 rad/s: phi'' = -a2 q Omega_r = +4 a2 d",
+     _Accel(_state(dtheta=1.0), _YAW,
+            lambda p: (_lin(az=_climb(p, 4)), (-p.a2 * 1.0 * (-4 * D_SPEED), 0, _yaw_acc(p)))), ("angular",)),
+    ("gyro_yaw_diff_roll_rate", "yaw differential with phi' = 1 rad/s: theta'' = a4 p Omega_r = -4 a4 d",
+     _Accel(_state(dphi=1.0), _YAW,
+            lambda p: (_lin(az=_climb(p, 4)), (0, p.a4 * 1.0 * (-4 * D_SPEED), _yaw_acc(p)))), ("angular",)),
+    ("gyro_off_pitch_rate", "as gyro_yaw_diff_pitch_rate with gyro=False: the gyroscopic term vanishes",
+     _Accel(_state(dtheta=1.0), _YAW, lambda p: (_lin(az=_climb(p, 4)), (0, 0, _yaw_acc(p))), gyro=False),
+     ("angular",)),
+    ("tilt_theta", "hover speeds, theta = 0.1: x'' = g sin 0.1, z'' = g (cos 0.1 - 1)",
+     _Accel(_state(theta=0.1), _W, lambda p: (_lin(ax=_tilt(p, 0.1)[0], az=_tilt(p, 0.1)[1]), (0, 0, 0))),
+     _BOTH),
+    ("tilt_phi", "hover speeds, phi = 0.1: y'' = -g sin 0.1, z'' = g (cos 0.1 - 1)",
+     _Accel(_state(phi=0.1), _W, lambda p: (_lin(ay=-_tilt(p, 0.1)[0], az=_tilt(p, 0.1)[1]), (0, 0, 0))),
+     _BOTH),
+    ("tilt_phi_yaw", "hover speeds, phi = 0.1, psi = pi/2: x'' = +g sin 0.1, z'' = g (cos 0.1 - 1)",
+     _Accel(_state(phi=0.1, psi=math.pi / 2), _W,
+            lambda p: (_lin(ax=_tilt(p, 0.1)[0], ay=-_tilt(p, 0.1)[0] * math.cos(math.pi / 2),
+                            az=_tilt(p, 0.1)[1]), (0, 0, 0))), _BOTH),
+)
+_ACCEL_WHY = (f"round-off floor {ULPS} ulp of the largest term (l kp Omega_max^2/Ixx + 4 kd Omega_max^2/Izz "
+              "for rad/s^2, g + 4 kp Omega_max^2/m for m/s^2); MuJoCo's yaw value is predicted with the "
+              "armature factor 1/(1 - eps), so the comparison is exact up to round-off")
+
+
+def expected_accelerations(name: str, params: QuadParams) -> tuple[np.ndarray, np.ndarray]:
+    """Closed-form accelerations of the acceleration case ``name`` (e.g. "roll_diff", §8):
+    ([x'', y'', z''] world, m/s^2; [p', q', r'] body, rad/s^2)."""
+    spec = next((s for n, _, s, _ in _ACCEL_ROWS if n == name), None)
+    if spec is None:
+        raise KeyError(f"no acceleration case '{name}' (known: {[n for n, *_ in _ACCEL_ROWS]})")
+    return tuple(np.asarray(v, dtype=float) for v in spec.expected(params))
+
+
+def _armature_run(ctx: _Context) -> tuple[float, float, str]:
+    spec = next(s for n, _, s, _ in _ACCEL_ROWS if n == "yaw_diff")
+    res = ctx.once(("accel", id(spec)), lambda: _accelerations(ctx, spec))
+    measured = float(1.0 - res["exact"][1][2] / res["MuJoCo"][1][2])
+    return measured, ARMATURE_BUDGET, f"measured at the yaw differential; predicted sum Jr^2/((A+Jr) Izz) = {ctx.eps_arm:.4e}"
+
+
+# --- mixer and rotor wrench -------------------------------------------------------------------------------
+def _mixer_run(ctx: _Context) -> tuple[float, float, str]:
+    M, Minv = ctx.mixer.matrix, ctx.mixer.inverse
+    kp, kd = ctx.params.kp, ctx.params.kd
+    a, b, c = 1 / (4 * kp), 1 / (2 * kp), 1 / (4 * kd)
+    closed = np.array([[a, 0, b, c], [a, -b, 0, -c], [a, 0, -b, c], [a, b, 0, -c]])  # §3
+    e_id = _maxabs(M @ Minv - np.eye(4))
+    e_inv = _maxabs(Minv - closed) / _maxabs(closed)
+    tol = 4 * np.linalg.cond(M) * EPS
+    return max(e_id, e_inv), tol, f"|M M^-1 - I| = {e_id:.2e}; |M^-1 - §3 closed form| / max|M^-1| = {e_inv:.2e}"
+
+
+def _wrenches(ctx: _Context) -> dict:
+    """Body-frame [F (3) N, tau (3) N m] from MuJoCo's actuator forces and site geometry, from MuJoCo's
+    qfrc_actuator on the free joint, and from the mixer, for seeded random speeds at a tilted attitude."""
+    m, d, p = ctx.mj.model, ctx.mj.data, ctx.params
+    rng = np.random.default_rng(20240601)
+    X = np.array(_state(phi=0.3, theta=-0.2, psi=1.0))
+    out = {"geometry": [], "qfrc_actuator": [], "mixer": []}
+    ctx.mj.gyro = True
+    for _ in range(5):
+        om = p.hover_speed * rng.uniform(0.5, 1.5, 4)
+        ctx.mj.reset(X, om)
+        ctx.mj.forward()
+        F, T = np.zeros(3), np.zeros(3)
+        for i in ROTORS:
+            act = m.actuator(f"rotor{i}")
+            site = int(act.trnid[0])
+            Rs = np.empty(9)
+            mujoco.mju_quat2Mat(Rs, m.site_quat[site])
+            Rs = Rs.reshape(3, 3)
+            f = d.actuator_force[act.id]
+            Fi = Rs @ m.actuator_gear[act.id, :3] * f
+            F += Fi
+            T += Rs @ m.actuator_gear[act.id, 3:] * f + np.cross(m.site_pos[site], Fi)
+        out["geometry"].append(np.r_[F, T])
+        R = d.xmat[m.body("quad").id].reshape(3, 3)
+        q = d.qfrc_actuator[:6]  # free joint: world force, body-frame torque (§2.1)
+        out["qfrc_actuator"].append(np.r_[R.T @ q[:3], q[3:]])
+        U = ctx.mixer.body_wrench(om)
+        out["mixer"].append(np.r_[0.0, 0.0, U[0], U[1:]])
+    return {k: np.array(v) for k, v in out.items()}
+
+
+def _wrench_run(part: str, ctx: _Context) -> tuple[float, float, str]:
+    W = ctx.once("wrench", lambda: _wrenches(ctx))
+    sl = slice(0, 3) if part == "force" else slice(3, 6)
+    ref = W["mixer"][:, sl]
+    errs = {k: _maxabs(W[k][:, sl] - ref) for k in ("geometry", "qfrc_actuator")}
+    p = ctx.params
+    scale = 4 * p.kp * p.omega_max ** 2 * (1.0 if part == "force" else p.arm + p.kd / p.kp)
+    return max(errs.values()), _floor(scale), ", ".join(f"{k} vs M w: {v:.2e}" for k, v in errs.items())
+
+
+# --- motor lag: one activation step response -------------------------------------------------------------
+def activation_gain(x: float, integrator: str) -> float:
+    """Fraction of the gap (ctrl - act) that MuJoCo's filterexact activation closes in one step, x = h / tau.
+
+    euler / implicitfast: the exact 1 - e^-x. rk4: the RK4-weighted act_dot, (ctrl - act) P(x) / tau with
+    P(x) = 1 - x/2 + x^2/6 - x^3/24, is passed through filterexact's tau (1 - e^-x) again (measured on
+    MuJoCo 4.0.1; see the module doc): P(x) (1 - e^-x).
+    """
+    exact = -math.expm1(-x)
+    if integrator == "rk4":
+        return (1 - x / 2 + x * x / 6 - x ** 3 / 24) * exact
+    return exact
+
+
+def _lag_run(integrator: str, ctx: _Context) -> tuple[float, float, str]:
+    p = ctx.params
+    if p.motor_tau == 0.0:
+        return 0.0, 0.0, "the model has no motor lag"
+    plant = MujocoPlant(ctx.model_path, integrator=integrator)
+    w0, w1, n = 0.5 * p.hover_speed, 1.5 * p.hover_speed, 60
+    plant.reset(hover_state(), np.full(4, w0))
+    got = []
+    for _ in range(n):
+        plant.step(np.full(4, w1))
+        got.append(plant.rotor_speeds[0])
+    x = plant.timestep / p.motor_tau
+    exact_gain = activation_gain(x, "implicitfast")
+    gain = activation_gain(x, integrator)
+    k = np.arange(1, n + 1)
+    a0, c = w0 ** 2, w1 ** 2
+    pred = np.sqrt(c + (a0 - c) * (1 - gain) ** k)
+    exact = np.sqrt(c + (a0 - c) * np.exp(-k * x))
+    err = _maxabs(np.array(got) - pred)
+    detail = (f"per-step gain {gain:.7f} (exact filter {exact_gain:.7f}); deviation from the exact lag "
+              f"{_maxabs(np.array(got) - exact):.3e} rad/s; tau_eff = {-plant.timestep / math.log(1 - gain) * 1e3:.3f} ms "
+              f"for tau = {p.motor_tau * 1e3:.3f} ms")
+    return err, _floor(w1), detail
+
+
+# --- open-loop trajectories ------------------------------------------------------------------------------
+@dataclasses.dataclass(frozen=True)
+class Manoeuvre:
+    """Rotor-speed doublets (+1, -1, -1, +1 periods) on roll (rotors 2/4), pitch (1/3) and yaw (1,3 vs 2,4),
+    staggered by 50 ms, plus a constant thrust offset. Amplitudes in rad/s, period in s."""
+
+    name: str
+    roll: float
+    pitch: float
+    yaw: float
+    thrust: float
+    period: float = 0.2
+
+    def _doublet(self, t: float, t0: float) -> float:
+        s = (t - t0) / self.period
+        return 0.0 if s < 0 or s >= 4 else (1.0 if s < 1 or s >= 3 else -1.0)
+
+    def speeds(self, t: float, w: float) -> np.ndarray:
+        a, b, c = (self._doublet(t, t0) * amp for t0, amp in ((0.05, self.roll), (0.10, self.pitch),
+                                                               (0.15, self.yaw)))
+        z = self.thrust
+        return np.array([w + b + c + z, w - a - c + z, w - b + c + z, w + a - c + z])
+
+
+SMALL = Manoeuvre("small", roll=2.5, pitch=2.5, yaw=6.0, thrust=1.0)   # ~0.09 rad roll/pitch, 0.03 yaw
+LARGE = Manoeuvre("large", roll=20.0, pitch=20.0, yaw=60.0, thrust=10.0)  # ~0.95 / 0.47 / 0.64 rad
+
+
+def _fly(ctx: _Context, kind: str, man: Manoeuvre, ideal: bool, integrator: str | None, sub: int):
+    """(X (n+1, 12), rotor speeds (n+1, 4)) at the control instants k h, physics step h / sub."""
+    def run():
+        h = ctx.h / sub
+        if kind == "mujoco":
+            plant = MujocoPlant(ctx.model_path, ideal=ideal, integrator=integrator)
+            plant.model.opt.timestep = h
+            plant.timestep = h
+        else:
+            plant = AnalyticPlant(ctx.params, model=kind, ideal=ideal, timestep=h)
+        plant.reset(hover_state())
+        n = round(DURATION / ctx.h)
+        X, W = np.empty((n + 1, S.SIZE)), np.empty((n + 1, 4))
+        X[0], W[0] = plant.state, plant.rotor_speeds
+        for k in range(n):
+            om = man.speeds(k * ctx.h, ctx.params.hover_speed)
+            for _ in range(sub):
+                plant.step(om)
+            X[k + 1], W[k + 1] = plant.state, plant.rotor_speeds
+        return X, W
+    return ctx.once(("fly", kind, man.name, ideal, integrator, sub), run)
+
+
+_QUANTITY = {"attitude": ([S.PHI, S.THETA, S.PSI], "rad"), "position": ([S.Z, S.X, S.Y], "m"),
+             "rotors": (None, "rad/s")}
+
+
+def _pick(XW, quantity: str) -> np.ndarray:
+    idx = _QUANTITY[quantity][0]
+    return XW[1] if idx is None else XW[0][:, idx]
+
+
+def _richardson(ctx, kind, man, ideal, integrator, quantity) -> float:
+    """Leading-order error estimate of one plant at step h, from the run at h / 2."""
+    order = 4 if ideal and (kind != "mujoco" or integrator == "rk4") else 1
+    a = _pick(_fly(ctx, kind, man, ideal, integrator, 1), quantity)
+    b = _pick(_fly(ctx, kind, man, ideal, integrator, 2), quantity)
+    return 2 ** order / (2 ** order - 1) * _maxabs(a - b)
+
+
+def _body_rates(X: np.ndarray) -> np.ndarray:
+    W = S.euler_rate_matrix(X[:, S.PHI], X[:, S.THETA])
+    return np.einsum("nij,nj->ni", W, X[:, [S.DPHI, S.DTHETA, S.DPSI]])
+
+
+def _integral(y: np.ndarray, h: float) -> np.ndarray:
+    """Cumulative trapezoid integral along axis 0."""
+    return np.concatenate([np.zeros((1,) + y.shape[1:]), np.cumsum(0.5 * h * (y[1:] + y[:-1]), axis=0)])
+
+
+def _armature_bias(ctx: _Context, run, quantity: str) -> float:
+    """Allowance for MuJoCo's yaw-inertia deficit eps along a trajectory: yaw off by eps int |r - r0| dt
+    (rad); a heading error turns the horizontal thrust acceleration a_h, so positions are off by at most
+    that times max a_h T^2 / 2 (m); rotor speeds are not affected."""
+    X, W = run
+    r = _body_rates(X)[:, 2]
+    yaw = ctx.eps_arm * float(_integral(np.abs(r - r[0]), ctx.h)[-1])
+    if quantity == "attitude":
+        return yaw
+    if quantity == "position":
+        p = ctx.params
+        a_h = p.kp * np.sum(W ** 2, axis=1) / p.mass * np.sqrt(1 - (np.cos(X[:, S.PHI]) * np.cos(X[:, S.THETA])) ** 2)
+        return yaw * float(np.max(a_h)) * DURATION ** 2 / 2
+    return 0.0
+
+
+def _traj_run(man: Manoeuvre, ref: str, integrator: str, ideal: bool, quantity: str,
+              ctx: _Context) -> tuple[float, float, str]:
+    mj = _fly(ctx, "mujoco", man, ideal, integrator, 1)
+    an = _fly(ctx, ref, man, ideal, None, 1)
+    Q_mj, Q_an = _pick(mj, quantity), _pick(an, quantity)
+    err = _maxabs(Q_mj - Q_an)
+    est_mj = _richardson(ctx, "mujoco", man, ideal, integrator, quantity)
+    est_an = _richardson(ctx, ref, man, ideal, None, quantity)
+    bias = _armature_bias(ctx, mj, quantity)
+    n = len(Q_mj) - 1
+    floor = n * EPS * max(_maxabs(Q_mj), 1.0)
+    tol = MARGIN * (est_mj + est_an + bias) + floor
+    extent = _maxabs(_pick(an, quantity) - _pick(an, quantity)[0])
+    detail = (f"max excursion {extent:.3g} {_QUANTITY[quantity][1]}; error estimates MuJoCo {est_mj:.2e}, "
+              f"{ref} {est_an:.2e}; armature bias {bias:.2e}")
+    if ref == "paper":
+        # the paper's rate rows are the exact body-rate equations, so its angles are int omega dt and the
+        # deviation int (eta_dot - omega) dt is bounded by int |eta_dot - omega| dt
+        g = mj[0][:, [S.DPHI, S.DTHETA, S.DPSI]] - _body_rates(mj[0])
+        bound = float(np.max(_integral(np.abs(g), ctx.h)[-1]))
+        tol += bound
+        detail += f"; kinematic bound int |eta_dot - omega| dt = {bound:.2e} rad"
+    return err, tol, detail
+
+
+def _paper_identity_run(man: Manoeuvre, ctx: _Context) -> tuple[float, float, str]:
+    """(eta_MuJoCo - eta_paper) vs int (eta_dot - omega) dt along MuJoCo's trajectory (trapezoid)."""
+    mj = _fly(ctx, "mujoco", man, True, "rk4", 1)
+    pa = _fly(ctx, "paper", man, True, None, 1)
+    ang = [S.PHI, S.THETA, S.PSI]
+    g = mj[0][:, [S.DPHI, S.DTHETA, S.DPSI]] - _body_rates(mj[0])
+    pred = _integral(g, ctx.h)
+    dev = mj[0][:, ang] - pa[0][:, ang]
+    err = _maxabs(dev - pred)
+    # trapezoid error ~ h^2: estimate it from the same rule on every other sample (2h), over even instants
+    quad = _maxabs(pred[::2] - _integral(g[::2], 2 * ctx.h)) / 3
+    est = (_richardson(ctx, "mujoco", man, True, "rk4", "attitude")
+           + _richardson(ctx, "paper", man, True, None, "attitude"))
+    tol = MARGIN * (quad + est + _armature_bias(ctx, mj, "attitude")) + len(g) * EPS
+    return err, tol, (f"deviation up to {_maxabs(dev):.3e} rad; trapezoid error estimate {quad:.2e} rad, "
+                      f"integration estimates {est:.2e} rad")
+
+
+def _traj_cases() -> list[Case]:
+    combos = (
+        (SMALL, "exact", "rk4", True, ("attitude", "position")),
+        (LARGE, "exact", "rk4", True, ("attitude", "position")),
+        (SMALL, "exact", "implicitfast", True, ("attitude", "position")),
+        (SMALL, "exact", "implicitfast", False, ("attitude", "position", "rotors")),
+        (SMALL, "exact", "rk4", False, ("attitude", "position", "rotors")),
+        (SMALL, "paper", "rk4", True, ("attitude",)),
+    )
+    out = []
+    for man, ref, integ, ideal, quantities in combos:
+        for q in quantities:
+            motors = "ideal" if ideal else "lagged"
+            name = f"traj_{man.name}_{integ}_{motors}" + ("_paper" if ref == "paper" else "") + f"_{q}"
+            why = (f"{MARGIN} x (Richardson estimates of both plants' step-h error from runs at h/2 "
+                   f"+ armature bias eps int |r - r0| dt) + n eps round-off")
+            if ref == "paper":
+                why += " + the kinematic bound int |eta_dot - omega| dt of the paper model (§2.5: O(A^2))"
+            desc = (f"{DURATION:g} s open loop, {man.name} doublets, MuJoCo {integ} vs AnalyticPlant({ref}), "
+                    f"{motors} motors: {q}")
+            out.append(Case(name, desc, _QUANTITY[q][1], why, partial(_traj_run, man, ref, integ, ideal, q)))
+    return out
+
+
+def _build_cases() -> tuple[Case, ...]:
+    cases = []
+    for name, desc, spec, parts in _ACCEL_ROWS:
+        for part in parts:
+            unit = "m/s^2" if part == "linear" else "rad/s^2"
+            cases.append(Case(f"{name}_{part}", f"{desc} ({part}; MuJoCo, exact, paper vs closed form)", unit,
+                              _ACCEL_WHY, partial(_accel_run, spec, part)))
+    cases += [
+        Case("rotor_armature", "relative yaw-inertia error of MuJoCo's airframe from the rotor-hinge armature",
+             "ratio", f"budget {ARMATURE_BUDGET:g}: the analytic model is the limit A -> infinity", _armature_run),
+        Case("mixer_inverse", "M M^-1 = I and M^-1 = the §3 closed form", "ratio",
+             "4 cond(M) eps: the forward-error bound of a backward-stable 4 x 4 inversion", _mixer_run),
+        Case("wrench_force", "body force from actuator forces x gear at the hub sites, and from qfrc_actuator, "
+             "vs [0, 0, U1] of the mixer (5 seeded speed sets, tilted)", "N",
+             f"round-off floor {ULPS} ulp of 4 kp Omega_max^2", partial(_wrench_run, "force")),
+        Case("wrench_torque", "body torque (site geometry, qfrc_actuator) vs [l U2, l U3, U4] of the mixer", "N m",
+             f"round-off floor {ULPS} ulp of 4 kp Omega_max^2 (l + kd/kp)", partial(_wrench_run, "torque")),
+        Case("motor_lag_implicitfast", "60-step activation response, MuJoCo implicitfast vs the exact first-order "
+             "lag (what AnalyticPlant integrates)", "rad/s", f"{ULPS} ulp of Omega",
+             partial(_lag_run, "implicitfast")),
+        Case("motor_lag_rk4", "60-step activation response, MuJoCo RK4 vs the gain P(x)(1 - e^-x) its RK4 applies "
+             "(module doc)", "rad/s", f"{ULPS} ulp of Omega", partial(_lag_run, "rk4")),
+    ]
+    cases += _traj_cases()
+    cases.append(Case(f"traj_{SMALL.name}_rk4_ideal_paper_kinematics",
+                      f"{DURATION:g} s open loop, {SMALL.name} doublets: eta_MuJoCo - eta_paper = "
+                      "int (eta_dot - omega) dt (the paper's only error is eta_dot := omega)", "rad",
+                      f"{MARGIN} x (trapezoid h^2 error estimated at 2h + Richardson estimates + armature bias)",
+                      partial(_paper_identity_run, SMALL)))
+    return tuple(cases)
+
+
+CASES: tuple[Case, ...] = _build_cases()
+
+
+def run_all(model_path: str | Path | None = None, *, names: list[str] | None = None) -> list[CaseResult]:
+    """Run every case (or those named) on the MJCF at model_path (default assets/quadrotor.xml).
+
+    Raises mjquad.errors.ModelError (an InputError) when the file is missing or not a valid vehicle.
+    """
+    ctx = _Context(model_path)
+    chosen = [c for c in CASES if names is None or c.name in names]
+    results = []
+    for case in chosen:
+        err, tol, detail = case.run(ctx)
+        err, tol = float(err), float(tol)
+        results.append(CaseResult(case.name, err, tol, case.unit, bool(np.isfinite(err) and err <= tol), detail))
+    return results
+
+
+def format_table(results: list[CaseResult], *, verbose: bool = False) -> str:
+    """Fixed-width table: case, max error with unit, tolerance with unit, pass (and details if verbose)."""
+    why = {c.name: c.why for c in CASES}
+    desc = {c.name: c.description for c in CASES}
+    w = max([len(r.name) for r in results] + [4])
+    lines = [f"{'case':<{w}}  {'max error':<19}  {'tolerance':<19}  pass"]
+    for r in results:
+        lines.append(f"{r.name:<{w}}  {f'{r.max_error:.3e} {r.unit}':<19}  {f'{r.tolerance:.3e} {r.unit}':<19}  "
+                     f"{'yes' if r.passed else 'NO'}")
+        if verbose:
+            lines.append(f"{'':<{w}}    {desc.get(r.name, '')}")
+            lines.append(f"{'':<{w}}    {r.detail}")
+            lines.append(f"{'':<{w}}    tolerance: {why.get(r.name, '')}")
+    return "\n".join(lines)
+
+
+def ratio(r: CaseResult) -> float:
+    """error / tolerance (inf for a non-finite error or a non-zero error against a zero tolerance)."""
+    if not np.isfinite(r.max_error):
+        return math.inf
+    if r.tolerance > 0:
+        return r.max_error / r.tolerance
+    return 0.0 if r.max_error == 0 else math.inf
+
+
+def worst(results: list[CaseResult]) -> CaseResult:
+    """The case with the largest error / tolerance."""
+    return max(results, key=ratio)
+
+
+def to_json(results: list[CaseResult]) -> dict:
+    """{"cases": [{"name", "max_error", "tolerance", "unit", "passed", "detail"}, ...]}; a non-finite error
+    becomes null, so the document is strict JSON."""
+    def clean(r: CaseResult) -> dict:
+        d = dataclasses.asdict(r)
+        d["max_error"] = r.max_error if np.isfinite(r.max_error) else None
+        return d
+    return {"cases": [clean(r) for r in results]}

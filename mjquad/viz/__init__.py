@@ -1,0 +1,1 @@
+"""Plots and offscreen videos of flight logs (never imported by the loop)."""

@@ -1,0 +1,262 @@
+"""The scene of a replay: the model with tinted vehicles, the follow camera, path and trail markers, the
+overlay, and the render presets.
+
+**Presets.** "fast" (default): no shadows, no floor reflection, no multisampling (each costs 1.5-4x a
+frame on the software renderer llvmpipe). "high": all on. Both coarsen the render grid of planes.
+"""
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+
+import mujoco
+import numpy as np
+
+from mjquad import DEFAULT_MODEL
+from mjquad.errors import InputError
+from mjquad.vehicle.model import compose
+from mjquad.vehicle.params import ROTORS, load_model
+from mjquad.viz.render.gl import _make_renderer
+from mjquad.viz.render.replay import Replay, _frame_times
+
+#: Vehicle colours (hull tint and trail) in order; a single flight keeps the model's own hull colour.
+PALETTE = ((0.90, 0.36, 0.08), (0.10, 0.62, 0.50), (0.60, 0.28, 0.85), (0.90, 0.72, 0.10),
+           (0.85, 0.15, 0.45), (0.35, 0.55, 0.15))
+PATH_RGBA = (0.10, 0.35, 0.95, 1.0)
+MAX_SEGMENTS = 150           # per polyline (path or trail); each line geom costs ~8 us on llvmpipe
+LINE_TOLERANCE = 0.003       # m, how far a drawn path or trail may stray from the logged one (< 1 px at 3.5 m)
+FOLLOW_TAU = 0.4             # s, time constant of the follow camera's look-at filter
+FOLLOW_DISTANCE = 3.5        # m
+MAX_SIZE = 4096              # px, either side
+_ZERO3, _EYE9 = np.zeros(3), np.eye(3).ravel()
+
+
+@dataclasses.dataclass(frozen=True)
+class Quality:
+    """A render preset. shadows, reflection: on/off; samples: multisampling (0: off); shadowclip: shadow
+    frustum of directional lights in model extents (1 x 8 m leaves depth acne over the floor on
+    llvmpipe); headlight: factor on the headlight's diffuse (MuJoCo adds shadow-casting lights in an extra
+    pass, which washes the floor out); plane_grid: minimum render grid of planes, m (the floor's 0.1 m grid
+    over 40 x 40 m is ~7 ms of vertex work a frame, half the cost of "high"; under directional lights,
+    the model's only kind, 2 m looks the same); x264: encoder preset."""
+
+    shadows: bool
+    reflection: bool
+    samples: int
+    shadowclip: float = 1.0
+    headlight: float = 1.0
+    plane_grid: float = 2.0
+    x264: str = "superfast"
+
+
+QUALITIES = {"fast": Quality(shadows=False, reflection=False, samples=0),
+             "high": Quality(shadows=True, reflection=True, samples=4, shadowclip=0.25, headlight=0.4,
+                             x264="veryfast")}
+
+
+def follow(target: np.ndarray, fps: float, tau: float = FOLLOW_TAU) -> np.ndarray:
+    """Look-at points (F, 3) of the follow camera: a first-order low-pass (time constant tau s, exact
+    discretisation at fps) of the target (F, 3) m, starting on it."""
+    alpha = 1.0 - math.exp(-1.0 / (fps * tau))
+    out = np.empty_like(target)
+    out[0] = target[0]
+    for k in range(1, len(target)):
+        out[k] = out[k - 1] + alpha * (target[k] - out[k - 1])
+    return out
+
+
+def simplify(points: np.ndarray, tol: float, max_segments: int) -> np.ndarray:
+    """Indices (K,) of a polyline through points (T, 3) m that stays within tol m of all of them
+    (Ramer-Douglas-Peucker; both ends kept), thinned evenly to at most max_segments + 1 points."""
+    keep = np.zeros(len(points), dtype=bool)
+    keep[[0, -1]] = True
+    stack = [(0, len(points) - 1)]
+    while stack:
+        a, b = stack.pop()
+        if b - a < 2:
+            continue
+        seg, rel = points[b] - points[a], points[a + 1:b] - points[a]
+        L2 = float(seg @ seg)
+        u = np.clip(rel @ seg / L2, 0.0, 1.0) if L2 > 0 else np.zeros(len(rel))
+        d = np.linalg.norm(rel - u[:, None] * seg, axis=1)
+        m = int(np.argmax(d))
+        if d[m] > tol:
+            keep[a + 1 + m] = True
+            stack += [(a, a + 1 + m), (a + 1 + m, b)]
+    idx = np.flatnonzero(keep)
+    if len(idx) > max_segments + 1:
+        idx = idx[np.unique(np.rint(np.linspace(0, len(idx) - 1, max_segments + 1)).astype(int))]
+    return idx
+
+
+# -------------------------------------------------------------------------------------------------- scene
+def _scene_model(model_path, n: int, q: Quality, width: int, height: int) -> mujoco.MjModel:
+    """The model of the scene (n tinted vehicles when n > 1) with the preset's visual settings."""
+    model = load_model(model_path) if n == 1 else compose(model_path or DEFAULT_MODEL, n)
+    for i in range(n if n > 1 else 0):     # hull in the vehicle's colour, frame a darker shade of it
+        for mat, shade in (("hull", 1.0), ("frame", 0.45)):
+            mid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_MATERIAL, f"v{i}/{mat}")
+            if mid >= 0:
+                model.mat_rgba[mid, :3] = np.array(PALETTE[i % len(PALETTE)]) * shade
+    g = model.vis.global_
+    g.offwidth, g.offheight = max(g.offwidth, width), max(g.offheight, height)
+    model.vis.quality.offsamples = q.samples
+    model.vis.map.shadowclip = q.shadowclip
+    model.vis.headlight.diffuse[:] *= q.headlight
+    planes = model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE
+    model.geom_size[planes, 2] = np.maximum(model.geom_size[planes, 2], q.plane_grid)
+    return model
+
+
+def check_options(width, height, fps, quality, camera) -> Quality:
+    """Validate the video options before any work; the quality preset. Raises InputError."""
+    for name, v in (("width", width), ("height", height)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 16 <= v <= MAX_SIZE or v % 2:
+            raise InputError(f"{name} must be an even whole number of pixels in [16, {MAX_SIZE}] "
+                             f"(H.264 needs even sizes), got {v!r}")
+    if isinstance(fps, bool) or not isinstance(fps, (int, float, np.number)) or not 1 <= fps <= 240:
+        raise InputError(f"fps must be a number of frames per second in [1, 240], got {fps!r}")
+    if quality not in QUALITIES:
+        raise InputError(f"quality must be one of {sorted(QUALITIES)}, got {quality!r}")
+    if not isinstance(camera, str) or not camera:
+        raise InputError(f"camera must be 'follow' or the name of a camera of the model, got {camera!r}")
+    return QUALITIES[quality]
+
+
+class _Scene:
+    """N vehicles in one model, a renderer, and the per-frame plan (log rows, camera, markers)."""
+
+    def __init__(self, replays: list[Replay], *, model_path=None, width=640, height=480, fps=30,
+                 camera="follow", quality="fast", path=True, trail=True, overlay=True):
+        self.q = check_options(width, height, fps, quality, camera)
+        self.replays, self.fps, self.overlay = replays, float(fps), overlay
+        n = len(replays)
+        self.model = m = _scene_model(model_path, n, self.q, width, height)
+        prefixes = [""] if n == 1 else [f"v{i}/" for i in range(n)]
+        try:
+            self.qadr = [m.joint(p + "root").qposadr[0] for p in prefixes]
+            self.sadr = [[m.joint(f"{p}spin{i}").qposadr[0] for i in ROTORS] for p in prefixes]
+        except KeyError as exc:
+            raise InputError(f"model '{model_path or DEFAULT_MODEL}' has no joint {exc} (a vehicle needs the "
+                             "free joint 'root' and hinges 'spin1'..'spin4')") from None
+        self.data = mujoco.MjData(m)
+        self.times = _frame_times(replays, self.fps)
+        self.idx = [r.rows(self.times) for r in replays]
+        self.pos = np.stack([r.position[i] for r, i in zip(replays, self.idx)])        # (N, F, 3)
+        self.camera = self._camera(camera, prefixes[0])
+        self.lookat = follow(self.pos.mean(axis=0), self.fps)
+        self.opt = mujoco.MjvOption()
+        self.opt.sitegroup[:] = 0          # hub and IMU sites are for physics, not pictures
+        self.paths = self._paths() if path else []
+        # the trail: the logged positions simplified once; frame k draws the points up to its time
+        self.trail = []
+        for r in replays if trail else ():
+            i = simplify(r.position, LINE_TOLERANCE, MAX_SEGMENTS)
+            self.trail.append((r.time[i], r.position[i]))
+        self.line_px = max(1.5, height / 240.0)
+        self.colors = [np.array((*PALETTE[v % len(PALETTE)], 1.0), np.float32) for v in range(n)]
+        self.renderer = _make_renderer(m, width, height)
+        self.font = _font(max(10, height // 28)) if overlay else None
+
+    def _camera(self, name: str, prefix: str):
+        if name == "follow":
+            cam = mujoco.MjvCamera()
+            mujoco.mjv_defaultFreeCamera(self.model, cam)
+            cam.distance = FOLLOW_DISTANCE
+            cam.azimuth, cam.elevation = self.model.vis.global_.azimuth, self.model.vis.global_.elevation
+            return cam
+        for candidate in (name, prefix + name):
+            cid = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_CAMERA, candidate)
+            if cid >= 0:
+                return cid
+        names = ["follow"] + sorted({self.model.camera(i).name.split("/")[-1] for i in range(self.model.ncam)})
+        raise InputError(f"no camera named '{name}' (choose one of {names})")
+
+    def _paths(self) -> list[np.ndarray]:
+        """Distinct reference paths, each (K, 3) points, simplified to LINE_TOLERANCE."""
+        paths: list[np.ndarray] = []
+        for r in self.replays:
+            p = r.reference[simplify(r.reference, LINE_TOLERANCE, MAX_SEGMENTS)]
+            if not any(q.shape == p.shape and np.allclose(q, p) for q in paths):
+                paths.append(p)
+        return paths
+
+    def __len__(self) -> int:
+        return len(self.times)
+
+    def frame(self, k: int) -> np.ndarray:
+        """Frame k, (H, W, 3) uint8."""
+        m, d = self.model, self.data
+        for r, i, qa, sa in zip(self.replays, self.idx, self.qadr, self.sadr):
+            d.qpos[qa:qa + 7] = r.qpos[i[k]]
+            # The propellers turn by the logged speed. At 30 fps a 225 rad/s rotor advances 7.5 rad a frame,
+            # so the two-bladed props alias (the stroboscopic "wagon wheel"): accepted, the angle is true.
+            d.qpos[sa] = r.spin[i[k]]
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)            # the model's trackcom cameras follow the subtree centre of mass
+        mujoco.mj_camlight(m, d)
+        if isinstance(self.camera, mujoco.MjvCamera):
+            self.camera.lookat[:] = self.lookat[k]
+        rn = self.renderer
+        rn.update_scene(d, self.camera, self.opt)
+        rn.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.q.shadows
+        rn.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = self.q.reflection
+        self._markers(rn.scene, k)
+        img = rn.render()
+        if self.overlay:
+            self._text(img, k)
+        return img
+
+    def _markers(self, scn: mujoco.MjvScene, k: int) -> None:
+        # the trail is 2.5x wider than the path: where the vehicle tracks well the two coincide and the path
+        # shows as a blue core in an orange band; alone, blue is the path still ahead
+        lines = [(p, np.asarray(PATH_RGBA, np.float32), self.line_px) for p in self.paths]
+        for v, (t, p) in enumerate(self.trail):
+            j = np.searchsorted(t, self.times[k], side="right")
+            lines.append((np.vstack([p[:j], self.pos[v, k]]), self.colors[v], 2.5 * self.line_px))
+        room = scn.maxgeom - scn.ngeom
+        for points, rgba, width in lines:
+            for a, b in itertools.pairwise(points):
+                if room <= 0:
+                    return
+                g = scn.geoms[scn.ngeom]
+                mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_LINE, _ZERO3, _ZERO3, _EYE9, rgba)
+                mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_LINE, width, a, b)
+                scn.ngeom += 1
+                room -= 1
+        for r, i in zip(self.replays if self.paths else (), self.idx):   # the point being chased
+            if scn.ngeom < scn.maxgeom:
+                mujoco.mjv_initGeom(scn.geoms[scn.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE, np.full(3, 0.025),
+                                    r.reference[i[k]], _EYE9, np.asarray(PATH_RGBA, np.float32))
+                scn.ngeom += 1
+
+    def _text(self, img: np.ndarray, k: int) -> None:
+        from PIL import Image, ImageDraw
+        t = self.times[k]
+        lines = [(f"t = {t:5.2f} s", (255, 255, 255))]
+        for v, (r, i) in enumerate(zip(self.replays, self.idx)):
+            err = float(np.linalg.norm(r.reference[i[k]] - r.position[i[k]]))
+            end = f"  ({r.status})" if r.status != "ok" and t > r.time[-1] + 0.5 / self.fps else ""
+            rgb = (255, 255, 255) if len(self.replays) == 1 else tuple(
+                int(255 * min(1.0, 1.25 * c)) for c in PALETTE[v % len(PALETTE)])
+            lines.append((f"{r.label}   |e_pos| = {err:.3f} m{end}", rgb))
+        lh = self.font.size + 4
+        h = min(img.shape[0], 6 + lh * len(lines))
+        w = min(img.shape[1], 12 + max(int(self.font.getlength(s)) for s, _ in lines))
+        box = Image.fromarray((img[:h, :w] * 0.45).astype(np.uint8))    # darkened backdrop under the text
+        draw = ImageDraw.Draw(box)
+        for j, (s, rgb) in enumerate(lines):
+            draw.text((6, 3 + j * lh), s, font=self.font, fill=rgb)
+        img[:h, :w] = np.asarray(box)
+
+    def close(self) -> None:
+        self.renderer.close()
+
+
+def _font(size: int):
+    from PIL import ImageFont
+    try:
+        return ImageFont.load_default(size=size)
+    except TypeError:      # Pillow < 10.1: only the fixed bitmap font
+        return ImageFont.load_default()

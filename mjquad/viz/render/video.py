@@ -1,0 +1,125 @@
+"""Frames and MP4 videos of replayed flights (mediapy, imageio-ffmpeg), written atomically."""
+from __future__ import annotations
+
+import itertools
+import os
+import tempfile
+import time as _time
+from collections.abc import Iterable, Iterator, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from mjquad.errors import InputError, MjquadError
+from mjquad.viz.render.gl import RenderError
+from mjquad.viz.render.replay import _replays
+from mjquad.viz.render.scene import QUALITIES, _Scene
+
+
+def iter_frames(log, *, labels: str | Sequence[str] | None = None, label: str | None = None, model_path=None,
+                width: int = 640, height: int = 480, fps: float = 30, camera: str = "follow",
+                quality: str = "fast", path: bool = True, trail: bool = True, overlay: bool = True,
+                progress: bool = False) -> Iterator[np.ndarray]:
+    """Frames (H, W, 3) uint8 of one flight, or of several in one scene (a list: a tinted vehicle each).
+
+    log: FlightLog, Replay, flight.npz path, mapping of log arrays, or a list of them.  labels: one per
+    vehicle, or a str (label: the same, for one flight); default from the log (see load_replays).
+    model_path: MJCF (default assets/quadrotor.xml).  width, height: px, even.  fps: frames per second;
+    frame k shows the log row nearest k / fps s after the start.  camera: "follow" or a camera of the model
+    ("overview", "chase", "side").  quality: "fast" | "high".  path, trail, overlay: draw the reference
+    path (and the current reference point), the trail, the text.  progress: tqdm bar on stderr (when it is a terminal).
+    """
+    scene = _Scene(_replays(log, labels if labels is not None else label), model_path=model_path, width=width,
+                   height=height, fps=fps, camera=camera, quality=quality, path=path, trail=trail,
+                   overlay=overlay)
+    try:
+        frames = range(len(scene))
+        if progress:
+            from tqdm import tqdm
+            frames = tqdm(frames, unit="frame", desc="render", leave=False, dynamic_ncols=True, disable=None)
+        for k in frames:
+            yield scene.frame(k)
+    finally:
+        scene.close()
+
+
+def render_frames(log, **options) -> np.ndarray:
+    """All frames of iter_frames(log, **options) as one (F, H, W, 3) uint8 array (F H W 3 bytes: meant
+    for short clips and tests; write_video and render_flight stream)."""
+    return np.stack(list(iter_frames(log, **options)))
+
+
+def check_output(path, *, missing_dir_ok: bool = False) -> Path:
+    """The output video path, checked before any work: an .mp4 in an existing, writable directory
+    (missing_dir_ok: or in a directory still to be made under a writable one)."""
+    p = Path(path)
+    if p.suffix.lower() != ".mp4":
+        raise InputError(f"video output '{p}' must end in .mp4")
+    parent = p.parent
+    while missing_dir_ok and not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise InputError(f"cannot write video '{p}': directory '{p.parent}' does not exist")
+    if p.is_dir() or not os.access(parent, os.W_OK):
+        raise InputError(f"cannot write video '{p}': not a writable file path")
+    return p
+
+
+def write_video(frames: Iterable[np.ndarray], path, fps: float = 30, *, x264: str = "superfast",
+                crf: float = 23) -> int:
+    """Encode frames (each (H, W, 3) uint8, H and W even) to H.264 MP4 at fps, atomically: into a temp
+    file in the same directory, renamed over path on success, removed on any failure. Returns the count."""
+    import imageio_ffmpeg
+    import mediapy
+    p = check_output(path)
+    it = iter(frames)
+    first = next(it, None)
+    if first is None or first.ndim != 3 or first.shape[2] != 3 or first.dtype != np.uint8:
+        raise InputError(f"frames for '{p}' must be (H, W, 3) uint8 images, got "
+                         f"{None if first is None else (first.shape, first.dtype)}")
+    mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())   # the wheel's ffmpeg 7: no system package
+    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.stem}.", suffix=".tmp.mp4")
+    os.close(fd)
+    count = 0
+    try:
+        try:
+            with mediapy.VideoWriter(tmp, shape=first.shape[:2], fps=fps, crf=crf,
+                                     ffmpeg_args=["-preset", x264]) as writer:
+                for img in itertools.chain([first], it):
+                    writer.add_image(img)
+                    count += 1
+        except (RuntimeError, OSError) as exc:
+            if isinstance(exc, MjquadError):
+                raise
+            raise RenderError(f"encoding '{p}' failed: {' '.join(str(exc).split())[:300]}") from None
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, p)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return count
+
+
+def render_flight(log, path, *, fps: float = 30, quality: str = "fast", progress: bool = True,
+                  **options) -> dict:
+    """Render log (one flight or a list, options as iter_frames) to the MP4 at path, streaming.
+
+    Returns {"path", "frames", "seconds" (video length, s), "bytes", "wall_s", "fps_render" (frames per
+    wall second, encoding included)}. The output path is checked before rendering starts.
+    """
+    p = check_output(path)
+    t0 = _time.perf_counter()
+    frames = iter_frames(log, fps=fps, quality=quality, progress=progress, **options)
+    count = write_video(frames, p, fps, x264=QUALITIES.get(quality, QUALITIES["fast"]).x264)
+    wall = _time.perf_counter() - t0
+    return {"path": str(p), "frames": count, "seconds": count / fps, "bytes": p.stat().st_size,
+            "wall_s": wall, "fps_render": count / wall}
+
+
+def render_comparison(logs: Sequence, labels: Sequence[str] | None, path, **options) -> dict:
+    """Several flights in one scene as differently tinted vehicles (e.g. GA-fixed and fuzzy gains on one
+    scenario), a trail each and the shared reference path drawn once. labels: one per vehicle (None: from
+    the logs). Options and result as render_flight."""
+    if not isinstance(logs, (list, tuple)) or not logs:
+        raise InputError("render_comparison needs a non-empty list of flights")
+    return render_flight(list(logs), path, labels=labels, **options)
