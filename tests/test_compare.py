@@ -85,7 +85,7 @@ def test_mapped_iofl_curves_equal_backstepping(plant):
     for a, b, c in zip(*(runs[m].logs for m in ("bs", "iofl-mapped", "iofl-same"))):
         assert a.ok and b.ok
         assert np.max(np.abs(a.state - b.state)) <= 1e-9
-        assert np.max(np.abs(a.u_applied - b.u_applied)) <= 1e-9
+        assert np.max(np.abs(a.wrench_applied - b.wrench_applied)) <= 1e-9
         # the same numbers are a different controller: the test would notice a map that did nothing
         assert np.max(np.abs(a.state - c.state)) > 1e-2
 

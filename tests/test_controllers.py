@@ -9,8 +9,9 @@ distinct and a swapped coefficient cannot hide (the default vehicle has a5 = 0, 
 import numpy as np
 import pytest
 
-from mjquad.controllers import CONTROLLERS, BacksteppingController, IOFLController
+from mjquad.controllers import CONTROLLERS, BacksteppingController, Command, IOFLController
 from mjquad.controllers import kernel as K
+from mjquad.controllers.contract import Applied
 from mjquad.controllers.position import attitude_command, command_filter
 from mjquad.errors import InputError
 from mjquad.vehicle import state as S
@@ -59,6 +60,27 @@ def iofl_pairs(k):
     """(c1, c0) = (ka + kb, 1 + ka kb) per channel (§5), computed here from the spec."""
     k = np.asarray(k, dtype=float)
     return np.ravel(np.column_stack([k[0::2] + k[1::2], 1.0 + k[0::2] * k[1::2]]))
+
+
+class _Stepper:
+    """One control step as simulate takes it: compute the Command, mix its wrench (Mixer of the vehicle),
+    hand the applied speeds back through observe. Returns the paper's U (the shape of X: (4,) or (N, 4));
+    the last mix result is kept in ``.mix``."""
+
+    mix = None
+
+    def __call__(self, ctrl, t, X, ref):
+        cmd = ctrl.compute(t, X, ref)
+        assert isinstance(cmd, Command) and cmd.rotor_speeds is None
+        mixer = Mixer(ctrl.params)
+        res = mixer.mix(cmd.wrench)
+        ctrl.observe(Applied(t=t, rotor_speeds=res.omegas, wrench=res.applied, saturated=res.saturated))
+        self.mix = res
+        U = mixer.to_inputs(cmd.wrench)
+        return U[0] if np.ndim(X) == 1 else U
+
+
+fly_step = _Stepper()
 
 
 def omega_r_of(omegas):
@@ -128,15 +150,15 @@ def test_laws_match_the_spec_on_random_states(skewed, form):
         # the sample before the first: level hover, Omega_r = 0 (to rounding: equal rotor speeds)
         H = np.zeros((n, 12))
         H[:, S.Z] = 1.0
-        ctrl.compute(0.0, H, np.broadcast_to(hover_ref(), (n, 6, 3)))
+        fly_step(ctrl, 0.0, H, np.broadcast_to(hover_ref(), (n, 6, 3)))
         wr0 = ctrl.omega_r.copy()
         assert np.abs(wr0).max() < 1e-9
-        U1 = ctrl.compute(DT, X1, r1)
+        U1 = fly_step(ctrl, DT, X1, r1)
         assert_columns_close(U1, spec_inputs(form, X1, r1, k, skewed, wr0), 1e-12)
         wr = omega_r_of(mixer.speeds(U1).omegas)
         np.testing.assert_allclose(ctrl.omega_r, wr, rtol=1e-12, atol=1e-9)
         assert np.abs(wr).max() > 50.0          # the gyroscopic terms are exercised
-        U2 = ctrl.compute(2 * DT, X2, r2)
+        U2 = fly_step(ctrl, 2 * DT, X2, r2)
         assert_columns_close(U2, spec_inputs(form, X2, r2, k, skewed, wr), 1e-12)
 
 
@@ -153,9 +175,9 @@ def test_backstepping_equals_iofl_on_random_states(skewed):
             c.reset(n, dt=DT, position_loop=False)
         for step in range(3):
             X, r = random_flight_states(rng, n)
-            Ub = bs.compute(step * DT, X, r)
-            assert_columns_close(io.compute(step * DT, X, r), Ub, 1e-12)
-            assert_columns_close(io2.compute(step * DT, X, r), Ub, 1e-12)
+            Ub = fly_step(bs, step * DT, X, r)
+            assert_columns_close(fly_step(io, step * DT, X, r), Ub, 1e-12)
+            assert_columns_close(fly_step(io2, step * DT, X, r), Ub, 1e-12)
             np.testing.assert_allclose(io.omega_r, bs.omega_r, rtol=1e-12, atol=1e-9)
 
 
@@ -170,7 +192,7 @@ def test_equivalence_also_through_the_position_loop(params):
         c.reset(n, dt=DT, position_loop=True)
     for step in range(20):            # the command filter carries state across samples
         X, r = random_flight_states(rng, n)
-        assert_columns_close(io.compute(step * DT, X, r), bs.compute(step * DT, X, r), 1e-11)
+        assert_columns_close(fly_step(io, step * DT, X, r), fly_step(bs, step * DT, X, r), 1e-11)
 
 
 # ---------------------------------------------------------------------------------- pinned internals
@@ -182,7 +204,7 @@ def test_roll_unit_step_initial_U2(params):
     X[S.Z] = 1.0
     ref = hover_ref()
     ref[0, 0] = 1.0
-    U = ctrl.compute(0.0, X, ref)
+    U = fly_step(ctrl, 0.0, X, ref)
     assert U[1] == pytest.approx(17.0 / params.b1, rel=1e-14)
     assert U[1] == pytest.approx(0.55435, abs=5e-6)
     assert U[0] == pytest.approx(params.mass * params.g, rel=1e-14)
@@ -199,7 +221,7 @@ def test_thrust_guard_E30(params, name):
         X = np.zeros(12)
         X[S.Z], X[S.PHI], X[S.THETA] = 1.0, phi, theta
         c = np.cos(phi) * np.cos(theta)
-        U = ctrl.compute(0.0, X, hover_ref())       # z on its reference at rest: v4 = 0
+        U = fly_step(ctrl, 0.0, X, hover_ref())       # z on its reference at rest: v4 = 0
         assert U[0] == pytest.approx(mg / max(c, 0.2), rel=1e-13), (phi, theta, c)
         assert np.isfinite(U).all()
 
@@ -215,7 +237,7 @@ def test_yaw_error_is_wrapped(params, name):
         X[S.Z], X[S.PSI] = 1.0, psi
         ref = hover_ref()
         ref[2, 0] = psi_d
-        return ctrl.compute(0.0, X, ref)[3]
+        return fly_step(ctrl, 0.0, X, ref)[3]
 
     across = U4(np.pi - 0.1, -np.pi + 0.1)
     plain = U4(0.1, 0.3)                     # the same error, -0.2 rad, away from the cut
@@ -239,18 +261,18 @@ def test_previous_omega_r_in_U2_U3_E29(params):
 
     a = BacksteppingController(params, k)
     a.reset(1, dt=DT, position_loop=False)
-    U_prev = a.compute(0.0, hover, yawing)
+    U_prev = fly_step(a, 0.0, hover, yawing)
     wr = omega_r_of(Mixer(params).speeds(U_prev).omegas)
     assert wr < -100.0
     assert a.omega_r[0] == pytest.approx(wr, rel=1e-12)
-    Ua = a.compute(DT, X, hover_ref())
+    Ua = fly_step(a, DT, X, hover_ref())
 
     b = BacksteppingController(params, k)
     b.reset(1, dt=DT, position_loop=False)
-    b.compute(0.0, hover, hover_ref())          # previous sample at hover: Omega_r = 0 (to rounding)
+    fly_step(b, 0.0, hover, hover_ref())          # previous sample at hover: Omega_r = 0 (to rounding)
     wr_b = b.omega_r[0]
     assert abs(wr_b) < 1e-9
-    Ub = b.compute(DT, X, hover_ref())
+    Ub = fly_step(b, DT, X, hover_ref())
 
     assert Ua[1] - Ub[1] == pytest.approx(params.a2 * X[S.DTHETA] * (wr - wr_b) / params.b1, rel=1e-9)
     assert Ua[2] - Ub[2] == pytest.approx(-params.a4 * X[S.DPHI] * (wr - wr_b) / params.b2, rel=1e-9)
@@ -316,7 +338,7 @@ def test_position_loop_delivers_the_virtual_acceleration(params, name):
             continue
         X[S.PHI], X[S.THETA] = phd, thd
         ctrl.reset(1, dt=DT, position_loop=True)
-        U = ctrl.compute(0.0, X, r)
+        U = fly_step(ctrl, 0.0, X, r)
         used = ctrl.last[0, K.OUT_REF:K.OUT_REF + 6]
         np.testing.assert_allclose(used[[0, 3]], [phd, thd], rtol=0, atol=1e-12)
         np.testing.assert_allclose(used[[1, 2, 4, 5]], 0.0, atol=0)      # no filter: derivatives 0
@@ -338,7 +360,7 @@ def test_without_filter_the_command_is_used_at_once(params, name):
     X[S.Z] = 1.0
     for i in range(4):
         X[S.X], X[S.Y] = rng.uniform(-0.3, 0.3, 2)
-        ctrl.compute(i * DT, X, hover_ref())
+        fly_step(ctrl, i * DT, X, hover_ref())
         ax = spec_virtual(form, kxy[0], kxy[1], -X[S.X], 0.0, 0.0)
         ay = spec_virtual(form, kxy[2], kxy[3], -X[S.Y], 0.0, 0.0)
         expected = attitude_command(ax, ay, 0.0, 0.0, params.g, 0.5)
@@ -374,7 +396,7 @@ def test_command_filter_is_critically_damped_in_the_loop(params, name):
     ctrl.reset(1, dt=DT, position_loop=True)
     X = np.zeros(12)
     X[S.Z] = 1.0
-    ctrl.compute(0.0, X, hover_ref())                    # command 0 at the first sample
+    fly_step(ctrl, 0.0, X, hover_ref())                    # command 0 at the first sample
     X[S.X] = -0.05                                       # then a constant x error: constant theta_d
     kxy = np.asarray(ctrl.position_gains, dtype=float)
     form = "bs" if name == "backstepping" else "iofl"
@@ -384,7 +406,7 @@ def test_command_filter_is_critically_damped_in_the_loop(params, name):
     th = np.empty((n, 3))
     ph = np.empty(n)
     for i in range(n):
-        ctrl.compute((i + 1) * DT, X, hover_ref())
+        fly_step(ctrl, (i + 1) * DT, X, hover_ref())
         th[i] = ctrl.last[0, K.OUT_REF + 3:K.OUT_REF + 6]
         ph[i] = ctrl.last[0, K.OUT_REF]
     y = th[:, 0] / thd
@@ -408,10 +430,10 @@ def test_hover_is_an_equilibrium(params, name, position_loop):
     X = np.zeros(12)
     X[S.Z] = 1.0
     for i in range(3):
-        U = ctrl.compute(i * DT, X, hover_ref())
+        U = fly_step(ctrl, i * DT, X, hover_ref())
         np.testing.assert_allclose(U, [params.mass * params.g, 0.0, 0.0, 0.0], rtol=1e-14, atol=1e-15)
-        np.testing.assert_allclose(ctrl.last[0, K.OUT_OMEGA:K.OUT_OMEGA + 4], params.hover_speed, rtol=1e-14)
-        assert ctrl.last[0, K.OUT_SAT] == 0.0
+        np.testing.assert_allclose(fly_step.mix.omegas[0], params.hover_speed, rtol=1e-14)
+        assert not fly_step.mix.saturated[0]
         assert abs(ctrl.omega_r[0]) < 1e-9
 
 
@@ -422,13 +444,13 @@ def test_outputs_finite_and_shapes(params, name):
     X, r = random_flight_states(rng, 32)
     X[:5, S.PHI] = [1.3, -1.3, 1.5, 2.5, np.pi]            # far outside the envelope: still finite
     ctrl.reset(32, dt=DT, position_loop=True)
-    U = ctrl.compute(0.0, X, r)
+    U = fly_step(ctrl, 0.0, X, r)
     assert U.shape == (32, 4) and np.isfinite(U).all()
-    assert np.isfinite(ctrl.last).all()
-    om = ctrl.last[:, K.OUT_OMEGA:K.OUT_OMEGA + 4]
+    assert np.isfinite(ctrl.last[:, :K.OUT_UA]).all() and np.isfinite(ctrl.last[:, K.OUT_GAINS:]).all()
+    om = fly_step.mix.omegas
     assert np.all(om >= 0.0) and np.all(om <= params.omega_max * (1 + 1e-12))
     ctrl.reset(1, dt=DT)
-    assert ctrl.compute(0.0, X[0], r[0]).shape == (4,)
+    assert fly_step(ctrl, 0.0, X[0], r[0]).shape == (4,)
 
 
 @pytest.mark.parametrize("bad", [(1.0,) * 7, (1.0,) * 9, (1.0,) * 7 + (-1.0,), (1.0,) * 7 + (0.0,),
@@ -446,8 +468,8 @@ def test_per_vehicle_gains_equal_single_controllers(params):
     X, r = random_flight_states(rng, 3)
     batch = BacksteppingController(params, G)
     batch.reset(3, dt=DT, position_loop=False)
-    Ub = batch.compute(0.0, X, r)
+    Ub = fly_step(batch, 0.0, X, r)
     for i in range(3):
         one = BacksteppingController(params, G[i])
         one.reset(1, dt=DT, position_loop=False)
-        np.testing.assert_array_equal(Ub[i], one.compute(0.0, X[i], r[i]))
+        np.testing.assert_array_equal(Ub[i], fly_step(one, 0.0, X[i], r[i]))

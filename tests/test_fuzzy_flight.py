@@ -28,7 +28,7 @@ def ise_roll(log):
 def test_fuzzy_flight_is_deterministic_and_gains_vary(params, scheduler):
     runs = [simulate(MujocoPlant(), BacksteppingController(params, scheduler=scheduler), get_scenario("step-roll"),
                      duration=3.0) for _ in range(2)]
-    for k in ("state", "gains", "u_applied"):
+    for k in ("state", "gains", "wrench_applied"):
         assert np.array_equal(getattr(runs[0], k), getattr(runs[1], k))
     g = runs[0].gains
     assert g.shape == (len(runs[0].time), 8)
@@ -52,7 +52,7 @@ def test_at_rest_on_target_fuzzy_equals_fixed(params, scheduler):
     fuzzy = BacksteppingController(params, k, scheduler=scheduler)
     for c in (fixed, fuzzy):
         c.reset(1, position_loop=False)
-    np.testing.assert_allclose(fuzzy.compute(0.0, X, ref), fixed.compute(0.0, X, ref), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(fuzzy.compute(0.0, X, ref).wrench, fixed.compute(0.0, X, ref).wrench, rtol=0, atol=1e-12)
     np.testing.assert_allclose(fuzzy.last[0, 13:21], k, rtol=1e-12)
     log = simulate(MujocoPlant(), fuzzy, get_scenario("hover"), duration=1.0)
     np.testing.assert_allclose(log.gains, np.broadcast_to(k, log.gains.shape), rtol=1e-12)

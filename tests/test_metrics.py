@@ -36,7 +36,7 @@ def make_log(time, errors, references, *, omegas=None, saturated=None, wrap_yaw=
     ref = np.zeros((T, 6, 3))
     ref[:, :, 0] = references
     return FlightLog(
-        time=time, state=state, reference=ref, u_cmd=np.zeros((T, 4)), u_applied=np.zeros((T, 4)),
+        time=time, state=state, reference=ref, wrench_cmd=np.zeros((T, 4)), wrench_applied=np.zeros((T, 4)),
         omegas=np.full((T, 4), HOVER) if omegas is None else omegas,
         omegas_actual=np.full((T, 4), HOVER), saturated=np.zeros(T, bool) if saturated is None else saturated,
         gains=np.full((T, 8), 4.0), lyapunov=np.zeros((T, 4)), status="ok", reason="", t_fail=np.nan,

@@ -31,7 +31,7 @@ PAIRS = [(1.0, 1.0), (2.0, 2.0), (3.0, 3.0), (1.0, 3.0), (2.0, 4.0), (4.0, 4.0)]
 PRINTED_ISE = {(1.0, 1.0): 0.75, (2.0, 2.0): 0.525, (3.0, 3.0): 0.38333, (1.0, 3.0): 0.625,
                (2.0, 4.0): 0.41667, (4.0, 4.0): 0.29779}
 YAW_LIMIT = 11.75           # §3: yaw acceleration authority at hover thrust, rad/s^2
-ARRAYS = ("state", "reference", "u_cmd", "u_applied", "omegas", "omegas_actual", "gains", "lyapunov")
+ARRAYS = ("state", "reference", "wrench_cmd", "wrench_applied", "omegas", "omegas_actual", "gains", "lyapunov")
 
 
 def closed_form_ise(ka, kb):
@@ -130,11 +130,12 @@ def test_roll_step_44_reference_numbers(ideal_steps, params):
     hold U1 = m g / cos 1 = 11.80 N."""
     roll = ideal_steps(4.0, 4.0).vehicle(0)
     assert ise(roll, 0) == pytest.approx(0.29736, abs=5e-6)
-    assert roll.u_cmd[0, 1] == pytest.approx((1 + 4 * 4) / params.b1, rel=1e-12)
-    assert roll.u_cmd[0, 1] == pytest.approx(0.55435, abs=5e-6)
+    # the log holds the body wrench: tau_x = l U2
+    assert roll.wrench_cmd[0, 1] == pytest.approx(params.arm * (1 + 4 * 4) / params.b1, rel=1e-12)
+    assert roll.wrench_cmd[0, 1] / params.arm == pytest.approx(0.55435, abs=5e-6)
     assert abs(roll.errors[-1, 0]) < 1e-6                                # settled
-    assert roll.u_cmd[-1, 0] == pytest.approx(params.mass * params.g / math.cos(1.0), rel=1e-6)
-    assert roll.u_cmd[-1, 0] == pytest.approx(11.80, abs=5e-3)
+    assert roll.wrench_cmd[-1, 0] == pytest.approx(params.mass * params.g / math.cos(1.0), rel=1e-6)
+    assert roll.wrench_cmd[-1, 0] == pytest.approx(11.80, abs=5e-3)
 
 
 def test_ise_discretisation_error_is_first_order(ideal_steps):
@@ -199,7 +200,7 @@ def test_backstepping_equals_iofl_along_flights(mj, name):
     b = simulate(mj, IOFLController.from_backstepping(mj.params, DEFAULT_BACKSTEPPING), sc)
     assert a.ok and b.ok and a.state.shape == b.state.shape
     np.testing.assert_allclose(b.state, a.state, rtol=0, atol=1e-9)
-    np.testing.assert_allclose(b.u_cmd, a.u_cmd, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(b.wrench_cmd, a.wrench_cmd, rtol=0, atol=1e-9)
 
 
 # --------------------------------------------------------------------------------- every scenario, §4.3
@@ -233,12 +234,13 @@ def test_scenarios_tracked_on_the_default_plant(mj, name, scenario, params):
 
 
 def test_log_is_consistent_with_the_mixer(mj):
-    """The commanded speeds and the applied U are the mixer's image of u_cmd (§3), saturation flagged."""
+    """The commanded speeds and the applied wrench are the mixer's image of wrench_cmd (§3), saturation
+    flagged."""
     log = simulate(mj, BacksteppingController(mj.params, gains_with(0, 30.0, 30.0)), get_scenario("step-roll"),
                    duration=1.0)
-    mixed = Mixer(mj.params).speeds(log.u_cmd)
+    mixed = Mixer(mj.params).mix(log.wrench_cmd)
     np.testing.assert_allclose(log.omegas, mixed.omegas, rtol=1e-12)
-    np.testing.assert_allclose(log.u_applied, mixed.applied, rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(log.wrench_applied, mixed.applied, rtol=1e-12, atol=1e-12)
     np.testing.assert_array_equal(log.saturated, mixed.saturated)
     assert log.saturated.any() and not log.saturated.all()     # the large roll gains clip at first
 

@@ -22,7 +22,7 @@ def test_failed_reset_changes_nothing(params):
     with pytest.raises(InputError, match="position_loop"):
         c.reset(3, position_loop=[True, False])
     assert (c.n_vehicles, c._buf.shape) == (before[0], before[2]) and np.array_equal(c._cs, before[1])
-    assert c.compute(0.0, hover_state(), np.zeros((6, 3))).shape == (4,)
+    assert c.compute(0.0, hover_state(), np.zeros((6, 3))).wrench.shape == (1, 4)
 
 
 @pytest.mark.parametrize("option", [{"filter_omega": -30.0}, {"filter_omega": np.nan}, {"tilt_max": 0.0},

@@ -6,12 +6,12 @@ v = z1 - kb z2 + xd'' + ka (xd' - x'), so that V = (z1^2 + z2^2)/2 obeys V' = -k
 """
 from __future__ import annotations
 
-from mjquad.controllers.base import Controller
+from mjquad.controllers.base import CompiledController
 from mjquad.controllers.gains import DEFAULT_BACKSTEPPING
 
 
-class BacksteppingController(Controller):
-    """gains: k1..k8 (8,) or (N, 8); position_gains: k9..k12. See Controller for the options."""
+class BacksteppingController(CompiledController):
+    """gains: k1..k8 (8,) or (N, 8); position_gains: k9..k12. See CompiledController for the options."""
 
     name = "backstepping"
     form = 0

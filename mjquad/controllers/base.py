@@ -1,17 +1,21 @@
-"""Controller contract and the common machinery of the back-stepping and IOFL controllers.
+"""The compiled built-in controllers (back-stepping and IOFL) behind the public contract.
 
     ctrl.reset(n_vehicles=1, dt=0.002, position_loop=True)
-    U = ctrl.compute(t, X, ref)        # X (12,) or (N, 12); ref (6, 3) or (N, 6, 3) -> U (4,) or (N, 4)
-    ctrl.last                          # (N, OUT_SIZE) outputs of the last step (see controllers.kernel)
+    cmd = ctrl.compute(t, X, ref)      # X (N, 12), ref (N, 6, 3) -> Command(wrench (N, 4), attitude_ref, gains,
+                                       #                                     lyapunov)
+    ctrl.observe(applied)              # Omega_r for the next step (E29) from the rotor speeds applied
 
-``compute`` also mixes: the rotor speeds, the applied U and the saturation flag of the last step are in
-``ctrl.last`` (columns OUT_OMEGA, OUT_UA, OUT_SAT), and Omega_r for the next step is kept inside (E29).
+The laws (:mod:`mjquad.controllers.kernel`) keep the paper's symbols (U1..U4) and return the body wrench.
+``compute`` does not mix: :func:`mjquad.simulate` mixes every controller's command in one place and calls
+``observe``. ``simulate`` may take the private fast path :meth:`CompiledController._fast_step` instead (law,
+mixer and Omega_r in one compiled call), which gives the same flight bit for bit (a test).
 """
 from __future__ import annotations
 
 import numpy as np
 
 from mjquad.controllers import kernel as K
+from mjquad.controllers.contract import Applied, Command
 from mjquad.controllers.gains import DEFAULT_POSITION, check_gains
 from mjquad.controllers.position import command_filter
 from mjquad.errors import InputError
@@ -21,14 +25,15 @@ from mjquad.vehicle.params import SPIN_SIGNS, QuadParams
 _NO_TABLE = np.zeros((2, 2))
 
 
-class Controller:
-    """Common part of the controllers. Subclasses set ``name`` and ``form`` (0: back-stepping, 1: IOFL).
+class CompiledController:
+    """Common part of the built-in controllers. Subclasses set ``name`` and ``form`` (0: back-stepping, 1: IOFL).
 
     params: vehicle.  gains: (8,) or (N, 8) inner gains in the subclass's form.  position_gains: (4,) or
     (N, 4) outer x/y gains in the same form.  scheduler: a FuzzyGainScheduler (or None) scaling each
     channel's pair by its multiplier.  tilt_max: attitude command limit of the outer loop, rad.
     filter_omega (rad/s), filter_zeta: the outer loop's command filter (None: no filter, derivatives 0).
-    min_cos: guard on cos(phi) cos(theta) in U1 (erratum E30).  priority: mixer priority mode.
+    min_cos: guard on cos(phi) cos(theta) in U1 (erratum E30). (The mixer, and its priority mode, belong to
+    the flight: ``simulate(..., mixer=Mixer(params, priority=True))``.)
     """
 
     name = "controller"
@@ -36,7 +41,7 @@ class Controller:
 
     def __init__(self, params: QuadParams, gains, *, position_gains=None, scheduler=None,
                  tilt_max: float = 0.5, filter_omega: float | None = 30.0, filter_zeta: float = 1.0,
-                 min_cos: float = 0.2, priority: bool = False):
+                 min_cos: float = 0.2):
         self.params = params
         self.gains = check_gains(gains, 8, f"{self.name} gains")
         self.position_gains = check_gains(self._position_default() if position_gains is None else position_gains,
@@ -51,10 +56,8 @@ class Controller:
         self.tilt_max = float(tilt_max)
         self.filter_omega = filter_omega
         self.filter_zeta = float(filter_zeta)
-        self.mixer = Mixer(params, priority=priority)
         p = params
-        self._pv = np.array([p.mass, p.g, p.a1, p.a2, p.a3, p.a4, p.a5, p.b1, p.b2, p.b3, *SPIN_SIGNS])
-        self._wlim = np.array([self.mixer.w_lo, self.mixer.w_hi])
+        self._pv = np.array([p.mass, p.g, p.a1, p.a2, p.a3, p.a4, p.a5, p.b1, p.b2, p.b3, *SPIN_SIGNS, p.arm])
         self._min_cos = float(min_cos)
         rows = [a.shape[0] for a in (self.gains, self.position_gains) if a.ndim == 2]
         self.reset(rows[0] if rows else 1)
@@ -96,7 +99,7 @@ class Controller:
             float(self.form), self.tilt_max, 1.0 if sch is not None else 0.0,
             1.0 if (sch is not None and sch.compensate) else 0.0,
             1.0 if (sch is not None and sch.mode == "error") else 0.0,
-            sch.tau if sch is not None else 1.0, self.dt, 1.0 if self.mixer.priority else 0.0, self._min_cos,
+            sch.tau if sch is not None else 1.0, self.dt, 0.0, self._min_cos,
             wf, self.filter_zeta])
         self._table = np.ascontiguousarray(sch.table) if sch is not None else _NO_TABLE
         self._sched = (np.concatenate([np.asarray(sch.E, float), np.asarray(sch.D, float)])
@@ -107,34 +110,45 @@ class Controller:
         self._buf = np.zeros((N, K.OUT_SIZE))
         self.last = self._buf
 
-    def step(self, X: np.ndarray, ref: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
-        """Fast path: X (N, 12), ref (N, 6, 3) -> outputs (N, OUT_SIZE) written into ``out`` (default: a
-        buffer of the controller), also kept as ``self.last``."""
-        if out is None:
-            out = self._buf
-        K.control_step(X, ref, self._gains, self._pv, self.mixer.inverse, self.mixer.matrix, self._wlim,
-                       self._cfg, self._Phi, self._Gam, self._table, self._sched, self._cs, out)
+    def _fast_step(self, X: np.ndarray, ref: np.ndarray, out: np.ndarray, mixer: Mixer) -> np.ndarray:
+        """Private fast path of simulate: X (N, 12), ref (N, 6, 3) -> out (N, OUT_SIZE) with the law, the
+        given mixer's saturation and Omega_r in one compiled call (bit-identical to compute + mix + observe)."""
+        K.control_step(X, ref, self._gains, self._pv, mixer.allocation_inverse, mixer.allocation,
+                       mixer.wlim, mixer.priority, self._cfg, self._Phi, self._Gam,
+                       self._table, self._sched, self._cs, out)
         self.last = out
         return out
 
-    def compute(self, t: float, X: np.ndarray, ref: np.ndarray) -> np.ndarray:
-        """U = [U1 (N), U2 (N), U3 (N), U4 (N m)] for state X and reference ref at time t (s)."""
+    def compute(self, t: float, X: np.ndarray, ref: np.ndarray) -> Command:
+        """The Command for state X (N, 12) and reference ref (N, 6, 3) at control time t (s): the body wrench
+        (N, 4), the attitude reference used (N, 2, 3), the gains used (N, 8) and the Lyapunov functions (N, 4).
+        A single vehicle may pass X (12,) and ref (6, 3) (N = 1)."""
         X = np.asarray(X, dtype=float)
         ref = np.asarray(ref, dtype=float)
-        single = X.ndim == 1
         if X.shape not in ((12,), (self.n_vehicles, 12)) or ref.shape not in ((6, 3), (self.n_vehicles, 6, 3)):
-            raise InputError(f"{self.name}: X must have shape (12,) or (N, 12) and ref (6, 3) or (N, 6, 3), "
-                             f"got {X.shape} and {ref.shape}")
+            raise InputError(f"{self.name}: X must have shape (N, 12) and ref (N, 6, 3) with N = "
+                             f"{self.n_vehicles} (the reset's), got {X.shape} and {ref.shape}")
         X2 = X.reshape(-1, 12)
-        ref2 = np.broadcast_to(ref, (X2.shape[0], 6, 3))
         if X2.shape[0] != self.n_vehicles:
             raise InputError(f"{self.name}: state for {X2.shape[0]} vehicles, controller reset for "
                              f"{self.n_vehicles}")
-        out = self.step(X2, ref2)
-        U = out[:, K.OUT_U:K.OUT_U + 4].copy()
-        return U[0] if single else U
+        ref2 = np.broadcast_to(ref, (X2.shape[0], 6, 3))
+        out = self._buf
+        K.control_law(X2, ref2, self._gains, self._pv, self._cfg, self._Phi, self._Gam, self._table,
+                      self._sched, self._cs, out)
+        self.last = out
+        return Command(wrench=out[:, K.OUT_U:K.OUT_U + 4],
+                       attitude_ref=out[:, K.OUT_REF:K.OUT_REF + 6].reshape(-1, 2, 3),
+                       gains=out[:, K.OUT_GAINS:K.OUT_GAINS + 8], lyapunov=out[:, K.OUT_V:K.OUT_V + 4])
+
+    def observe(self, applied: Applied) -> None:
+        """Keep Omega_r = sum s_i Omega_i of the applied rotor speeds (N, 4) for the next step (E29)."""
+        om = np.ascontiguousarray(applied.rotor_speeds, dtype=float)
+        if om.shape != (self.n_vehicles, 4):
+            raise InputError(f"{self.name}: observe() needs rotor speeds ({self.n_vehicles}, 4), got {om.shape}")
+        K.observe_speeds(self._cs, om, self._pv)
 
     @property
     def omega_r(self) -> np.ndarray:
-        """Omega_r (rad/s) from the last step, used by the next one."""
+        """Omega_r (rad/s) from the last observed step, used by the next one."""
         return self._cs[:, K.CS_OMEGA_R]

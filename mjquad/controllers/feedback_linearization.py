@@ -6,7 +6,7 @@ controllers fly the same outer loop. Back-stepping with (ka, kb) equals IOFL wit
 """
 from __future__ import annotations
 
-from mjquad.controllers.base import Controller
+from mjquad.controllers.base import CompiledController
 from mjquad.controllers.gains import (
     DEFAULT_BACKSTEPPING,
     DEFAULT_POSITION,
@@ -18,7 +18,7 @@ from mjquad.controllers.gains import (
 DEFAULT_IOFL = tuple(critically_damped_iofl(DEFAULT_BACKSTEPPING).tolist())
 
 
-class IOFLController(Controller):
+class IOFLController(CompiledController):
     """gains: (c1, c0) per channel, [c1_phi, c0_phi, c1_theta, c0_theta, c1_psi, c0_psi, c1_z, c0_z]."""
 
     name = "iofl"

@@ -11,9 +11,16 @@ and Omega_r for the next sample (erratum E29). The laws are MODEL_AND_CONTROL.md
 Array layouts (documented once here, filled by mjquad.controllers.base):
     X (N, 12) paper state;  ref (N, 6, 3) [phi, theta, psi, z, x, y] x [value, d1, d2]
     gains (N, 12) per channel (ka, kb) or (c1, c0) in channel order
-    pv (14,) [m, g, a1, a2, a3, a4, a5, b1, b2, b3, s1..s4 spin signs];  Minv, M (4, 4);  wlim (2,) bounds on Omega^2
-    cfg (11,) [form (0 BS, 1 IOFL), tilt_max, fuzzy, compensate, error_mode, tau_k, dt, priority, min_cos,
+    pv (15,) [m, g, a1, a2, a3, a4, a5, b1, b2, b3, s1..s4 spin signs, arm l]
+    Ainv, A (4, 4): the mixer's wrench-form allocation;  wlim (2,) bounds on Omega^2;  priority: bool
+    cfg (11,) [form (0 BS, 1 IOFL), tilt_max, fuzzy, compensate, error_mode, tau_k, dt, (unused), min_cos,
                  filter omega (rad/s), filter zeta]
+
+The laws compute the paper's U (U2, U3 force differences); the output is the body wrench
+[U1, l U2, l U3, U4] (N, N m), the contract's Command.wrench. Two entry points: :func:`control_law` (the
+public ``compute`` path: the wrench only; simulate mixes and calls :func:`observe_speeds`) and
+:func:`control_step` (the fast path: the law, the same mixer function, Omega_r in one compiled call). Both
+give the same numbers bit for bit.
     Phi (2, 2), Gam (2,) command filter;  table, grid: fuzzy lookup table;  sched (8,) [E0..E3, D0..D3]
     cs (N, CS_SIZE) controller state (see CS_*);  out (N, OUT_SIZE) results (see OUT_*)
 """
@@ -33,8 +40,8 @@ CS_INIT = 9          # 0 until the first step has run
 CS_POSLOOP = 10      # 1: outer x/y loop on for this vehicle
 CS_SIZE = 11
 # output columns
-OUT_U = 0            # 0..3 commanded U
-OUT_UA = 4           # 4..7 applied U
+OUT_U = 0            # 0..3 commanded body wrench [T, tau_x, tau_y, tau_z]
+OUT_UA = 4           # 4..7 applied body wrench
 OUT_OMEGA = 8        # 8..11 rotor speeds, rad/s
 OUT_SAT = 12         # 1.0 when a rotor was clipped
 OUT_GAINS = 13       # 13..20 gains used (k1..k8 or c-pairs), after scheduling
@@ -74,10 +81,38 @@ def _schedule(cs, col, first, table, e, ed, E, D, error_mode, dt, tau):
 
 
 @numba.njit(cache=True)
-def control_step(X, ref, gains, pv, Minv, M, wlim, cfg, Phi, Gam, table, sched, cs, out):
+def observe_speeds(cs, om, pv):
+    """Omega_r (E29) for the next sample from the rotor speeds om (N, 4) rad/s that were applied."""
+    for n in range(om.shape[0]):
+        cs[n, CS_OMEGA_R] = pv[10] * om[n, 0] + pv[11] * om[n, 1] + pv[12] * om[n, 2] + pv[13] * om[n, 3]
+
+
+@numba.njit(cache=True)
+def control_step(X, ref, gains, pv, Ainv, A, wlim, priority, cfg, Phi, Gam, table, sched, cs, out):
+    """The fast path: control_law, then mixing (mix_into with the given allocation) and Omega_r."""
+    control_law(X, ref, gains, pv, cfg, Phi, Gam, table, sched, cs, out)
+    N = X.shape[0]
+    W = np.empty((N, 4))
+    for n in range(N):
+        for i in range(4):
+            W[n, i] = out[n, OUT_U + i]
+    om = np.empty((N, 4))
+    ua = np.empty((N, 4))
+    sat = mix_into(W, Ainv, A, wlim[0], wlim[1], priority, om, ua)
+    for n in range(N):
+        for i in range(4):
+            out[n, OUT_UA + i] = ua[n, i]
+            out[n, OUT_OMEGA + i] = om[n, i]
+        out[n, OUT_SAT] = 1.0 if sat[n] else 0.0
+    observe_speeds(cs, om, pv)
+
+
+@numba.njit(cache=True)
+def control_law(X, ref, gains, pv, cfg, Phi, Gam, table, sched, cs, out):
+    """The laws for N vehicles: writes OUT_U (the body wrench), OUT_GAINS, OUT_V and OUT_REF of out."""
     form = int(cfg[0])
     tilt_max, fuzzy, compensate = cfg[1], cfg[2] > 0.5, cfg[3] > 0.5
-    error_mode, tau_k, dt, priority, min_cos = cfg[4] > 0.5, cfg[5], cfg[6], cfg[7] > 0.5, cfg[8]
+    error_mode, tau_k, dt, min_cos = cfg[4] > 0.5, cfg[5], cfg[6], cfg[8]
     wf, zf = cfg[9], cfg[10]
     m, g = pv[0], pv[1]
     a1, a2, a3, a4, a5, b1, b2, b3 = pv[2], pv[3], pv[4], pv[5], pv[6], pv[7], pv[8], pv[9]
@@ -150,13 +185,9 @@ def control_step(X, ref, gains, pv, Minv, M, wlim, cfg, Phi, Gam, table, sched, 
         U[n, 3] = (v[2] - a5 * x[1] * x[3]) / b3
         U[n, 0] = m * (g + v4) / max(np.cos(x[0]) * np.cos(x[2]), min_cos)
         cs[n, CS_INIT] = 1.0
-    om = np.empty((N, 4))
-    ua = np.empty((N, 4))
-    sat = mix_into(U, Minv, M, wlim[0], wlim[1], priority, om, ua)
+    arm = pv[14]
     for n in range(N):
-        for i in range(4):
-            out[n, OUT_U + i] = U[n, i]
-            out[n, OUT_UA + i] = ua[n, i]
-            out[n, OUT_OMEGA + i] = om[n, i]
-        out[n, OUT_SAT] = 1.0 if sat[n] else 0.0
-        cs[n, CS_OMEGA_R] = pv[10] * om[n, 0] + pv[11] * om[n, 1] + pv[12] * om[n, 2] + pv[13] * om[n, 3]
+        out[n, OUT_U + 0] = U[n, 0]
+        out[n, OUT_U + 1] = arm * U[n, 1]
+        out[n, OUT_U + 2] = arm * U[n, 2]
+        out[n, OUT_U + 3] = U[n, 3]

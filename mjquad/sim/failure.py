@@ -14,7 +14,9 @@ import numpy as np
 from mjquad.sim.log import STATUS_CRASHED, STATUS_DIVERGED, STATUS_OK
 
 _CODES = {0: STATUS_OK, 1: STATUS_DIVERGED, 2: STATUS_DIVERGED, 3: STATUS_DIVERGED, 4: STATUS_DIVERGED,
-          5: STATUS_CRASHED}
+          5: STATUS_CRASHED, 6: STATUS_DIVERGED}
+#: Failure code the loop sets when a controller's command is not finite (the state may still be).
+CODE_COMMAND = 6
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,5 +67,6 @@ def _reason(code: int, value: float, t: float, lim: Limits) -> str:
             2: f"tilt {value:+.3f} rad beyond the {lim.tilt} rad limit",
             3: f"cos(phi)cos(theta) = {value:.3f} below {lim.min_cos}",
             4: f"altitude error {value:+.2f} m beyond {lim.altitude_error} m",
-            5: f"z = {value:.3f} m below the floor at {lim.floor} m"}[code]
+            5: f"z = {value:.3f} m below the floor at {lim.floor} m",
+            6: "the controller's command is not finite (NaN or infinite)"}[code]
     return f"{what} at t = {t:.3f} s"

@@ -15,10 +15,12 @@ class FlightLog:
     """Arrays of one flight (or of a batch: a leading vehicle dimension N on every per-vehicle array).
 
     time (T,) s; state (.., T, 12) paper state; reference (.., T, 6, 3) [phi, theta, psi, z, x, y] x [value,
-    d1, d2] as used by the inner loop (phi, theta from the outer loop when it is on); u_cmd, u_applied
-    (.., T, 4) [N, N, N, N m]; omegas (.., T, 4) commanded rotor speeds rad/s; omegas_actual (.., T, 4)
-    plant rotor speeds rad/s; saturated (.., T) bool; gains (.., T, 8) gains used per control step;
-    lyapunov (.., T, 4) V_i = (z_{2i-1}^2 + z_{2i}^2)/2 of phi, theta, psi, z.
+    d1, d2] as used by the inner loop (phi, theta from the outer loop when it is on); wrench_cmd, wrench_applied
+    (.., T, 4) body wrench [T (N), tau_x, tau_y, tau_z (N m)] commanded and produced after saturation; omegas (.., T, 4) commanded rotor speeds rad/s; omegas_actual (.., T, 4)
+    plant rotor speeds rad/s; saturated (.., T) bool; gains (.., T, G) gains used per control step
+    (G = 8 for the built-ins; NaN when the controller reports none); lyapunov (.., T, 4) V_i = (z_{2i-1}^2 +
+    z_{2i}^2)/2 of phi, theta, psi, z (NaN when the controller reports none). The phi, theta rows of
+    reference are the controller's attitude_ref when the position loop flies (NaN if it reports none).
     status "ok" | "diverged" | "crashed" (per vehicle in a batch), reason with the time, t_fail (s, NaN if
     none). Row k is the state at t_k = k dt_control and the control computed from it.
     """
@@ -26,8 +28,8 @@ class FlightLog:
     time: np.ndarray
     state: np.ndarray
     reference: np.ndarray
-    u_cmd: np.ndarray
-    u_applied: np.ndarray
+    wrench_cmd: np.ndarray
+    wrench_applied: np.ndarray
     omegas: np.ndarray
     omegas_actual: np.ndarray
     saturated: np.ndarray
@@ -41,7 +43,7 @@ class FlightLog:
     wall_time_s: float = 0.0
     meta: dict = dataclasses.field(default_factory=dict)
 
-    ARRAYS = ("state", "reference", "u_cmd", "u_applied", "omegas", "omegas_actual", "saturated", "gains",
+    ARRAYS = ("state", "reference", "wrench_cmd", "wrench_applied", "omegas", "omegas_actual", "saturated", "gains",
               "lyapunov")
 
     @property

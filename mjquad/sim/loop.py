@@ -1,9 +1,15 @@
 """The closed loop: simulate(plant, controller, reference, ...) -> FlightLog. No I/O, no plotting.
 
 One control step (MODEL_AND_CONTROL.md §4.3): read the state, evaluate the reference (precomputed on the
-control grid), compute U with Omega_r of the previous step, mix and clip, then hold the rotor speeds for
-``control period / physics step`` physics steps (zero-order hold). The control period must be a whole
-multiple of the physics step.
+control grid), ask the controller for a :class:`~mjquad.controllers.contract.Command` at the control time
+t, mix it here (the one place: a wrench through :class:`~mjquad.vehicle.mixer.Mixer` with saturation,
+rotor speeds clipped to the limits), record the command and what was applied, hand that back to the
+controller's optional ``observe``, then hold the rotor speeds for ``control period / physics step``
+physics steps (zero-order hold). The control period must be a whole multiple of the physics step.
+
+The built-in controllers take a private fast path (law, mixer and E29's Omega_r in one compiled call), which
+flies bit for bit the flight their public ``compute`` path flies (tests); ``log.meta["path"]`` says which
+path a flight used ("compiled" or "contract").
 
 Divergence (§6): a NaN or infinite state, |phi| or |theta| > 1.4 rad, cos(phi) cos(theta) < 0.2,
 |z - z_d| > 20 m end the flight with status "diverged"; the centre of mass below the floor ends it with
@@ -18,11 +24,13 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from mjquad.controllers import kernel as K
+from mjquad.controllers.contract import Applied, as_command, check_controller, takes_keyword
 from mjquad.errors import InputError
 from mjquad.plant import hover_state
 from mjquad.plant.perturbations import Disturbance
-from mjquad.sim.failure import _CODES, Limits, _check, _reason
+from mjquad.sim.failure import _CODES, CODE_COMMAND, Limits, _check, _reason
 from mjquad.sim.log import FlightLog
+from mjquad.vehicle.mixer import Mixer
 
 
 def control_substeps(physics_dt: float, control_rate: float) -> int:
@@ -39,19 +47,89 @@ def control_substeps(physics_dt: float, control_rate: float) -> int:
     return n
 
 
+def _fast_path(controller):
+    """The built-in controllers' compiled step, or None for any other controller (and for subclasses that
+    override compute or observe: their own code must run)."""
+    from mjquad.controllers.base import CompiledController
+    if not isinstance(controller, CompiledController):
+        return None
+    cls = type(controller)
+    if cls.compute is not CompiledController.compute or cls.observe is not CompiledController.observe:
+        return None
+    return controller._fast_step
+
+
+class _ContractStep:
+    """One control step of a controller through the public contract, into the log's output row."""
+
+    def __init__(self, controller, mixer: Mixer, N: int, position_loop: np.ndarray, n_gains: list):
+        self.controller, self.mixer, self.N = controller, mixer, N
+        self.name = controller.name
+        self.observe = getattr(controller, "observe", None)
+        if self.observe is not None and not callable(self.observe):
+            raise InputError(f"controller {self.name!r}: observe must be a method, got {self.observe!r}")
+        self.position_loop = position_loop
+        self.n_gains = n_gains          # [G] once known (the gains' width is fixed by the first command)
+
+    def __call__(self, t: float, X: np.ndarray, ref: np.ndarray, out: np.ndarray, gains: np.ndarray,
+                 bad: np.ndarray) -> None:
+        cmd = as_command(self.controller.compute(t, X, ref), self.N, self.name)
+        if cmd.wrench is not None:
+            W = cmd.wrench
+            finite = np.isfinite(W).all(axis=1)
+            res = self.mixer.mix(np.where(finite[:, None], W, 0.0))
+            om, applied, sat = res.omegas, res.applied, res.saturated
+        else:
+            om_cmd = cmd.rotor_speeds
+            finite = np.isfinite(om_cmd).all(axis=1)
+            om, sat = self.mixer.clip(np.where(finite[:, None], om_cmd, 0.0))
+            W = self.mixer.wrench(np.maximum(np.where(finite[:, None], om_cmd, 0.0), 0.0))
+            W[~finite] = np.nan
+            applied = self.mixer.wrench(om)
+        bad |= ~finite
+        out[:, K.OUT_U:K.OUT_U + 4] = W
+        out[:, K.OUT_UA:K.OUT_UA + 4] = applied
+        out[:, K.OUT_OMEGA:K.OUT_OMEGA + 4] = om
+        out[:, K.OUT_SAT] = sat
+        out[:, K.OUT_V:K.OUT_V + 4] = np.nan if cmd.lyapunov is None else cmd.lyapunov
+        if cmd.attitude_ref is not None:
+            out[:, K.OUT_REF:K.OUT_REF + 6] = cmd.attitude_ref.reshape(-1, 6)
+        else:       # no attitude reference reported: the scenario's where it commands phi, theta
+            att = ref[:, 0:2, :].reshape(-1, 6)
+            out[:, K.OUT_REF:K.OUT_REF + 6] = np.where(self.position_loop[:, None], np.nan, att)
+        if cmd.gains is not None:
+            if not self.n_gains:
+                self.n_gains.append(cmd.gains.shape[1])
+            if cmd.gains.shape[1] != self.n_gains[0] or cmd.gains.shape[1] > gains.shape[-1]:
+                raise InputError(f"controller {self.name!r}: Command.gains must keep one width (at most "
+                                 f"{gains.shape[-1]}) over a flight, got {cmd.gains.shape[1]} after "
+                                 f"{self.n_gains[0]}")
+            gains[:, :cmd.gains.shape[1]] = cmd.gains
+        if self.observe is not None:
+            self.observe(Applied(t=t, rotor_speeds=om.copy(), wrench=applied.copy(), saturated=sat.copy()))
+
+
+#: Widest gain vector a contract controller may report (the built-ins report 8).
+MAX_GAINS = 64
+
+
 def simulate(plant, controller, reference, *, duration: float | None = None, control_rate: float = 500.0,
              initial_state: np.ndarray | None = None, position_loop=None, limits: Limits = Limits(),
-             disturbance: Disturbance | None = None,
+             disturbance: Disturbance | None = None, mixer: Mixer | None = None,
              progress: Callable[[int, int], None] | None = None) -> FlightLog:
     """Fly the closed loop and return its log.
 
-    plant: a Plant (MujocoPlant or AnalyticPlant, N vehicles).  controller: a Controller.  reference: a
-    Scenario, a reference callable ref(t) -> (.., 6, 3), or a sequence of N of either (one per vehicle).
-    duration: s (default: the scenario's).  control_rate: Hz.  initial_state: (12,) or (N, 12) (default:
-    the scenario's, else hover at 1 m).  position_loop: bool or (N,) (default: the scenario's, else True).
-    limits: divergence limits.  disturbance: sensor noise, wind gusts and a control delay (the log keeps
-    the true state).  progress: called as progress(k, n_steps) every 500 control steps.
+    plant: a Plant (MujocoPlant or AnalyticPlant, N vehicles).  controller: any object of the controller
+    contract (:class:`mjquad.Controller`).  reference: a Scenario, a reference callable ref(t) -> (.., 6, 3),
+    or a sequence of N of either (one per vehicle).  duration: s (default: the scenario's).  control_rate:
+    Hz.  initial_state: (12,) or (N, 12) (default: the scenario's, else hover at 1 m).  position_loop: bool
+    or (N,) (default: the scenario's, else True), passed to ``controller.reset`` when it takes that
+    keyword.  limits: divergence limits.  disturbance: sensor noise, wind gusts and a control delay (the
+    log keeps the true state; the controller sees the noisy one).  mixer: the one mixer of the flight
+    (default ``Mixer(plant.params)``; ``priority=True`` for the §3 priority mode).  progress: called as
+    progress(k, n_steps) every 500 control steps.
     """
+    check_controller(controller)
     N = plant.n_vehicles
     refs = list(reference) if isinstance(reference, Sequence) else [reference]
     if len(refs) not in (1, N):
@@ -90,27 +168,40 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
                 initial_state = initial_state[0]
     if position_loop is None:
         position_loop = np.array(loops if len(loops) == N else loops * N, dtype=bool)
+    loop_flags = np.broadcast_to(np.asarray(position_loop, dtype=bool), (N,)).copy()
+    mixer = mixer if mixer is not None else Mixer(plant.params)
 
     noise, wind = disturbance.draw(t, N) if disturbance is not None else (None, None)
     delay = disturbance.delay_steps if disturbance is not None else 0
     pending = [np.full((N, 4), plant.params.hover_speed) for _ in range(delay)]
     measured = np.empty((N, 12)) if noise is not None else None
+    fast = _fast_path(controller)
+    reset_kw = {"position_loop": position_loop} if (fast is not None or takes_keyword(controller.reset,
+                                                                                   "position_loop")) else {}
     plant.reset(initial_state)
-    controller.reset(N, dt=dt_c, position_loop=position_loop)
-    # compile (or load) the kernels before the clock starts, then start the controller afresh
     X = np.full((N, T, 12), np.nan)
     OUT = np.full((N, T, K.OUT_SIZE), np.nan)
     OMA = np.full((N, T, 4), np.nan)
-    plant.read_state(X[:, 0])     # with the very array layouts of the loop (strided views when N > 1)
-    controller.step(X[:, 0], R[:, 0], OUT[:, 0])
-    _check(X[:, 0], R[:, 0, 3, 0], limits.vector(), np.zeros(N, dtype=np.int64), np.zeros(N))
-    controller.reset(N, dt=dt_c, position_loop=position_loop)
+    if fast is not None:
+        # compile (or load) the kernels before the clock starts, then start the controller afresh
+        controller.reset(N, dt=dt_c, **reset_kw)
+        plant.read_state(X[:, 0])     # with the very array layouts of the loop (strided views when N > 1)
+        fast(X[:, 0], R[:, 0], OUT[:, 0], mixer)
+        _check(X[:, 0], R[:, 0, 3, 0], limits.vector(), np.zeros(N, dtype=np.int64), np.zeros(N))
+        gains_log = None
+        step = None
+    else:
+        gains_log = np.full((N, T, MAX_GAINS), np.nan)
+        n_gains: list = []
+        step = _ContractStep(controller, mixer, N, loop_flags, n_gains)
+    controller.reset(N, dt=dt_c, **reset_kw)
     codes = np.zeros(N, dtype=np.int64)
     values = np.zeros(N)
     n_valid = np.full(N, T)
     lim = limits.vector()
     failed_any = False
     single = N == 1
+    bad = np.zeros(N, dtype=bool)
     read_state, read_speeds = plant.read_state, plant.read_rotor_speeds
     t0 = _time.perf_counter()
     k_end = T
@@ -119,11 +210,19 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
         read_state(xk)
         if failed_any:
             xk[codes != 0] = np.nan
+        xin = xk
         if noise is not None:
             np.add(xk, noise[:, k], out=measured)
-            out = controller.step(measured, R[:, k], OUT[:, k])
+            xin = measured
+        out = OUT[:, k]
+        if fast is not None:
+            fast(xin, R[:, k], out, mixer)
         else:
-            out = controller.step(xk, R[:, k], OUT[:, k])
+            step(float(t[k]), xin.copy(), R[:, k].copy(), out, gains_log[:, k], bad)
+            if bad.any():
+                fresh = bad & (codes == 0)
+                codes[fresh], values[fresh] = CODE_COMMAND, np.nan
+                bad[:] = False
         read_speeds(OMA[:, k])
         before = codes.copy() if not single else None
         if _check(xk, R[:, k, 3, 0], lim, codes, values):
@@ -160,18 +259,25 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
     ref_used = R[:, sl].copy()
     ref_used[:, :, 0, :] = OUT[:, sl, K.OUT_REF:K.OUT_REF + 3]
     ref_used[:, :, 1, :] = OUT[:, sl, K.OUT_REF + 3:K.OUT_REF + 6]
+    if fast is not None:
+        gains = OUT[:, sl, K.OUT_GAINS:K.OUT_GAINS + 8]
+    else:
+        gains = gains_log[:, sl, :(n_gains[0] if n_gains else 8)].copy()
+        if failed_any:
+            for i in range(N):
+                gains[i, n_valid[i]:] = np.nan
     status = [_CODES[int(c)] for c in codes]
     reason = [_reason(int(c), float(v), float(t[n_valid[i] - 1]), limits) for i, (c, v) in
               enumerate(zip(codes, values))]
     t_fail = np.array([t[n_valid[i] - 1] if codes[i] else np.nan for i in range(N)])
     log = FlightLog(
-        time=t[sl], state=X[:, sl], reference=ref_used, u_cmd=OUT[:, sl, K.OUT_U:K.OUT_U + 4],
-        u_applied=OUT[:, sl, K.OUT_UA:K.OUT_UA + 4], omegas=OUT[:, sl, K.OUT_OMEGA:K.OUT_OMEGA + 4],
+        time=t[sl], state=X[:, sl], reference=ref_used, wrench_cmd=OUT[:, sl, K.OUT_U:K.OUT_U + 4],
+        wrench_applied=OUT[:, sl, K.OUT_UA:K.OUT_UA + 4], omegas=OUT[:, sl, K.OUT_OMEGA:K.OUT_OMEGA + 4],
         omegas_actual=OMA[:, sl], saturated=OUT[:, sl, K.OUT_SAT] > 0.5,
-        gains=OUT[:, sl, K.OUT_GAINS:K.OUT_GAINS + 8], lyapunov=OUT[:, sl, K.OUT_V:K.OUT_V + 4],
+        gains=gains, lyapunov=OUT[:, sl, K.OUT_V:K.OUT_V + 4],
         status=status, reason=reason, t_fail=t_fail, dt_control=dt_c, dt_physics=plant.timestep,
         wall_time_s=wall,
         meta={"n_valid": n_valid, "controller": controller.name, "control_rate_hz": 1.0 / dt_c,
-              "hover_speed": plant.params.hover_speed,
-              "n_substeps": n_sub})
+              "hover_speed": plant.params.hover_speed, "n_substeps": n_sub,
+              "path": "compiled" if fast is not None else "contract"})
     return log.vehicle(0) if single else log

@@ -93,9 +93,9 @@ def _metrics(res: dict, plant: str, methods: tuple) -> list[str]:
 
 def _identity(res: dict) -> list[str]:
     idt = res["identity"]
-    rows = [[p, str(d["samples"]), fmt(d["max_state_diff"], 3), fmt(d["max_u_diff"], 3),
+    rows = [[p, str(d["samples"]), fmt(d["max_state_diff"], 3), fmt(d.get("max_wrench_diff", d.get("max_u_diff")), 3),
              fmt(d.get("max_state_diff_same_numbers"), 3)] for p, d in idt.items()]
-    return _table(["plant", "samples", "max |X_BS − X_IOFL-mapped|", "max |U_BS − U_IOFL-mapped| (N, N m)",
+    return _table(["plant", "samples", "max |X_BS − X_IOFL-mapped|", "max |W_BS − W_IOFL-mapped| (N, N m)",
                    "max |X_BS − X_IOFL-same|"], rows)
 
 

@@ -152,12 +152,12 @@ def _max_diff(a: list, b: list, attr: str) -> float:
 
 def identity(results: dict) -> dict:
     """identity[plant]: max |X_bs - X_iofl-mapped| over every step flight and sample (state entries in rad,
-    rad/s, m, m/s), the same for the applied inputs U (N, N m), and for the IOFL with the same numbers."""
+    rad/s, m, m/s), the same for the applied body wrench (N, N m), and for the IOFL with the same numbers."""
     out = {}
     for plant in STEP_PLANTS + ("analytic-ideal",):
         a = results[f"steps/{plant}/ga"].logs
         b = results[f"steps/{plant}/iofl-mapped"].logs
-        out[plant] = {"max_state_diff": _max_diff(a, b, "state"), "max_u_diff": _max_diff(a, b, "u_applied"),
+        out[plant] = {"max_state_diff": _max_diff(a, b, "state"), "max_wrench_diff": _max_diff(a, b, "wrench_applied"),
                       "samples": int(sum(len(x.time) for x in a))}
         if plant in STEP_PLANTS:
             c = results[f"steps/{plant}/iofl-same"].logs

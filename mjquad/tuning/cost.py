@@ -58,7 +58,6 @@ import dataclasses
 import numpy as np
 
 from mjquad.controllers import BacksteppingController
-from mjquad.controllers import kernel as K
 from mjquad.errors import InputError
 from mjquad.plant import AnalyticPlant, MujocoPlant
 from mjquad.references import get_scenario, state_at
@@ -314,8 +313,8 @@ class HoldLinearisation:
         ctrl.reset(2 * n, dt=self.dt, position_loop=False)
         Xn, W = np.empty((2 * n, 12)), np.empty((2 * n, 4))
         self.plant.read_state(Xn)
-        out = ctrl.step(Xn, ref)
-        self.plant.step(out[:, K.OUT_OMEGA:K.OUT_OMEGA + 4], self.n_sub)
+        cmd = ctrl.compute(0.0, Xn, ref)
+        self.plant.step(self.mixer.rotor_speeds(cmd.wrench), self.n_sub)
         self.plant.read_state(Xn)
         self.plant.read_rotor_speeds(W)
         s1 = np.concatenate([Xn[:, _HOLD], W ** 2], axis=1)

@@ -1,4 +1,8 @@
-"""The mixer U <-> Omega^2 (MODEL_AND_CONTROL.md §3): the only place the matrix exists.
+"""The mixer: body wrench (or the paper's U) <-> Omega^2 (MODEL_AND_CONTROL.md §3): the only place the matrix exists.
+
+Two forms of one allocation. The public one is the body wrench W = [T (N), tau_x, tau_y, tau_z (N m)] =
+A w, with A = diag(1, l, l, 1) M (what :class:`mjquad.Command` carries and the flight log records); the
+paper's form, used inside the built-in controllers, is
 
 U = [U1 (N), U2 (N), U3 (N), U4 (N m)] = M w with w = [Omega_1^2 .. Omega_4^2] (rad^2/s^2);
 U2 and U3 are force differences, the body moments are [l U2, l U3, U4] (erratum E5). Saturation is
@@ -15,6 +19,7 @@ import dataclasses
 import numba
 import numpy as np
 
+from mjquad.errors import InputError
 from mjquad.vehicle.params import SPIN_SIGNS, QuadParams
 
 
@@ -25,6 +30,22 @@ def mixer_matrix(kp: float, kd: float) -> np.ndarray:
         [0.0, -kp, 0.0, kp],
         [kp, 0.0, -kp, 0.0],
         [kd, -kd, kd, -kd],
+    ])
+
+
+def allocation_matrix(kp: float, kd: float, arm: float) -> np.ndarray:
+    """A (4, 4): body wrench [T, tau_x, tau_y, tau_z] = A w, w = Omega^2 (layout of choice C2)."""
+    return np.diag([1.0, arm, arm, 1.0]) @ mixer_matrix(kp, kd)
+
+
+def allocation_inverse(kp: float, kd: float, arm: float) -> np.ndarray:
+    """A^-1 (4, 4) in closed form, with exact zeros where the layout has them."""
+    a, b, c = 1.0 / (4.0 * kp), 1.0 / (2.0 * kp * arm), 1.0 / (4.0 * kd)
+    return np.array([
+        [a, 0.0, b, c],
+        [a, -b, 0.0, -c],
+        [a, 0.0, -b, c],
+        [a, b, 0.0, -c],
     ])
 
 
@@ -103,7 +124,12 @@ class MixResult:
 
 
 class Mixer:
-    """U <-> rotor speeds for one vehicle type.
+    """Body wrench (or U) <-> rotor speeds for one vehicle type, with saturation.
+
+        mixer.rotor_speeds(W)     # W (..., 4) [T N, tau_x, tau_y, tau_z N m] -> (..., 4) rad/s, clipped
+        mixer.wrench(omegas)      # the body wrench (..., 4) that rotor speeds (..., 4) rad/s produce
+        mixer.mix(W)              # MixResult: speeds, the applied wrench, saturated flags
+        mixer.speeds(U), mixer.inputs(omegas)   # the same in the paper's U form
 
     params: the vehicle.  omega_min: lower speed limit, rad/s (default 0: rotors cannot reverse).
     priority: use the §3 priority mode (keep U1, then yaw, then roll/pitch) before clipping.
@@ -113,8 +139,12 @@ class Mixer:
         self.params = params
         self.matrix = mixer_matrix(params.kp, params.kd)
         self.inverse = mixer_inverse(params.kp, params.kd)
+        self.allocation = allocation_matrix(params.kp, params.kd, params.arm)
+        self.allocation_inverse = allocation_inverse(params.kp, params.kd, params.arm)
+        self._to_wrench = np.array([1.0, params.arm, params.arm, 1.0])
         self.w_lo = float(omega_min) ** 2
         self.w_hi = float(params.omega_max) ** 2
+        self.wlim = np.array([self.w_lo, self.w_hi])
         self.priority = bool(priority)
         self.spin_signs = np.array(SPIN_SIGNS)
 
@@ -133,11 +163,46 @@ class Mixer:
         sat = mix_into(U2, self.inverse, self.matrix, self.w_lo, self.w_hi, self.priority, om, ap)
         return MixResult(om.reshape(lead + (4,)), ap.reshape(lead + (4,)), sat.reshape(lead))
 
+    def mix(self, wrench: np.ndarray) -> MixResult:
+        """Rotor speeds for the requested body wrench (..., 4), clipped to the speed limits (or by the
+        priority mode), with the applied wrench (..., 4) and the saturated flags (...)."""
+        W = np.asarray(wrench, dtype=float)
+        if W.ndim == 0 or W.shape[-1] != 4:
+            raise InputError(f"a wrench has 4 entries [T, tau_x, tau_y, tau_z] on its last axis, got {W.shape}")
+        lead = W.shape[:-1]
+        W2 = np.ascontiguousarray(W.reshape(-1, 4))
+        om = np.empty_like(W2)
+        ap = np.empty_like(W2)
+        sat = mix_into(W2, self.allocation_inverse, self.allocation, self.w_lo, self.w_hi, self.priority, om, ap)
+        return MixResult(om.reshape(lead + (4,)), ap.reshape(lead + (4,)), sat.reshape(lead))
+
+    def rotor_speeds(self, wrench: np.ndarray) -> np.ndarray:
+        """Rotor speeds (..., 4) rad/s for the body wrench (..., 4) [T N, tau_x, tau_y, tau_z N m], clipped."""
+        return self.mix(wrench).omegas
+
+    def wrench(self, rotor_speeds: np.ndarray) -> np.ndarray:
+        """Body wrench (..., 4) [T N, tau_x, tau_y, tau_z N m] that rotor speeds (..., 4) rad/s produce."""
+        return np.square(np.asarray(rotor_speeds, dtype=float)) @ self.allocation.T
+
+    def clip(self, rotor_speeds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(speeds clipped to [omega_min, omega_max] (NaN: stopped), saturated flags (...)) for (..., 4)."""
+        om = np.asarray(rotor_speeds, dtype=float)
+        lo, hi = np.sqrt(self.w_lo), np.sqrt(self.w_hi)
+        clipped = np.clip(np.nan_to_num(om, nan=0.0), lo, hi)
+        return clipped, np.any(clipped != om, axis=-1)
+
+    def to_wrench(self, U: np.ndarray) -> np.ndarray:
+        """The body wrench (..., 4) of the paper's U (..., 4): [U1, l U2, l U3, U4]."""
+        return np.asarray(U, dtype=float) * self._to_wrench
+
+    def to_inputs(self, wrench: np.ndarray) -> np.ndarray:
+        """The paper's U (..., 4) of a body wrench (..., 4): [T, tau_x / l, tau_y / l, tau_z]."""
+        return np.asarray(wrench, dtype=float) / self._to_wrench
+
     def omega_r(self, omegas: np.ndarray) -> np.ndarray:
         """Net rotor speed along z_b, Omega_r = -O1 + O2 - O3 + O4 (erratum E10), rad/s, shape (...)."""
         return np.asarray(omegas, dtype=float) @ self.spin_signs
 
     def body_wrench(self, omegas: np.ndarray) -> np.ndarray:
-        """[Fz (N), tau_x, tau_y, tau_z (N m)] in the body frame, shape (..., 4)."""
-        U = self.inputs(omegas)
-        return U * np.array([1.0, self.params.arm, self.params.arm, 1.0])
+        """[Fz (N), tau_x, tau_y, tau_z (N m)] in the body frame, shape (..., 4) (the same as :meth:`wrench`)."""
+        return self.wrench(omegas)

@@ -46,18 +46,20 @@ def tracking_figure(log: FlightLog, *, title: str = "", omega_max: float | None 
     ax.legend(loc="best", fontsize=7, ncol=2)
     ax.grid(alpha=0.3, which="both")
     ax = axes[4, 0]
-    for i in range(8):
-        ax.plot(t, log.gains[:, i], lw=1.0, label=_GAIN_LABELS[i])
+    for i in range(log.gains.shape[-1]):
+        ax.plot(t, log.gains[:, i], lw=1.0, label=_GAIN_LABELS[i] if i < len(_GAIN_LABELS) else f"g{i + 1}")
     ax.set_ylabel("gains used")
     ax.set_xlabel("time (s)")
     ax.legend(loc="best", fontsize=7, ncol=4)
     ax.grid(alpha=0.3)
     ax = axes[4, 1]
-    ax.plot(t, log.u_applied[:, 0], lw=1.0, label="U1 (N)")
-    ax.plot(t, 10 * log.u_applied[:, 1], lw=1.0, label="10 U2 (N)")
-    ax.plot(t, 10 * log.u_applied[:, 2], lw=1.0, label="10 U3 (N)")
-    ax.plot(t, 100 * log.u_applied[:, 3], lw=1.0, label="100 U4 (N m)")
-    ax.set_ylabel("applied inputs")
+    ax.plot(t, log.wrench_applied[:, 0], lw=1.0, color="k", label="thrust T (N)")
+    ax.set_ylabel("applied thrust (N)")
+    tw = ax.twinx()
+    for i, name in enumerate(("tau_x", "tau_y", "tau_z")):
+        tw.plot(t, 1e3 * log.wrench_applied[:, 1 + i], lw=1.0, color=f"C{i}", label=f"{name} (mN m)")
+    tw.set_ylabel("applied torques (mN m)")
+    tw.legend(loc="upper right", fontsize=7)
     ax.set_xlabel("time (s)")
     ax.legend(loc="best", fontsize=7, ncol=2)
     ax.grid(alpha=0.3)

@@ -1,0 +1,160 @@
+"""The public controller contract: what a controller is to :func:`mjquad.simulate`, typed and checked.
+
+A controller is any object with
+
+    name: str
+    reset(n_vehicles: int, *, dt: float) -> None      # before a flight: N vehicles, control period dt (s)
+    compute(t: float, X, ref) -> Command              # every control period
+
+and optionally
+
+    observe(applied: Applied) -> None                 # right after simulate mixed that step's command
+    reset(..., position_loop=...)                     # a keyword simulate passes when reset accepts it
+
+``t`` is the control time in s (row k of the flight: t = k dt). ``X`` is (N, 12) in the layout of
+:mod:`mjquad.vehicle.state` ([phi, dphi, theta, dtheta, psi, dpsi, z, dz, x, dx, y, dy], rad, rad/s, m,
+m/s; what the controller measures, so sensor noise is in it). ``ref`` is (N, 6, 3): the channels
+``state.CHANNEL_NAMES`` (phi, theta, psi, z, x, y) times (value, first, second derivative).
+``position_loop`` (bool array (N,)) says per vehicle whether the scenario commands x, y (True: trajectories)
+or phi, theta directly (False: the paper's attitude and altitude steps).
+
+:class:`Command` carries exactly one of a body wrench or rotor speeds; :func:`mjquad.simulate` mixes and
+saturates in one place (:class:`mjquad.Mixer`), records the applied wrench and the saturation flags, and
+hands them back through ``observe`` before the next ``compute``. A user's controller gets complete results
+or a clear :class:`~mjquad.errors.InputError` (a wrong type or shape is one; a non-finite command ends the
+flight as failed, with the reason).
+"""
+from __future__ import annotations
+
+import dataclasses
+import inspect
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+from mjquad.errors import InputError
+
+
+def _array(name: str, value, shape_tail: tuple[int, ...] | None) -> np.ndarray | None:
+    if value is None:
+        return None
+    a = np.array(value, dtype=float)          # a copy: the log must not change when the caller reuses it
+    if a.ndim == 0 or (shape_tail is not None and a.shape[1:] != shape_tail) or a.ndim < 2:
+        want = "(N, " + ", ".join(str(s) for s in shape_tail) + ")" if shape_tail else "(N, G)"
+        raise InputError(f"Command.{name} must have shape {want}, got {a.shape}")
+    a.setflags(write=False)
+    return a
+
+
+@dataclasses.dataclass(frozen=True)
+class Command:
+    """What a controller asks for at one control step, for N vehicles.
+
+    Exactly one of:
+        wrench: (N, 4) [collective thrust T (N), tau_x, tau_y, tau_z (N m)] in the body frame (z_b up,
+            x_b forward), about the centre of mass.
+        rotor_speeds: (N, 4) rad/s, rotors in the order of the model's actuators.
+    Optional, recorded in the log when present (NaN when absent; no metric of a tracked channel needs them):
+        attitude_ref: (N, 2) [phi_d, theta_d] rad, or (N, 2, 3) with their first and second derivatives:
+            the attitude the controller aimed for (an outer position loop's command).
+        gains: (N, G) the gains used at this step (any G, the same at every step).
+        lyapunov: (N, 4) Lyapunov functions of phi, theta, psi, z (units of the squared channel).
+    Arrays are copied and made read-only.
+    """
+
+    wrench: np.ndarray | None = None
+    rotor_speeds: np.ndarray | None = None
+    attitude_ref: np.ndarray | None = None
+    gains: np.ndarray | None = None
+    lyapunov: np.ndarray | None = None
+
+    def __post_init__(self):
+        if (self.wrench is None) == (self.rotor_speeds is None):
+            raise InputError("a Command holds exactly one of wrench (N, 4) or rotor_speeds (N, 4)")
+        set_ = object.__setattr__
+        set_(self, "wrench", _array("wrench", self.wrench, (4,)))
+        set_(self, "rotor_speeds", _array("rotor_speeds", self.rotor_speeds, (4,)))
+        att = None if self.attitude_ref is None else np.array(self.attitude_ref, dtype=float)
+        if att is not None:
+            if att.ndim == 2 and att.shape[1:] == (2,):
+                full = np.zeros(att.shape + (3,))
+                full[..., 0] = att
+                full[..., 1:] = np.nan                   # derivatives not given
+                att = full
+            if att.ndim != 3 or att.shape[1:] != (2, 3):
+                raise InputError(f"Command.attitude_ref must have shape (N, 2) or (N, 2, 3), got {att.shape}")
+            att.setflags(write=False)
+        set_(self, "attitude_ref", att)
+        set_(self, "gains", _array("gains", self.gains, None))
+        set_(self, "lyapunov", _array("lyapunov", self.lyapunov, (4,)))
+        n = {a.shape[0] for a in (self.wrench, self.rotor_speeds, self.attitude_ref, self.gains, self.lyapunov)
+             if a is not None}
+        if len(n) != 1:
+            raise InputError(f"the arrays of a Command must share their first dimension N, got {sorted(n)}")
+
+    @property
+    def n_vehicles(self) -> int:
+        return (self.wrench if self.wrench is not None else self.rotor_speeds).shape[0]
+
+    @property
+    def kind(self) -> str:
+        """'wrench' or 'rotor_speeds'."""
+        return "wrench" if self.wrench is not None else "rotor_speeds"
+
+
+@dataclasses.dataclass(frozen=True)
+class Applied:
+    """What simulate applied after mixing a Command (given to ``observe``).
+
+    t: control time, s.  rotor_speeds: (N, 4) rad/s sent to the motors (after saturation; before a control
+    delay).  wrench: (N, 4) [T N, tau_x, tau_y, tau_z N m] those speeds produce.  saturated: (N,) bool, a
+    rotor was clipped.
+    """
+
+    t: float
+    rotor_speeds: np.ndarray
+    wrench: np.ndarray
+    saturated: np.ndarray
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """The controller contract (module docstring). ``observe`` and a ``position_loop`` keyword of ``reset``
+    are optional and not part of the protocol check."""
+
+    name: str
+
+    def reset(self, n_vehicles: int, *, dt: float) -> None: ...
+
+    def compute(self, t: float, X: np.ndarray, ref: np.ndarray) -> Command: ...
+
+
+def check_controller(controller) -> None:
+    """InputError unless ``controller`` has the contract's members (a name, callable reset and compute)."""
+    missing = [m for m in ("reset", "compute") if not callable(getattr(controller, m, None))]
+    name = getattr(controller, "name", None)
+    if missing or not isinstance(name, str) or not name:
+        what = ", ".join(missing + ([] if isinstance(name, str) and name else ["name (a non-empty str)"]))
+        raise InputError(f"{type(controller).__name__} is not a controller: it lacks {what} (see "
+                         "mjquad.Controller: name, reset(n_vehicles, *, dt), compute(t, X, ref) -> Command)")
+
+
+def takes_keyword(fn, keyword: str) -> bool:
+    """Whether fn accepts ``keyword`` as a keyword argument (explicitly or through **kwargs)."""
+    try:
+        params = inspect.signature(fn).parameters.values()
+    except (TypeError, ValueError):
+        return False
+    return any(p.kind is p.VAR_KEYWORD or (p.name == keyword and p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD))
+               for p in params)
+
+
+def as_command(obj, n_vehicles: int, name: str) -> Command:
+    """``obj`` checked as the Command of N vehicles from the controller ``name``; InputError otherwise."""
+    if not isinstance(obj, Command):
+        raise InputError(f"controller {name!r}: compute() returned {type(obj).__name__}, expected "
+                         "mjquad.Command(wrench=(N, 4)) or Command(rotor_speeds=(N, 4))")
+    if obj.n_vehicles != n_vehicles:
+        raise InputError(f"controller {name!r}: compute() returned a Command for {obj.n_vehicles} vehicles, "
+                         f"the flight has {n_vehicles}")
+    return obj
