@@ -2,12 +2,68 @@
 
 Back-stepping and input-output feedback-linearisation control of the quadcopter of "Back-stepping control
 of a quadcopter: a comparison between two different methods of gain tuning", with the paper's errata
-fixed (see docs/MODEL_AND_CONTROL.md), GA and fuzzy gain tuning, and an analytic model cross-checked
-against MuJoCo.
+fixed (see docs/MODEL_AND_CONTROL.md), GA and fuzzy gain tuning, an analytic model cross-checked against
+MuJoCo, and an open controller contract for your own controllers.
+
+The public API, importable from here (loaded on first use, so ``import mjquad`` stays light: it imports
+neither MuJoCo's renderer, matplotlib nor scikit-fuzzy)::
+
+    from mjquad import (MujocoPlant, AnalyticPlant, simulate, get_scenario, flight_metrics, Command,
+                        Controller, Mixer, BacksteppingController, IOFLController, FuzzyGainScheduler, state)
 """
+from __future__ import annotations
+
+import importlib
 from pathlib import Path
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 #: The default vehicle, the one source of physical truth.
 DEFAULT_MODEL = Path(__file__).resolve().parent.parent / "assets" / "quadrotor.xml"
+
+#: name -> (module, attribute or None for the module itself)
+_PUBLIC = {
+    "MujocoPlant": ("mjquad.plant.mujoco", "MujocoPlant"),
+    "AnalyticPlant": ("mjquad.plant.analytic", "AnalyticPlant"),
+    "Plant": ("mjquad.plant.base", "Plant"),
+    "Perturbation": ("mjquad.plant.perturbations", "Perturbation"),
+    "Disturbance": ("mjquad.plant.perturbations", "Disturbance"),
+    "Gusts": ("mjquad.plant.perturbations", "Gusts"),
+    "simulate": ("mjquad.sim.loop", "simulate"),
+    "FlightLog": ("mjquad.sim.log", "FlightLog"),
+    "Limits": ("mjquad.sim.failure", "Limits"),
+    "flight_metrics": ("mjquad.sim.metrics", "flight_metrics"),
+    "get_scenario": ("mjquad.references.scenarios", "get_scenario"),
+    "Scenario": ("mjquad.references.scenarios", "Scenario"),
+    "SCENARIOS": ("mjquad.references.scenarios", "SCENARIOS"),
+    "register_scenario": ("mjquad.references.scenarios", "register"),
+    "Command": ("mjquad.controllers.contract", "Command"),
+    "Applied": ("mjquad.controllers.contract", "Applied"),
+    "Controller": ("mjquad.controllers.contract", "Controller"),
+    "CONTROLLERS": ("mjquad.controllers", "CONTROLLERS"),
+    "register_controller": ("mjquad.controllers", "register"),
+    "Mixer": ("mjquad.vehicle.mixer", "Mixer"),
+    "QuadParams": ("mjquad.vehicle.params", "QuadParams"),
+    "BacksteppingController": ("mjquad.controllers.backstepping", "BacksteppingController"),
+    "IOFLController": ("mjquad.controllers.feedback_linearization", "IOFLController"),
+    "FuzzyGainScheduler": ("mjquad.tuning.fuzzy", "FuzzyGainScheduler"),
+    "InputError": ("mjquad.errors", "InputError"),
+    "state": ("mjquad.vehicle.state", None),
+}
+
+__all__ = ["DEFAULT_MODEL", "__version__", *_PUBLIC]
+
+
+def __getattr__(name: str):
+    try:
+        module, attr = _PUBLIC[name]
+    except KeyError:
+        raise AttributeError(f"module 'mjquad' has no attribute {name!r}") from None
+    mod = importlib.import_module(module)
+    value = mod if attr is None else getattr(mod, attr)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_PUBLIC))

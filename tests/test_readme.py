@@ -1,12 +1,27 @@
-"""The README's Python example runs as written and flies."""
+"""The README's Python examples run as written and fly: the built-in controller and the plain-numpy
+controller of the contract section (helix position RMS under 5 cm, every metric of the tracked channels
+present)."""
 import re
 from pathlib import Path
 
+import pytest
 
-def test_readme_python_example_runs(capsys):
-    text = (Path(__file__).resolve().parent.parent / "README.md").read_text()
-    blocks = re.findall(r"```python\n(.*?)```", text, flags=re.DOTALL)
-    assert blocks, "the README has a Python example"
-    exec(compile(blocks[0], "README.md", "exec"), {})
-    status, rms = capsys.readouterr().out.split()
+BLOCKS = re.findall(r"```python\n(.*?)```", (Path(__file__).resolve().parent.parent / "README.md").read_text(),
+                    flags=re.DOTALL)
+
+
+def test_the_readme_has_both_examples():
+    assert len(BLOCKS) >= 2 and "class CascadedPD" in BLOCKS[1]
+
+
+@pytest.mark.parametrize("i", range(len(BLOCKS)))
+def test_readme_python_example_runs(capsys, i):
+    namespace = {}
+    exec(compile(BLOCKS[i], f"README.md block {i}", "exec"), namespace)  # noqa: S102 - the README's own code
+    status, rms = capsys.readouterr().out.split("#")[0].split()
     assert status == "ok" and float(rms) < 0.05
+    log = namespace["log"]
+    from mjquad import flight_metrics
+    m = flight_metrics(log)["metrics"]
+    for ch in ("psi", "z", "x", "y"):
+        assert all(v is not None for k, v in m[ch].items() if k in ("ise", "iae", "rms", "max_abs")), (ch, m[ch])
