@@ -1,13 +1,11 @@
 """The bench command (scripts/bench.py): performance figures as ratios measured in one run."""
 from __future__ import annotations
 
-import json
-import os
 import sys
-import tempfile
 
 from mjquad import bench
 from mjquad.apps.cli import ArgumentParser
+from mjquad.io import write_json_atomic
 
 
 def main(argv=None) -> int:
@@ -28,8 +26,5 @@ def main(argv=None) -> int:
         for k, v in result[name].items():
             print(f"  {name}.{k} = {v:.4g}" if isinstance(v, float) else f"  {name}.{k} = {v}")
     if a.json:
-        fd, tmp = tempfile.mkstemp(dir=os.path.dirname(os.path.abspath(a.json)), suffix=".json")
-        with os.fdopen(fd, "w") as f:
-            json.dump(result, f, indent=2)
-        os.replace(tmp, a.json)
+        write_json_atomic(a.json, result)
     return 0

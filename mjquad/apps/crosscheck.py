@@ -7,14 +7,12 @@ The cases and their tolerances are in mjquad.verify.crosscheck.
 from __future__ import annotations
 
 import argparse
-import json
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 from mjquad.apps.cli import ArgumentParser
 from mjquad.errors import InputError
+from mjquad.io import write_json_atomic
 from mjquad.verify import crosscheck
 
 
@@ -41,20 +39,6 @@ def _check_output(path: Path) -> None:
         raise InputError(f"--json {path}: directory '{parent}' does not exist")
 
 
-def _write_json(path: Path, doc: dict) -> None:
-    """Write doc to path via a temporary file in the same directory and os.replace (atomic)."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            json.dump(doc, fh, indent=2, allow_nan=False)
-            fh.write("\n")
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
@@ -66,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     print(crosscheck.format_table(results, verbose=args.verbose))
     if args.json is not None:
-        _write_json(args.json, crosscheck.to_json(results))
+        write_json_atomic(args.json, crosscheck.to_json(results))
     n_pass = sum(r.passed for r in results)
     w = crosscheck.worst(results)
     print(f"{n_pass}/{len(results)} cases passed; worst error/tolerance {crosscheck.ratio(w):.3g} "

@@ -7,33 +7,37 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import json
 import math
-import os
 import sys
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from mjquad import DEFAULT_MODEL, __version__
+from mjquad import __version__
 from mjquad.apps.cli import ArgumentParser
-from mjquad.controllers import CONTROLLERS, BacksteppingController, IOFLController
+from mjquad.controllers import CONTROLLERS
 from mjquad.controllers.gains import (
-    DEFAULT_BACKSTEPPING,
     DEFAULT_POSITION,
     iofl_from_backstepping,
-    load_gains_file,
 )
 from mjquad.errors import InputError
+from mjquad.factory import (
+    TUNERS,
+    PlantSpec,
+    controller_names,
+    default_control_rate,
+    is_builtin,
+    make_controller,
+    make_plant,
+    tuned_gains,
+)
+from mjquad.io import check_writable_folder, command_line, provenance, write_atomic, write_json_atomic
 from mjquad.plant import MujocoPlant
 from mjquad.references import DEFAULT_SCENARIO, get_scenario, scenario_names
 from mjquad.sim import FlightLog, simulate
 
-TUNERS = ("fixed", "ga", "fuzzy")
 MAX_DURATION = 3600.0
-GA_GAINS = DEFAULT_MODEL.parent / "gains" / "ga.json"
 
 
 @dataclasses.dataclass(frozen=True)
@@ -53,13 +57,15 @@ class FlightConfig:
     width: int = 640
     height: int = 480
     fps: int = 30
+    argv: tuple = ()          # the command line's arguments (recorded in the summary's provenance)
 
 
 def parser() -> argparse.ArgumentParser:
     p = ArgumentParser(
         prog="fly.py", description="Fly the quadcopter in MuJoCo and write summary.json, flight.npz, "
         "tracking.png and flight.mp4 to --out.")
-    p.add_argument("--controller", default="backstepping", help=f"one of {', '.join(CONTROLLERS)}")
+    p.add_argument("--controller", default="backstepping", help=f"one of {', '.join(CONTROLLERS)}, or "
+                   "module:Class of your own controller (built as Class(params), see the README's contract)")
     p.add_argument("--tuner", default="fixed", help="fixed (hand-tuned), ga (assets/gains/ga.json) or "
                    "fuzzy (Table 2 scheduler on the GA gains; what make fly uses)")
     p.add_argument("--gains", help="gains JSON {\"k\": [k1..k8]} (overrides the tuner's base gains)")
@@ -83,8 +89,11 @@ def parser() -> argparse.ArgumentParser:
 
 
 def config_from_args(argv=None) -> FlightConfig:
-    ns = parser().parse_args(argv)
-    return FlightConfig(**{f.name: getattr(ns, f.name) for f in dataclasses.fields(FlightConfig)})
+    import sys as _sys
+    args = list(_sys.argv[1:] if argv is None else argv)
+    ns = parser().parse_args(args)
+    return FlightConfig(**{f.name: getattr(ns, f.name) for f in dataclasses.fields(FlightConfig) if f.name != "argv"},
+                        argv=tuple(args))
 
 
 @dataclasses.dataclass
@@ -96,12 +105,13 @@ class Built:
     control_rate: float
     gains_source: str
     base_gains: list
+    gains_file: str | None = None
 
 
 def build(cfg: FlightConfig) -> Built:
     """Validate the configuration and build plant, controller and scenario. Raises InputError."""
-    if cfg.controller not in CONTROLLERS:
-        raise InputError(f"unknown controller '{cfg.controller}'; expected one of {', '.join(CONTROLLERS)}")
+    if not isinstance(cfg.controller, str) or not (cfg.controller in CONTROLLERS or ":" in cfg.controller):
+        raise InputError(f"unknown controller '{cfg.controller}'; expected one of {controller_names()}")
     if cfg.tuner not in TUNERS:
         raise InputError(f"unknown tuner '{cfg.tuner}'; expected one of {', '.join(TUNERS)}")
     scenario = get_scenario(cfg.scenario)
@@ -110,50 +120,46 @@ def build(cfg: FlightConfig) -> Built:
     if cfg.duration is not None and cfg.duration > MAX_DURATION:
         raise InputError(f"--duration must be at most {MAX_DURATION:g} s (the log is kept in memory), "
                          f"got {cfg.duration:g}")
+    check_writable_folder(cfg.out, "--out")
     if not cfg.no_video:
         from mjquad.viz.render import check_options, check_output
+        check_options(cfg.width, cfg.height, cfg.fps, "fast", "follow")
         try:
-            check_options(cfg.width, cfg.height, cfg.fps, "fast", "follow")
             check_output(cfg.video or Path(cfg.out) / "flight.mp4", missing_dir_ok=True)
         except InputError as exc:
-            raise InputError(f"--width/--height/--fps/--video: {exc}") from None
+            raise InputError(f"--video: {exc}") from None
+    builtin = is_builtin(cfg.controller)
     if cfg.controller == "iofl" and cfg.tuner == "fuzzy":
         raise InputError("the fuzzy tuner schedules back-stepping gain pairs (MODEL_AND_CONTROL.md §7); use "
                          "--controller backstepping (IOFL with the mapped gains is the same controller)")
-    if cfg.model is not None and not Path(cfg.model).is_file():
-        raise InputError(f"--model '{cfg.model}' does not exist (expected an MJCF .xml file)")
-    plant = MujocoPlant(cfg.model, ideal=cfg.ideal)
+    if not builtin and (cfg.tuner != "fixed" or cfg.gains is not None):
+        raise InputError(f"--tuner and --gains apply to the built-in controllers ({', '.join(CONTROLLERS)}); "
+                         f"'{cfg.controller}' brings its own gains")
+    spec = PlantSpec("mujoco", model=cfg.model, ideal=cfg.ideal)
+    plant = make_plant(spec)
     params = plant.params
-    rate = cfg.control_rate if cfg.control_rate is not None else (1.0 / plant.timestep if cfg.ideal else 500.0)
-
-    gains_file = cfg.gains if cfg.gains is not None else (str(GA_GAINS) if cfg.tuner in ("ga", "fuzzy") else None)
-    if gains_file is not None:
-        if cfg.gains is None and not Path(gains_file).is_file():
-            raise InputError(f"--tuner {cfg.tuner} needs the GA gains {gains_file}, which are missing; run "
-                             "python scripts/tune.py --method ga --out assets/gains/ga.json, or pass --gains FILE")
-        g = load_gains_file(gains_file)
-        k, pos, c = g["k"], g["position"], g["c"]
-        source = gains_file
-    else:
-        k, pos, c, source = np.array(DEFAULT_BACKSTEPPING), None, None, "hand-tuned defaults"
+    rate = default_control_rate(plant, cfg.ideal, cfg.control_rate)
+    if not builtin:
+        controller = make_controller(cfg.controller, params)
+        return Built(plant, controller, scenario, float(cfg.duration or scenario.duration), float(rate),
+                     "the controller's own", [], None)
+    k, pos, c, source = tuned_gains(cfg.tuner, cfg.gains)
     pos = np.array(DEFAULT_POSITION) if pos is None else pos
     scheduler = None
     if cfg.tuner == "fuzzy":
         from mjquad.tuning.fuzzy import FuzzyGainScheduler
         scheduler = FuzzyGainScheduler()
-    if cfg.controller == "backstepping":
-        controller = BacksteppingController(params, k, position_gains=pos, scheduler=scheduler)
-        base = k
+    gains_file = None if source == "hand-tuned defaults" else source
+    if cfg.controller == "iofl" and c is not None:
+        controller = make_controller("iofl", params, gains=c, position_gains=iofl_from_backstepping(pos))
+    elif cfg.controller == "iofl":
+        controller = (make_controller("iofl", params, position_gains=pos, mapped=True) if gains_file is None
+                      else make_controller("iofl", params, gains=k, position_gains=pos, mapped=True))
     else:
-        if c is None and gains_file is None:
-            controller = IOFLController(params, position_gains=iofl_from_backstepping(pos))
-        elif c is None:
-            controller = IOFLController.from_backstepping(params, k, position_gains=pos)
-        else:
-            controller = IOFLController(params, c, position_gains=iofl_from_backstepping(pos))
-        base = controller.gains
+        controller = make_controller(cfg.controller, params, gains=k, position_gains=pos, scheduler=scheduler)
     duration = cfg.duration if cfg.duration is not None else scenario.duration
-    return Built(plant, controller, scenario, float(duration), float(rate), source, np.asarray(base).tolist())
+    return Built(plant, controller, scenario, float(duration), float(rate), source,
+                 np.asarray(controller.gains).tolist(), gains_file)
 
 
 def summarize(cfg: FlightConfig, b: Built, log: FlightLog) -> dict:
@@ -164,6 +170,8 @@ def summarize(cfg: FlightConfig, b: Built, log: FlightLog) -> dict:
                 base_gains=b.base_gains, gains_source=b.gains_source,
                 position_gains=np.asarray(b.controller.position_gains).tolist(),
                 params=dataclasses.asdict(b.plant.params), version=__version__)
+    summary_prov = provenance(model=b.plant.model_path, gains=b.gains_file, seed=cfg.seed,
+                              command=command_line("fly.py", list(cfg.argv)))
     if not b.scenario.position_loop:   # x and y are not controlled in the attitude/altitude steps
         for ch in ("x", "y"):
             m["metrics"][ch] = {k: None for k in m["metrics"][ch]}
@@ -172,7 +180,7 @@ def summarize(cfg: FlightConfig, b: Built, log: FlightLog) -> dict:
     return {"status": log.status, "reason": log.reason, "duration_s": log.duration,
             "wall_time_s": log.wall_time_s,
             "realtime_factor": log.duration / log.wall_time_s if log.wall_time_s > 0 else None,
-            "config": conf, **m,
+            "config": conf, "provenance": summary_prov, "path": log.meta.get("path"), **m,
             "units": {"ise": "u^2 s", "iae": "u s", "itae": "u s^2", "rms": "u", "max_abs": "u",
                       "overshoot": "fraction of the step", "rise_time_s": "s", "settling_time_s": "s",
                       "u": "rad for phi, theta, psi; m for z, x, y", "effort": "rad/s (RMS rotor-speed "
@@ -199,27 +207,15 @@ def table(summary: dict) -> str:
     return "\n".join(lines)
 
 
-def _write_atomic(path: Path, writer) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
-    os.close(fd)
-    try:
-        writer(tmp)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-
-
 def write_outputs(out: Path, summary: dict, log: FlightLog, *, omega_max: float, title: str) -> None:
     from mjquad.viz import plots
     out.mkdir(parents=True, exist_ok=True)
-    _write_atomic(out / "summary.json", lambda p: Path(p).write_text(json.dumps(summary, indent=2) + "\n"))
+    write_json_atomic(out / "summary.json", summary)
 
     def save_npz(p):
         with open(p, "wb") as f:
             np.savez_compressed(f, **log.to_arrays())
-    _write_atomic(out / "flight.npz", save_npz)
+    write_atomic(out / "flight.npz", save_npz)
     plots.save(plots.tracking_figure(log, title=title, omega_max=omega_max), out / "tracking.png")
 
 
@@ -228,7 +224,9 @@ def run(cfg: FlightConfig, *, stdout=None) -> int:
     b = build(cfg)
     out = Path(cfg.out)
     video = None if cfg.no_video else Path(cfg.video) if cfg.video else out / "flight.mp4"
-    _check_writable(out, video)
+    check_writable_folder(out, "--out")
+    if video is not None:
+        check_writable_folder(video.parent, "the video's folder")
     t0 = time.perf_counter()
     log = simulate(b.plant, b.controller, b.scenario, duration=b.duration, control_rate=b.control_rate)
     title = f"{cfg.controller} · {cfg.tuner} gains · {cfg.scenario}" + (" · ideal plant" if cfg.ideal else "")
@@ -248,15 +246,6 @@ def run(cfg: FlightConfig, *, stdout=None) -> int:
               f"{info['bytes'] / 1e6:.2f} MB)", file=stdout)
     print(f"wrote {out}/summary.json, flight.npz, tracking.png in {time.perf_counter() - t0:.1f} s", file=stdout)
     return 0 if log.ok else 1
-
-
-def _check_writable(out: Path, video: Path | None) -> None:
-    for folder in [out] + ([video.parent] if video is not None else []):
-        probe = folder
-        while not probe.exists():
-            probe = probe.parent
-        if not probe.is_dir() or not os.access(probe, os.W_OK):
-            raise InputError(f"cannot write to '{folder}' (not a writable folder)")
 
 
 def main(argv=None) -> int:

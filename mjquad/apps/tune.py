@@ -15,6 +15,7 @@ from pathlib import Path
 
 from mjquad.apps.cli import ArgumentParser
 from mjquad.errors import InputError
+from mjquad.factory import check_model_path
 from mjquad.tuning.cost import PLANTS, TuningProblem
 from mjquad.tuning.ga import GAConfig, TuningInterrupted, checkpoint_path, convergence_path, tune
 
@@ -38,7 +39,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--plant", default=DEFAULT_PROBLEM.plant, choices=PLANTS,
                    help="plant the candidates fly on (default mujoco; analytic: the exact numpy model)")
     p.add_argument("--ideal", action="store_true", help="the paper's plant: no motor lag, control at every "
-                   "physics step (the optimum then sits on the upper bounds)")
+                   "physics step")
+    p.add_argument("--model", help="vehicle MJCF the candidates fly (default assets/quadrotor.xml)")
     p.add_argument("--horizon", type=float, default=DEFAULT_PROBLEM.horizon,
                    help=f"simulated length of each step run, s (default {DEFAULT_PROBLEM.horizon:g}; the ISE "
                    "after it comes from the linearised hold)")
@@ -61,8 +63,9 @@ def main(argv=None) -> int:
     bar = None
     try:
         config = GAConfig(population=a.population, generations=a.generations, seed=a.seed)
+        model = None if a.model is None else str(check_model_path(a.model))
         problem = TuningProblem(plant=a.plant, ideal=a.ideal, horizon=a.horizon, tail=not a.no_tail,
-                                sat_scale=None if a.no_tail else DEFAULT_PROBLEM.sat_scale)
+                                sat_scale=None if a.no_tail else DEFAULT_PROBLEM.sat_scale, model=model)
         if a.workers < 1:
             raise InputError(f"--workers must be >= 1, got {a.workers}")
         out = Path(a.out)
@@ -97,7 +100,7 @@ def main(argv=None) -> int:
     from mjquad.viz.plots import save_convergence
     save_convergence(result["history"], convergence_path(out), reference=result["reference"]["cost"],
                      title=f"GA on the {problem.plant} plant, population {config.population}, seed {config.seed}")
-    names = ("k1", "k2", "k3", "k4", "k5", "k6", "k7", "k8")
+    from mjquad.controllers.gains import GAIN_NAMES as names
     ref = result["reference"]
     print(f"best cost J = {result['cost']:.5f} (hand-tuned defaults: {ref['cost']:.5f}), "
           f"{len(result['history']) - 1} generations, {result['meta']['wall_time_s']:.1f} s")

@@ -5,10 +5,8 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
 import shlex
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -18,6 +16,8 @@ from mjquad import DEFAULT_MODEL, __version__
 from mjquad.apps.cli import ArgumentParser
 from mjquad.controllers.gains import DEFAULT_POSITION, load_gains_file
 from mjquad.errors import InputError, MjquadError
+from mjquad.factory import check_model_path
+from mjquad.io import check_writable_folder, command_line, provenance, write_text_atomic
 from mjquad.study import figures, report
 from mjquad.study.study import StudyConfig, run_study
 from mjquad.study.verdict import verdicts
@@ -51,27 +51,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--runs", type=int, help="Monte-Carlo runs per random condition (default 50, --quick 3)")
     p.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
     p.add_argument("--no-video", action="store_true", help="skip the side-by-side video")
+    p.add_argument("--model", help="vehicle MJCF (default assets/quadrotor.xml)")
     return p
-
-
-def _check_out(out: Path) -> None:
-    probe = out
-    while not probe.exists():
-        probe = probe.parent
-    if not probe.is_dir() or not os.access(probe, os.W_OK):
-        raise InputError(f"cannot write to '{out}' (not a writable folder)")
-
-
-def _write_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
 
 
 def config(ns) -> tuple[StudyConfig, dict]:
@@ -89,7 +70,8 @@ def config(ns) -> tuple[StudyConfig, dict]:
     size = dict(QUICK if ns.quick else FULL)
     if ns.runs is not None:
         size["runs"] = ns.runs
-    cfg = StudyConfig(k=tuple(float(x) for x in g["k"]), position=position, seed=ns.seed, **size)
+    model = None if ns.model is None else str(check_model_path(ns.model))
+    cfg = StudyConfig(k=tuple(float(x) for x in g["k"]), position=position, seed=ns.seed, model=model, **size)
     raw = g["raw"]
     try:
         shown = str(path.resolve().relative_to(DEFAULT_MODEL.parent.parent))   # relative to the repository
@@ -109,7 +91,7 @@ def run(ns, argv) -> dict:
     t0 = time.perf_counter()
     cfg, gains = config(ns)
     out = Path(ns.out)
-    _check_out(out)
+    check_writable_folder(out)
     from mjquad.tuning.executor import make_executor
     executor_name = (f"Dask scheduler {ns.scheduler}" if ns.scheduler else
                      f"{ns.workers} local processes" if ns.workers > 1 else "1 process (in-process)")
@@ -126,36 +108,38 @@ def run(ns, argv) -> dict:
         figures.robustness(numbers, sset, out / f"robust_{sset}.png", unit)
     video = {"reason": "--no-video"}
     if not ns.no_video:
-        video = _video(raw, out / VIDEO, ns.quick)
-    params = QuadParams.from_mjcf()
+        video = _video(raw, out / VIDEO, ns.quick, cfg.model)
+    params = QuadParams.from_mjcf(cfg.model)
     jobs = numbers.pop("jobs")
     res = {**numbers,
            "meta": {"command": "python scripts/compare.py " + shlex.join(argv), "version": __version__,
                     "mujoco": mujoco.__version__, "quick": bool(ns.quick), "seed": cfg.seed, "runs": cfg.runs,
                     "step_horizon": cfg.step_horizon, "helix_horizon": cfg.helix_horizon,
                     "sweep_k": list(cfg.sweep_k), "workers": ns.workers, "executor": executor_name,
-                    "gains": gains, "rates": {"ideal": 1.0 / _physics_dt(), "default": 500.0},
-                    "physics_dt": _physics_dt(), "motor_tau": params.motor_tau, "jobs": jobs,
+                    "gains": gains, "rates": {"ideal": 1.0 / _physics_dt(cfg.model), "default": 500.0},
+                    "physics_dt": _physics_dt(cfg.model), "motor_tau": params.motor_tau, "jobs": jobs,
+                    "provenance": provenance(model=cfg.model, gains=ns.gains, seed=cfg.seed,
+                                             command=command_line("compare.py", argv)),
                     "config": {k: v for k, v in dataclasses.asdict(cfg).items()
                                if k not in ("k", "position", "conditions", "sets")},
                     "figures": list(FIGURES), "video": video}}
     res["verdicts"] = verdicts(res)
     res["meta"]["wall_time_s"] = time.perf_counter() - t0
     res = json.loads(json.dumps(res))
-    _write_text(out / "results.json", json.dumps(res, indent=1) + "\n")
-    _write_text(out / "report.md", report.render(res))
+    write_text_atomic(out / "results.json", json.dumps(res, indent=1) + "\n")
+    write_text_atomic(out / "report.md", report.render(res))
     return res
 
 
-def _physics_dt() -> float:
+def _physics_dt(model=None) -> float:
     from mjquad.vehicle.params import load_model
-    return float(load_model(DEFAULT_MODEL).opt.timestep)
+    return float(load_model(model or DEFAULT_MODEL).opt.timestep)
 
 
-def _video(raw: dict, path: Path, quick: bool) -> dict:
+def _video(raw: dict, path: Path, quick: bool, model=None) -> dict:
     try:
         w, h = VIDEO_SIZE[quick]
-        info = figures.comparison_video(raw, path, width=w, height=h)
+        info = figures.comparison_video(raw, path, width=w, height=h, model_path=model)
     except ImportError as exc:
         return {"reason": f"rendering is not available ({exc})"}
     except MjquadError as exc:   # e.g. no OpenGL context on this machine: the study is still worth writing

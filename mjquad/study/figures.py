@@ -89,7 +89,7 @@ def sweep(numbers: dict, path: Path) -> None:
     for r, plant in enumerate(STEP_PLANTS):
         for c, methods in enumerate(pairs):
             ax = axes[r, c]
-            for n, ch in enumerate(("phi", "theta", "psi", "z")):
+            for n, ch in enumerate(S.INNER_CHANNELS):
                 for m, ls, name in methods:
                     y = np.array([np.nan if v is None else v for v in sw[plant][m][ch]], dtype=float)
                     ax.loglog(k, y, ls=ls, marker="o", ms=3, color=f"C{n}", label=f"{ch}: {name}")
@@ -144,7 +144,7 @@ def robustness(numbers: dict, sset: str, path: Path, unit: str) -> None:
 
 
 def comparison_video(results: dict, path: Path, *, plant: str = "default", scenario: str = "step-z",
-                     width: int = 640, height: int = 480, offset: float = 0.5) -> dict:
+                     width: int = 640, height: int = 480, offset: float = 0.5, model_path=None) -> dict:
     """GA-fixed vs fuzzy-adapted gains flying the same scenario, drawn side by side (the GA vehicle shifted
     -offset m in x, the fuzzy one +offset m; the flights themselves are unshifted)."""
     from mjquad.viz.render import Replay, render_comparison
@@ -157,4 +157,4 @@ def comparison_video(results: dict, path: Path, *, plant: str = "default", scena
         R = log.reference.copy()
         R[:, S.CHANNEL_NAMES.index("x"), 0] += dx
         reps.append(Replay.from_arrays(log.time, X, R, log.omegas_actual, label=name, status=log.status))
-    return render_comparison(reps, None, path, width=width, height=height, progress=False)
+    return render_comparison(reps, None, path, width=width, height=height, progress=False, model_path=model_path)

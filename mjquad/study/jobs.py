@@ -27,19 +27,19 @@ import time
 
 import numpy as np
 
-from mjquad.controllers import BacksteppingController, IOFLController
+from mjquad import factory
 from mjquad.controllers.gains import iofl_from_backstepping
 from mjquad.errors import InputError
-from mjquad.plant import AnalyticPlant, MujocoPlant, Perturbation
+from mjquad.plant import Perturbation
 from mjquad.plant.perturbations import Disturbance, Perturber, VehicleDisturbances
 from mjquad.references import get_scenario
 from mjquad.sim import metrics, simulate
 from mjquad.vehicle import state as S
 
 METHODS = ("bs", "fuzzy", "iofl-same", "iofl-mapped")
-PLANTS = ("ideal", "default", "analytic-ideal")
+PLANTS = tuple(factory.PLANT_PRESETS)
 #: The channels of the reference rows 0..3 and of the gain pairs.
-INNER = ("phi", "theta", "psi", "z")
+INNER = S.INNER_CHANNELS
 _POS = [S.CHANNEL_NAMES.index(c) for c in ("x", "y", "z")]
 
 
@@ -61,7 +61,7 @@ class FlightJob:
     physics step: the paper's), "default" (MuJoCo, motor lag, 500 Hz) or "analytic-ideal" (the exact
     analytic model, ideal).  position: k9..k12.  duration: s (None: each scenario's; all must agree).
     keep_logs: return the vehicles' FlightLogs.  detail: compute flight_metrics per vehicle.  chunk:
-    vehicles per batch.  All vehicles must share one delay_steps (the control delay is one per batch).
+    vehicles per batch.  model: MJCF file (None: assets/quadrotor.xml).  All vehicles must share one delay_steps (the control delay is one per batch).
     """
 
     key: str
@@ -73,6 +73,7 @@ class FlightJob:
     keep_logs: bool = False
     detail: bool = False
     chunk: int = 8
+    model: str | None = None
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -102,13 +103,13 @@ class JobResult:
 _LOCAL = threading.local()
 
 
-def _cached_plant(plant: str, n: int):
+def _cached_plant(plant: str, n: int, model: str | None = None):
     cache = _LOCAL.__dict__.setdefault("plants", {})
-    key = (plant, n)
+    key = (plant, n, model)
     if key not in cache:
         if len(cache) >= 8:
             cache.pop(next(iter(cache)))
-        p, rate = make_plant(plant, n)
+        p, rate = make_plant(plant, n, model)
         cache[key] = (p, rate, Perturber(p))
     return cache[key]
 
@@ -121,27 +122,26 @@ def _scheduler():
 
 
 def make_controller(method: str, params, gains: np.ndarray, position) -> object:
-    """The controller of ``method`` (module docstring) with base gains (8,) or one row per vehicle (N, 8)."""
+    """The controller of ``method`` (module docstring) with base gains (8,) or one row per vehicle (N, 8),
+    through the one factory (:func:`mjquad.factory.make_controller`)."""
     gains = np.asarray(gains, dtype=float)
     position = np.asarray(position, dtype=float)
-    if method == "bs":
-        return BacksteppingController(params, gains, position_gains=position)
-    if method == "fuzzy":
-        return BacksteppingController(params, gains, position_gains=position, scheduler=_scheduler())
-    if method == "iofl-same":
-        return IOFLController(params, gains, position_gains=iofl_from_backstepping(position))
-    if method == "iofl-mapped":
-        return IOFLController.from_backstepping(params, gains, position_gains=position)
-    raise InputError(f"method must be one of {METHODS}, got '{method}'")
+    if method not in METHODS:
+        raise InputError(f"method must be one of {METHODS}, got '{method}'")
+    if method in ("bs", "fuzzy"):
+        return factory.make_controller("backstepping", params, gains=gains, position_gains=position,
+                                       scheduler=_scheduler() if method == "fuzzy" else None)
+    if method == "iofl-same":   # the paper's reading: the same numbers as (c1, c0)
+        return factory.make_controller("iofl", params, gains=gains, position_gains=iofl_from_backstepping(position))
+    return factory.make_controller("iofl", params, gains=gains, position_gains=position, mapped=True)
 
 
-def make_plant(plant: str, n: int):
-    """(plant object, control rate Hz) for a plant kind of PLANTS and n vehicles."""
-    if plant == "analytic-ideal":
-        p = AnalyticPlant(ideal=True, n_vehicles=n)
-        return p, 1.0 / p.timestep
-    p = MujocoPlant(ideal=plant == "ideal", n_vehicles=n)
-    return p, (1.0 / p.timestep if plant == "ideal" else 500.0)
+def make_plant(plant: str, n: int, model: str | None = None):
+    """(plant object, control rate Hz) for a plant preset of PLANTS (mjquad.factory.PLANT_PRESETS), n vehicles
+    and an MJCF model (None: the default vehicle)."""
+    spec = factory.PLANT_PRESETS[plant].with_model(model)
+    p = factory.make_plant(spec, n_vehicles=n)
+    return p, factory.default_control_rate(p, spec.ideal)
 
 
 def summarize(log, scenario: str, hover_speed: float, *, detail: bool) -> dict:
@@ -174,7 +174,7 @@ def run_job(job: FlightJob) -> JobResult:
     t0 = time.perf_counter()
     V = list(job.vehicles)
     chunk = max(1, min(int(job.chunk), len(V)))
-    plant, rate, perturber = _cached_plant(job.plant, chunk)
+    plant, rate, perturber = _cached_plant(job.plant, chunk, job.model)
     hover = plant.params.hover_speed
     summaries, logs = [], [] if job.keep_logs else None
     for start in range(0, len(V), chunk):

@@ -6,8 +6,9 @@ import json
 
 from mjquad.study.robust import CONDITIONS, HELIX_TOLERANCE, STEP_TOLERANCE
 from mjquad.study.verdict import PLANT_NAME, SYMBOL, fmt, pct
+from mjquad.vehicle.state import INNER_CHANNELS
 
-CHANNELS = ("phi", "theta", "psi", "z")
+CHANNELS = INNER_CHANNELS
 PLANTS = ("ideal", "default")
 UNITS = {"phi": "rad", "theta": "rad", "psi": "rad", "z": "m"}
 NAMES = {"ga": "back-stepping, GA gains", "iofl-same": "IOFL, same numbers",

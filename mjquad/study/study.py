@@ -37,7 +37,8 @@ TUNERS = {"fixed": ("bs", "fixed"), "ga": ("bs", "ga"), "fuzzy": ("fuzzy", "ga")
 class StudyConfig:
     """k, position: the GA gains (8,) and position gains (4,).  runs: Monte-Carlo runs of each random
     condition.  step_horizon, helix_horizon: s.  sweep_k: the (k, k) pairs of the sweep.  seed: of every
-    draw.  chunk: vehicles per batch.  conditions, sets: subsets of the robustness study."""
+    draw.  chunk: vehicles per batch.  conditions, sets: subsets of the robustness study.  model: MJCF
+    file (None: assets/quadrotor.xml)."""
 
     k: tuple
     position: tuple = DEFAULT_POSITION
@@ -49,6 +50,7 @@ class StudyConfig:
     chunk: int = 8
     conditions: tuple = robust.CONDITION_NAMES
     sets: tuple = tuple(robust.SETS)
+    model: str | None = None
 
     def __post_init__(self):
         if len(self.k) != 8 or len(self.position) != 4:
@@ -74,12 +76,13 @@ def step_jobs(cfg: StudyConfig) -> list[FlightJob]:
         for label, (method, which) in STEP_METHODS.items():
             veh = tuple(Vehicle(s, cfg.gains(which)) for s in STEPS)
             jobs.append(FlightJob(f"steps/{plant}/{label}", method, plant, veh, cfg.position_gains(which),
-                                  cfg.step_horizon, keep_logs=True, detail=True, chunk=len(STEPS)))
+                                  cfg.step_horizon, keep_logs=True, detail=True, chunk=len(STEPS), model=cfg.model))
     for label in ("ga", "iofl-mapped"):
         method, which = STEP_METHODS[label]
         veh = tuple(Vehicle(s, cfg.gains(which)) for s in STEPS)
         jobs.append(FlightJob(f"steps/analytic-ideal/{label}", method, "analytic-ideal", veh,
-                              cfg.position_gains(which), cfg.step_horizon, keep_logs=True, chunk=len(STEPS)))
+                              cfg.position_gains(which), cfg.step_horizon, keep_logs=True, chunk=len(STEPS),
+                              model=cfg.model))
     return jobs
 
 
@@ -92,7 +95,7 @@ def sweep_gains(k_ga, channel: int, k: float) -> tuple:
 def sweep_jobs(cfg: StudyConfig) -> list[FlightJob]:
     veh = tuple(Vehicle(STEPS[c], sweep_gains(cfg.k, c, k)) for c in range(len(STEPS)) for k in cfg.sweep_k)
     return [FlightJob(f"sweep/{plant}/{m}", m, plant, veh, tuple(cfg.position), cfg.step_horizon,
-                      chunk=len(cfg.sweep_k)) for plant in STEP_PLANTS for m in SWEEP_METHODS]
+                      chunk=len(cfg.sweep_k), model=cfg.model) for plant in STEP_PLANTS for m in SWEEP_METHODS]
 
 
 def robust_jobs(cfg: StudyConfig) -> list[FlightJob]:
@@ -106,7 +109,7 @@ def robust_jobs(cfg: StudyConfig) -> list[FlightJob]:
                 veh = tuple(Vehicle(s, cfg.gains(which), r.perturbation, d)
                             for r in runs for s, d in zip(scen, r.disturbances))
                 jobs.append(FlightJob(f"robust/{sset}/{cond}/{tuner}", method, "default", veh,
-                                      cfg.position_gains(which), horizon, chunk=cfg.chunk))
+                                      cfg.position_gains(which), horizon, chunk=cfg.chunk, model=cfg.model))
     return jobs
 
 

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import math
 
+from mjquad.vehicle.state import INNER_CHANNELS
+
 #: |margin| at or below this is a tie (1 %).
 TIE = 0.01
 #: State differences below this (rad, rad/s, m, m/s) make two controllers "the same" (issue 7: 1e-9).
@@ -62,14 +64,14 @@ def _status(outcomes: list[str]) -> str:
 
 def _channel_rows(steps: dict, plant: str, a: str, b: str) -> dict:
     return {ch: compare(steps[plant][a][ch]["ise"], steps[plant][b][ch]["ise"])
-            for ch in ("phi", "theta", "psi", "z")}
+            for ch in INNER_CHANNELS}
 
 
 def _sweep_flips(sweep: dict, a: str, b: str) -> list[dict]:
     """Sweep points where a is not better than b."""
     flips = []
     for plant in ("ideal", "default"):
-        for ch in ("phi", "theta", "psi", "z"):
+        for ch in INNER_CHANNELS:
             for k, x, y in zip(sweep["k"], sweep[plant][a][ch], sweep[plant][b][ch]):
                 c = compare(x, y)
                 if not _wins(c["outcome"]):

@@ -59,7 +59,7 @@ import numpy as np
 
 from mjquad.controllers import BacksteppingController
 from mjquad.errors import InputError
-from mjquad.plant import AnalyticPlant, MujocoPlant
+from mjquad.factory import PLANT_KINDS
 from mjquad.references import get_scenario, state_at
 from mjquad.sim import Limits, control_substeps, metrics, simulate
 from mjquad.vehicle import state as S
@@ -68,10 +68,10 @@ from mjquad.vehicle.mixer import Mixer
 #: The paper's four single-axis unit-step runs (§6), in gain-pair order (phi, theta, psi, z).
 STEP_SCENARIOS = ("step-roll", "step-pitch", "step-yaw", "step-z")
 #: The error channels of the cost, in the order of the reference rows and of the gain pairs.
-COST_CHANNELS = ("phi", "theta", "psi", "z")
+COST_CHANNELS = S.INNER_CHANNELS
 #: Cost of a failed run at t_f = T; a run failing at t = 0 costs twice this.
 FAILURE_COST = 1.0e6
-PLANTS = ("mujoco", "analytic")
+PLANTS = PLANT_KINDS
 #: Candidates per batch by plant: 5 x 4 runs = 20 MuJoCo vehicles is where a composed model is fastest per
 #: vehicle here (about 3 us per vehicle and step; beyond ~60 vehicles it slows down); the analytic plant's
 #: numpy model gains from wider batches.
@@ -106,10 +106,7 @@ class TuningProblem:
     model: str | None = None
 
     def __post_init__(self):
-        if self.plant not in PLANTS:
-            raise InputError(f"plant must be one of {', '.join(PLANTS)}, got '{self.plant}'")
-        if self.analytic_model not in ("exact", "paper"):
-            raise InputError(f"analytic_model must be 'exact' or 'paper', got '{self.analytic_model}'")
+        self.plant_spec()   # validates plant, analytic_model and model (InputError)
         if not (np.isfinite(self.horizon) and self.horizon > 0):
             raise InputError(f"horizon must be a positive number of seconds, got {self.horizon}")
         if self.sat_scale is not None and not (np.isfinite(self.sat_scale) and self.sat_scale > 0):
@@ -124,15 +121,13 @@ class TuningProblem:
         object.__setattr__(self, "weights", tuple(float(w) for w in self.weights))
         object.__setattr__(self, "scenarios", tuple(self.scenarios))
 
+    def plant_spec(self):
+        from mjquad.factory import PlantSpec
+        return PlantSpec(self.plant, model=self.model, ideal=self.ideal, analytic_model=self.analytic_model)
+
     def make_plant(self, n_vehicles: int):
-        if self.plant == "mujoco":
-            return MujocoPlant(self.model, ideal=self.ideal, n_vehicles=n_vehicles)
-        params = timestep = None
-        if self.model is not None:
-            ref = MujocoPlant(self.model)
-            params, timestep = ref.params, ref.timestep
-        return AnalyticPlant(params, model=self.analytic_model, ideal=self.ideal, timestep=timestep,
-                             n_vehicles=n_vehicles)
+        from mjquad.factory import make_plant
+        return make_plant(self.plant_spec(), n_vehicles=n_vehicles)
 
     def rate(self, physics_dt: float) -> float:
         """Control rate, Hz."""

@@ -46,6 +46,7 @@ from skfuzzy.control.term import Term, TermAggregate
 
 from mjquad.controllers.schedule import _inputs_many, lut_evaluate, y_to_mu
 from mjquad.errors import InputError
+from mjquad.vehicle.state import INNER_CHANNELS
 
 #: Linguistic terms, in order, of both inputs and the output.
 TERMS = ("S", "MS", "MB", "B")
@@ -61,7 +62,7 @@ TABLE2 = (
 )
 SIGMA, RHO, OUTPUT = "sigma", "rho", "y"
 #: Channels scheduled, in the order of the E and D options.
-SCHEDULED_CHANNELS = ("phi", "theta", "psi", "z")
+SCHEDULED_CHANNELS = INNER_CHANNELS
 #: Default lookup-table resolution: cells per third of each axis (even; see the module doc).
 LUT_CELLS_PER_THIRD = 64
 MODES = ("progress", "error")

@@ -38,8 +38,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import os
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -47,6 +45,7 @@ import numpy as np
 import pygad
 
 from mjquad.errors import InputError
+from mjquad.io import provenance, write_json_atomic
 
 #: log10 of the gain bounds [0.1, 100].
 LOG_BOUNDS = (-1.0, 2.0)
@@ -251,20 +250,6 @@ def _costs(cost_fn, x: np.ndarray) -> np.ndarray:
 
 # ------------------------------------------------------------------------------------------ checkpoints
 
-def write_json_atomic(path: str | Path, obj) -> None:
-    """Write JSON to path via a temporary file in the same folder and a rename."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            json.dump(obj, f, indent=1)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def state_to_json(state: GAState, config: GAConfig, extra: dict | None = None) -> dict:
     return {"version": CHECKPOINT_VERSION, "config": dataclasses.asdict(config),
             "generation": state.generation, "population": state.population.tolist(),
@@ -353,7 +338,7 @@ def _summary(b, scenarios) -> dict:
 
 def tune(problem, config: GAConfig, *, out: str | Path, workers: int = 1, scheduler: str | None = None,
          chunk: int | None = None, resume: bool = False, progress: Callable[[GAState], None] | None = None,
-         command: str | None = None, plot: bool = True) -> dict:
+         command: str | None = None) -> dict:
     """Run (or resume) the GA on a TuningProblem and write the result JSON to ``out`` (atomically).
 
     Checkpoint after every generation at checkpoint_path(out); resume=True continues from it to
@@ -415,6 +400,7 @@ def tune(problem, config: GAConfig, *, out: str | Path, workers: int = 1, schedu
                  "horizon_s": problem.horizon, "problem": described, "ga": dataclasses.asdict(config),
                  "wall_time_s": round(prior + time.perf_counter() - t0, 3), "workers": workers,
                  "scheduler": scheduler, "chunk": c, "version": mjquad.__version__, "command": command,
+                 "provenance": provenance(model=problem.model, seed=config.seed, command=command),
                  "cost": _COST_TEXT if problem.tail else _COST_TEXT_FINITE},
     }
     if best["cost"] != final.best_cost:   # batching is exact: only a heterogeneous cluster can cause this

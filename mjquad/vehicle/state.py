@@ -22,6 +22,9 @@ CHANNELS = (("phi", PHI), ("theta", THETA), ("psi", PSI), ("z", Z), ("x", X), ("
 CHANNEL_NAMES = tuple(c for c, _ in CHANNELS)
 CHANNEL_INDEX = np.array([i for _, i in CHANNELS])
 CHANNEL_UNITS = ("rad", "rad", "rad", "m", "m", "m")
+#: The inner channels (attitude and altitude): the gain pairs k1..k8, the Lyapunov functions, the fuzzy
+#: multipliers and the GA cost, in this order.
+INNER_CHANNELS = CHANNEL_NAMES[:4]
 SIZE = 12
 
 

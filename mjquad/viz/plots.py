@@ -1,7 +1,6 @@
 """Matplotlib figures of flights (Agg backend; functions take logs, return or save figures, no simulation)."""
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import matplotlib
@@ -10,10 +9,12 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
 
+from mjquad.controllers.gains import GAIN_NAMES
+from mjquad.io import write_atomic
 from mjquad.sim import FlightLog
 from mjquad.vehicle import state as S
 
-_GAIN_LABELS = ("k1", "k2", "k3", "k4", "k5", "k6", "k7", "k8")
+_GAIN_LABELS = GAIN_NAMES
 
 
 def tracking_figure(log: FlightLog, *, title: str = "", omega_max: float | None = None) -> plt.Figure:
@@ -39,7 +40,7 @@ def tracking_figure(log: FlightLog, *, title: str = "", omega_max: float | None 
     ax.legend(loc="best", fontsize=7, ncol=2)
     ax.grid(alpha=0.3)
     ax = axes[3, 1]
-    for i, name in enumerate(("phi", "theta", "psi", "z")):
+    for i, name in enumerate(S.INNER_CHANNELS):
         v = np.clip(log.lyapunov[:, i], 1e-14, None)
         ax.semilogy(t, v, lw=1.0, label=f"V {name}")
     ax.set_ylabel("Lyapunov V_i")
@@ -70,11 +71,10 @@ def tracking_figure(log: FlightLog, *, title: str = "", omega_max: float | None 
 
 def save(fig: plt.Figure, path: str | Path, *, dpi: int = 90) -> None:
     """Save atomically (temp file in the same folder, then rename) and close the figure."""
-    path = Path(path)
-    tmp = path.with_name(f".{path.stem}.tmp{path.suffix}")
-    fig.savefig(tmp, dpi=dpi)
-    plt.close(fig)
-    os.replace(tmp, path)
+    try:
+        write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=dpi, format=Path(path).suffix.lstrip(".") or "png"))
+    finally:
+        plt.close(fig)
 
 
 def save_convergence(history, path: str | Path, *, reference: float | None = None, title: str = "") -> None:

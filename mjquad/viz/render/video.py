@@ -3,7 +3,6 @@ from __future__ import annotations
 
 import itertools
 import os
-import tempfile
 import time as _time
 from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
@@ -11,6 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from mjquad.errors import InputError, MjquadError
+from mjquad.io import write_atomic
 from mjquad.viz.render.gl import RenderError
 from mjquad.viz.render.replay import _replays
 from mjquad.viz.render.scene import QUALITIES, _Scene
@@ -78,13 +78,13 @@ def write_video(frames: Iterable[np.ndarray], path, fps: float = 30, *, x264: st
         raise InputError(f"frames for '{p}' must be (H, W, 3) uint8 images, got "
                          f"{None if first is None else (first.shape, first.dtype)}")
     mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())   # the wheel's ffmpeg 7: no system package
-    fd, tmp = tempfile.mkstemp(dir=p.parent, prefix=f".{p.stem}.", suffix=".tmp.mp4")
-    os.close(fd)
     count = 0
-    try:
+
+    def encode(tmp: str) -> None:
+        nonlocal count
         try:
             with mediapy.VideoWriter(tmp, shape=first.shape[:2], fps=fps, crf=crf,
-                                     ffmpeg_args=["-preset", x264]) as writer:
+                                     ffmpeg_args=["-preset", x264, "-f", "mp4"]) as writer:
                 for img in itertools.chain([first], it):
                     writer.add_image(img)
                     count += 1
@@ -92,11 +92,8 @@ def write_video(frames: Iterable[np.ndarray], path, fps: float = 30, *, x264: st
             if isinstance(exc, MjquadError):
                 raise
             raise RenderError(f"encoding '{p}' failed: {' '.join(str(exc).split())[:300]}") from None
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, p)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+
+    write_atomic(p, encode)
     return count
 
 

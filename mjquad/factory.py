@@ -1,0 +1,201 @@
+"""One factory and one vocabulary for plants and controllers, shared by fly, tune and compare.
+
+Plants::
+
+    make_plant("mujoco", model=None, ideal=False, n_vehicles=1)      # MujocoPlant of an MJCF file
+    make_plant("analytic", model=..., analytic_model="exact")        # the analytic model of the same vehicle
+    make_plant(PLANT_PRESETS["ideal"])                                # a named preset of the study
+
+``ideal`` is the paper's plant: no motor lag and control at every physics step
+(:func:`default_control_rate`); otherwise the control rate defaults to 500 Hz.
+
+Controllers::
+
+    make_controller("backstepping", params, gains=k, position_gains=kp, scheduler=FuzzyGainScheduler())
+    make_controller("iofl", params, gains=k, mapped=True)            # IOFL with back-stepping gains mapped (§5)
+    make_controller("mypackage.module:MyController", params)         # a user's class, built as cls(params)
+
+Names come from :data:`mjquad.controllers.CONTROLLERS` (add yours with ``register``) or ``module:attr``.
+Gains files (``{"k": [k1..k8], "position": [...], "c": [...]}``) are read by
+:func:`mjquad.controllers.gains.load_gains_file`; :func:`tuned_gains` resolves the ``--tuner`` vocabulary
+(fixed, ga, fuzzy).
+"""
+from __future__ import annotations
+
+import dataclasses
+import importlib
+from pathlib import Path
+
+import numpy as np
+
+from mjquad import DEFAULT_MODEL
+from mjquad.controllers import CONTROLLERS
+from mjquad.controllers.contract import check_controller
+from mjquad.errors import InputError
+
+#: Kinds of plant.
+PLANT_KINDS = ("mujoco", "analytic")
+#: Ways to tune the gains of the built-in controllers (fly.py --tuner).
+TUNERS = ("fixed", "ga", "fuzzy")
+#: The shipped GA gains.
+GA_GAINS = DEFAULT_MODEL.parent / "gains" / "ga.json"
+
+
+@dataclasses.dataclass(frozen=True)
+class PlantSpec:
+    """A plant by kind (mujoco | analytic), MJCF model (None: assets/quadrotor.xml), ideal motors, the
+    analytic model's form (exact | paper) and an integrator override of MuJoCo's."""
+
+    kind: str = "mujoco"
+    model: str | None = None
+    ideal: bool = False
+    analytic_model: str = "exact"
+    integrator: str | None = None
+
+    def __post_init__(self):
+        if self.kind not in PLANT_KINDS:
+            raise InputError(f"plant must be one of {', '.join(PLANT_KINDS)}, got {self.kind!r}")
+        if self.analytic_model not in ("exact", "paper"):
+            raise InputError(f"analytic model must be 'exact' or 'paper', got {self.analytic_model!r}")
+        if self.model is not None:
+            object.__setattr__(self, "model", str(check_model_path(self.model)))
+
+    def with_model(self, model) -> PlantSpec:
+        return dataclasses.replace(self, model=None if model is None else str(model))
+
+
+#: The study's named plants (compare.py): the paper's plant, the default plant, the ideal analytic model.
+PLANT_PRESETS = {
+    "ideal": PlantSpec("mujoco", ideal=True),
+    "default": PlantSpec("mujoco"),
+    "analytic-ideal": PlantSpec("analytic", ideal=True),
+}
+
+
+def check_model_path(model) -> Path:
+    """The MJCF path, checked: an existing regular file (InputError naming what it is otherwise)."""
+    if not isinstance(model, (str, Path)) or str(model) == "":
+        raise InputError(f"--model must be the path of an MJCF .xml file, got {model!r}")
+    p = Path(model)
+    if p.is_dir():
+        raise InputError(f"--model '{p}' is a directory; expected an MJCF .xml file")
+    if not p.exists():
+        raise InputError(f"--model '{p}' does not exist (expected an MJCF .xml file)")
+    if not p.is_file():
+        raise InputError(f"--model '{p}' is not a regular file (expected an MJCF .xml file)")
+    return p
+
+
+def make_plant(spec: PlantSpec | str = "mujoco", *, n_vehicles: int = 1, perturbation=None, **fields):
+    """A plant of N vehicles from a PlantSpec, a preset name of PLANT_PRESETS, or a kind with fields."""
+    from mjquad.plant import AnalyticPlant, MujocoPlant
+    if isinstance(spec, str):
+        spec = dataclasses.replace(PLANT_PRESETS[spec], **fields) if spec in PLANT_PRESETS else PlantSpec(spec, **fields)
+    elif fields:
+        spec = dataclasses.replace(spec, **fields)
+    if spec.kind == "mujoco":
+        return MujocoPlant(spec.model, ideal=spec.ideal, n_vehicles=n_vehicles, integrator=spec.integrator,
+                           perturbation=perturbation)
+    if perturbation is not None:
+        raise InputError("plant perturbations need the MuJoCo plant")
+    ref = MujocoPlant(spec.model) if spec.model is not None else None
+    return AnalyticPlant(None if ref is None else ref.params, model=spec.analytic_model, ideal=spec.ideal,
+                         timestep=None if ref is None else ref.timestep, n_vehicles=n_vehicles)
+
+
+def default_control_rate(plant, ideal: bool, requested: float | None = None) -> float:
+    """The control rate, Hz: the requested one, else the physics rate for the ideal plant, else 500 Hz."""
+    if requested is not None:
+        return float(requested)
+    return 1.0 / plant.timestep if ideal else 500.0
+
+
+def load_object(path: str):
+    """The attribute named by 'package.module:attr' (the module found on sys.path); InputError otherwise."""
+    if not isinstance(path, str) or path.count(":") != 1 or not all(path.split(":")):
+        raise InputError(f"expected 'module:attribute', got {path!r}")
+    mod_name, attr = path.split(":")
+    try:
+        module = importlib.import_module(mod_name)
+    except ImportError as exc:
+        raise InputError(f"cannot import module {mod_name!r} for {path!r}: {exc}") from None
+    except Exception as exc:  # noqa: BLE001 - the user's module failed while importing
+        raise InputError(f"importing {mod_name!r} for {path!r} failed: {type(exc).__name__}: {exc}") from None
+    obj = module
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise InputError(f"module {mod_name!r} has no attribute {attr!r}")
+        obj = getattr(obj, part)
+    return obj
+
+
+def controller_names() -> str:
+    return ", ".join(CONTROLLERS) + ", or module:Class"
+
+
+def _compiled(entry) -> bool:
+    from mjquad.controllers.base import CompiledController
+    return isinstance(entry, type) and issubclass(entry, CompiledController)
+
+
+def is_builtin(name: str) -> bool:
+    """Whether the registry name is one of the compiled built-in controllers (gains, tuners apply)."""
+    return name in CONTROLLERS and _compiled(CONTROLLERS[name])
+
+
+def make_controller(name: str, params, *, gains=None, position_gains=None, scheduler=None,
+                    mapped: bool = False, **options):
+    """A controller by registry name or 'module:Class', for the vehicle params.
+
+    For the built-ins: gains (8,) or (N, 8) in the controller's own form, or back-stepping gains with
+    ``mapped=True`` for IOFL (§5 map); position_gains the same; scheduler a FuzzyGainScheduler. Any other
+    entry is called as ``entry(params, **options)`` and must meet the controller contract.
+    """
+    if not isinstance(name, str) or not name:
+        raise InputError(f"controller must be a name ({controller_names()}), got {name!r}")
+    if ":" in name:
+        entry = load_object(name)
+    elif name in CONTROLLERS:
+        entry = CONTROLLERS[name]
+    else:
+        raise InputError(f"unknown controller {name!r}; expected one of {controller_names()}")
+    if _compiled(entry):   # the built-ins
+        kw = dict(options, scheduler=scheduler)
+        if position_gains is not None:
+            kw["position_gains"] = position_gains
+        if mapped and gains is not None:
+            if not hasattr(entry, "from_backstepping"):
+                raise InputError(f"controller {name!r} has no map from back-stepping gains")
+            return entry.from_backstepping(params, gains, **kw)
+        if mapped and position_gains is not None:
+            from mjquad.controllers.gains import iofl_from_backstepping
+            kw["position_gains"] = iofl_from_backstepping(position_gains)
+        return entry(params, **kw) if gains is None else entry(params, gains, **kw)
+    if scheduler is not None or gains is not None or position_gains is not None:
+        raise InputError(f"controller {name!r} is not a built-in: gains, position gains and the fuzzy tuner "
+                         "apply to the built-in controllers only")
+    if not callable(entry):
+        raise InputError(f"{name!r} is not a class or factory of controllers")
+    try:
+        ctrl = entry(params, **options)
+    except TypeError as exc:
+        raise InputError(f"cannot build controller {name!r} as {name.split(':')[-1]}(params): {exc}") from None
+    check_controller(ctrl)
+    return ctrl
+
+
+def tuned_gains(tuner: str, gains_file: str | None = None):
+    """(k (8,), position (4,) or None, c (8,) or None, source str) for the --tuner vocabulary: "fixed" (the
+    hand-tuned defaults), "ga" and "fuzzy" (the shipped GA gains; fuzzy schedules them); a gains file
+    overrides the tuner's base gains."""
+    from mjquad.controllers.gains import DEFAULT_BACKSTEPPING, load_gains_file
+    if tuner not in TUNERS:
+        raise InputError(f"unknown tuner {tuner!r}; expected one of {', '.join(TUNERS)}")
+    path = gains_file if gains_file is not None else (str(GA_GAINS) if tuner in ("ga", "fuzzy") else None)
+    if path is None:
+        return np.array(DEFAULT_BACKSTEPPING), None, None, "hand-tuned defaults"
+    if gains_file is None and not Path(path).is_file():
+        raise InputError(f"--tuner {tuner} needs the GA gains {path}, which are missing; run python "
+                         "scripts/tune.py --method ga --out assets/gains/ga.json, or pass --gains FILE")
+    g = load_gains_file(path)
+    return g["k"], g["position"], g["c"], path
