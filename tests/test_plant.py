@@ -391,3 +391,59 @@ def test_negative_speed_commands_give_no_thrust(make):
     plant.step(np.full(4, -100.0), n=10)
     np.testing.assert_array_equal(plant.rotor_speeds, 0.0)
     assert plant.state[7] == pytest.approx(-P.g * 10 * plant.timestep, rel=1e-6)
+
+
+# --- the plant contract kept whole (open-lab issue) -----------------------------------------------------
+def test_both_plants_implement_the_whole_protocol():
+    from mjquad.plant import Plant
+    for plant in (MujocoPlant(), AnalyticPlant()):
+        assert isinstance(plant, Plant)
+        for member in ("reset", "step", "read_state", "read_rotor_speeds", "park", "apply_force"):
+            assert callable(getattr(plant, member)), (type(plant).__name__, member)
+
+
+@pytest.mark.parametrize("force", [(0.0, 0.0, 3.0), (1.5, -0.5, 0.0), (0.3, 0.2, -0.4)])
+def test_an_external_force_accelerates_both_plants_alike(force):
+    """F / m added to the translational acceleration, on MuJoCo (xfrc_applied at the COM) and on the
+    analytic plant; n = 100 steps of h at hover (the rotors hold hover): RK4 integrates the constant
+    acceleration exactly, a (n h)^2 / 2; MuJoCo's semi-implicit Euler (velocity first) gives a h^2 n (n+1) / 2."""
+    mj, an = MujocoPlant(ideal=True), AnalyticPlant(ideal=True)
+    w = np.full(4, mj.params.hover_speed)
+    out = []
+    for plant in (mj, an):
+        plant.reset(hover_state())
+        plant.apply_force(np.array(force))
+        plant.step(w, 100)
+        out.append(plant.state[[S.X, S.Y, S.Z]] - hover_state()[[S.X, S.Y, S.Z]])
+    a, h, n = np.array(force) / mj.params.mass, mj.timestep, 100
+    np.testing.assert_allclose(out[0], a * h * h * n * (n + 1) / 2, rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(out[1], a * (n * h) ** 2 / 2, rtol=1e-9, atol=1e-12)
+    an.reset(hover_state())                       # reset clears the force
+    an.step(w, 100)
+    np.testing.assert_allclose(an.state, hover_state(), atol=1e-12)
+
+
+def test_a_free_joint_with_another_name_is_found_by_type(tmp_path):
+    text = DEFAULT_MODEL.read_text()
+    assert 'name="root"' in text
+    path = tmp_path / "renamed.xml"
+    path.write_text(text.replace('name="root"', 'name="base_free"'))
+    plant = MujocoPlant(path)
+    np.testing.assert_allclose(plant.state, hover_state(), atol=1e-12)
+
+
+def test_a_foreign_mjcf_is_an_input_error_with_exit_2(tmp_path):
+    """A vehicle without mjquad's rotor hinges: one line, exit 2 (not a KeyError traceback)."""
+    import subprocess
+    import sys
+    text = DEFAULT_MODEL.read_text()
+    path = tmp_path / "foreign.xml"
+    path.write_text(text.replace('name="spin1"', 'name="propeller_a"'))
+    with pytest.raises(InputError):
+        MujocoPlant(path)
+    proc = subprocess.run([sys.executable, str(DEFAULT_MODEL.parent.parent / "scripts" / "fly.py"), "--model",
+                           str(path), "--no-video", "--out", str(tmp_path / "o")], capture_output=True, text=True,
+                          timeout=120, check=False)
+    assert proc.returncode == 2, proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
+    assert not (tmp_path / "o").exists()

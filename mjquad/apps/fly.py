@@ -36,6 +36,7 @@ from mjquad.io import check_writable_folder, command_line, provenance, write_ato
 from mjquad.plant import MujocoPlant
 from mjquad.references import DEFAULT_SCENARIO, get_scenario, scenario_names
 from mjquad.sim import FlightLog, simulate
+from mjquad.vehicle import state as S
 
 MAX_DURATION = 3600.0
 
@@ -112,8 +113,7 @@ def build(cfg: FlightConfig) -> Built:
     """Validate the configuration and build plant, controller and scenario. Raises InputError."""
     if not isinstance(cfg.controller, str) or not (cfg.controller in CONTROLLERS or ":" in cfg.controller):
         raise InputError(f"unknown controller '{cfg.controller}'; expected one of {controller_names()}")
-    if cfg.tuner not in TUNERS:
-        raise InputError(f"unknown tuner '{cfg.tuner}'; expected one of {', '.join(TUNERS)}")
+    TUNERS.get(cfg.tuner)          # InputError naming the registered tuners
     scenario = get_scenario(cfg.scenario)
     if cfg.duration is not None and (not math.isfinite(cfg.duration) or cfg.duration <= 0):
         raise InputError(f"--duration must be a positive number of seconds, got {cfg.duration}")
@@ -143,13 +143,12 @@ def build(cfg: FlightConfig) -> Built:
         controller = make_controller(cfg.controller, params)
         return Built(plant, controller, scenario, float(cfg.duration or scenario.duration), float(rate),
                      "the controller's own", [], None)
-    k, pos, c, source = tuned_gains(cfg.tuner, cfg.gains)
-    pos = np.array(DEFAULT_POSITION) if pos is None else pos
-    scheduler = None
-    if cfg.tuner == "fuzzy":
-        from mjquad.tuning.fuzzy import FuzzyGainScheduler
-        scheduler = FuzzyGainScheduler()
-    gains_file = None if source == "hand-tuned defaults" else source
+    tuning = tuned_gains(cfg.tuner, cfg.gains)
+    k, c, scheduler, gains_file = tuning.k, tuning.c, tuning.scheduler, tuning.gains_file
+    pos = np.array(DEFAULT_POSITION) if tuning.position is None else tuning.position
+    if cfg.controller == "iofl" and scheduler is not None:
+        raise InputError(f"the {cfg.tuner} tuner schedules back-stepping gain pairs (MODEL_AND_CONTROL.md §7); "
+                         "use --controller backstepping (IOFL with the mapped gains is the same controller)")
     if cfg.controller == "iofl" and c is not None:
         controller = make_controller("iofl", params, gains=c, position_gains=iofl_from_backstepping(pos))
     elif cfg.controller == "iofl":
@@ -158,7 +157,7 @@ def build(cfg: FlightConfig) -> Built:
     else:
         controller = make_controller(cfg.controller, params, gains=k, position_gains=pos, scheduler=scheduler)
     duration = cfg.duration if cfg.duration is not None else scenario.duration
-    return Built(plant, controller, scenario, float(duration), float(rate), source,
+    return Built(plant, controller, scenario, float(duration), float(rate), tuning.source,
                  np.asarray(controller.gains).tolist(), gains_file)
 
 
@@ -168,7 +167,8 @@ def summarize(cfg: FlightConfig, b: Built, log: FlightLog) -> dict:
     conf = dataclasses.asdict(cfg)
     conf.update(model=str(b.plant.model_path), control_rate_hz=b.control_rate, physics_dt_s=b.plant.timestep,
                 base_gains=b.base_gains, gains_source=b.gains_source,
-                position_gains=np.asarray(b.controller.position_gains).tolist(),
+                position_gains=(np.asarray(b.controller.position_gains).tolist()
+                                if hasattr(b.controller, "position_gains") else None),
                 params=dataclasses.asdict(b.plant.params), version=__version__)
     summary_prov = provenance(model=b.plant.model_path, gains=b.gains_file, seed=cfg.seed,
                               command=command_line("fly.py", list(cfg.argv)))
@@ -177,6 +177,9 @@ def summarize(cfg: FlightConfig, b: Built, log: FlightLog) -> dict:
             m["metrics"][ch] = {k: None for k in m["metrics"][ch]}
         m["position_rms_m"] = None
         conf["uncontrolled"] = ["x", "y"]
+    missing = [c for i, c in enumerate(S.CHANNEL_NAMES) if not np.isfinite(log.reference[:, i, 0]).any()]
+    if missing:   # e.g. a user controller that reports no attitude_ref while its position loop flies
+        conf["reference_not_reported"] = missing
     return {"status": log.status, "reason": log.reason, "duration_s": log.duration,
             "wall_time_s": log.wall_time_s,
             "realtime_factor": log.duration / log.wall_time_s if log.wall_time_s > 0 else None,

@@ -35,6 +35,7 @@ class AnalyticPlant(_PlantBase):
         self.n_vehicles = int(n_vehicles)
         self._single = self.n_vehicles == 1
         self._decay = 0.0 if self.ideal else float(np.exp(-self.timestep / params.motor_tau))
+        self._force = np.zeros((self.n_vehicles, 3))
         self.reset()
 
     @property
@@ -60,20 +61,34 @@ class AnalyticPlant(_PlantBase):
         self._w[mask] = self.params.hover_speed ** 2
 
     def reset(self, X: np.ndarray | None = None, omegas: np.ndarray | None = None) -> None:
+        """Set the state (default: hover at 1 m) and the rotor speeds (default: hover speed), time 0; no
+        external force."""
+        self._force = np.zeros((self.n_vehicles, 3))
         self._X = self._batch(X, S.SIZE, hover_state(), "X").copy()
         self._w = self._w_cmd(self._batch(omegas, 4, np.full(4, self.params.hover_speed), "omegas")).copy()
         self._steps = 0
 
+    def apply_force(self, force: np.ndarray) -> None:
+        """External force on each vehicle's centre of mass, world frame, N: (3,) or (N, 3); held until changed
+        (it adds force / m to the translational accelerations, as MuJoCo's xfrc_applied at the COM)."""
+        self._force = np.array(self._batch(force, 3, None, "force"), dtype=float)
+
+    def _derivative(self, X, omegas, params, gyro):
+        dX = self._f(X, omegas, params, gyro=gyro)
+        if self._force.any():
+            dX[..., [S.DZ, S.DX, S.DY]] += self._force[:, [2, 0, 1]] / params.mass
+        return dX
+
     def derivative(self) -> np.ndarray:
         """dX/dt at the current state and actual rotor speeds, (12,) or (N, 12)."""
-        return self._shape_out(self._f(self._X, np.sqrt(self._w), self.params, gyro=self.gyro))
+        return self._shape_out(self._derivative(self._X, np.sqrt(self._w), self.params, self.gyro))
 
     def step(self, omegas: np.ndarray, n: int = 1) -> None:
         w_cmd = self._w_cmd(omegas)
         for _ in range(n):
             if self.ideal:
                 self._w = w_cmd
-            self._X = rk4_step(self._f, self._X, np.sqrt(self._w), self.timestep, self.params, gyro=self.gyro)
+            self._X = rk4_step(self._derivative, self._X, np.sqrt(self._w), self.timestep, self.params, gyro=self.gyro)
             if not self.ideal:  # exact discretisation of the lag, as MuJoCo's filterexact
                 self._w = w_cmd + (self._w - w_cmd) * self._decay
             self._steps += 1

@@ -78,10 +78,18 @@ class MujocoPlant(_PlantBase):
         m = self.model
         qadr, vadr, sadr, cadr, aadr = [], [], [], [], []
         for p in prefixes:
-            qadr.append(m.jnt_qposadr[m.joint(p + "root").id])
-            vadr.append(m.jnt_dofadr[m.joint(p + "root").id])
-            sadr.append([m.jnt_dofadr[m.joint(f"{p}spin{i}").id] for i in ROTORS])
-            ids = [m.actuator(f"{p}rotor{i}").id for i in ROTORS]
+            body = m.body(p + "quad").id
+            free = [j for j in range(m.njnt) if m.jnt_bodyid[j] == body and m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
+            if len(free) != 1:
+                raise ModelError(f"{self.model_path}: body '{p}quad' needs exactly one free joint, found {len(free)}")
+            qadr.append(m.jnt_qposadr[free[0]])
+            vadr.append(m.jnt_dofadr[free[0]])
+            try:
+                sadr.append([m.jnt_dofadr[m.joint(f"{p}spin{i}").id] for i in ROTORS])
+                ids = [m.actuator(f"{p}rotor{i}").id for i in ROTORS]
+            except KeyError as exc:
+                raise ModelError(f"{self.model_path}: {exc.args[0] if exc.args else exc} (mjquad needs the rotor "
+                                 "hinges spin1..4 and actuators rotor1..4 of assets/quadrotor.xml)") from None
             cadr.append(ids)
             aadr.append([m.actuator_actadr[a] for a in ids])
         N = self.n_vehicles
@@ -105,7 +113,7 @@ class MujocoPlant(_PlantBase):
         self._ctrl = d.ctrl.reshape(N, 4)
         self._act = d.act.reshape(N, 4) if self._lagged else self._ctrl
         self._signs = np.array(SPIN_SIGNS)
-        self._xfrc_ids = np.array([m.body(p + "quad").id for p in prefixes])
+        self._xfrc_ids = np.array([m.body(p + "quad").id for p in prefixes])   # found above
         self._w_max = self.params.omega_max ** 2
 
     # --- interface ----------------------------------------------------------------------------------

@@ -185,8 +185,10 @@ def channel_metrics(time, error, reference, *, min_step: float = MIN_STEP) -> di
 # ---------------------------------------------------------------- one flight
 
 def _valid_rows(log) -> int:
-    """Rows before the first non-finite error or commanded rotor speed (a failed flight's last row)."""
-    good = np.isfinite(log.errors).all(-1) & np.isfinite(log.omegas).all(-1)
+    """Rows before the first non-finite state or commanded rotor speed (a failed flight's last row). A
+    reference that is NaN throughout a channel (an attitude reference the controller did not report) does
+    not cut the flight: that channel's metrics are None."""
+    good = np.isfinite(log.state).all(-1) & np.isfinite(log.omegas).all(-1)
     bad = np.flatnonzero(~good)
     return int(bad[0]) if len(bad) else len(good)
 
@@ -220,7 +222,8 @@ def flight_metrics(log, *, hover_speed: float | None = None, min_step: float = M
     t = log.time[:n]
     e = log.errors[:n]
     r = log.reference[:n, :, 0]
-    per_channel = {c: channel_metrics(t, e[:, i], r[:, i], min_step=min_step)
+    per_channel = {c: (channel_metrics(t, e[:, i], r[:, i], min_step=min_step) if np.isfinite(e[:, i]).all()
+                       else dict.fromkeys(CHANNEL_KEYS))
                    for i, c in enumerate(S.CHANNEL_NAMES)}
     duration = t[-1] - t[0]
     position = np.sqrt(np.sum(ise(t, e[:, POSITION_CHANNELS])) / duration)

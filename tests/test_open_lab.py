@@ -1,0 +1,267 @@
+"""The open lab from the outside: registries with register(), one factory for plants and controllers, a
+user's controller through fly.py (module:Class), provenance in every output, a light top-level import."""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import mjquad
+from mjquad import factory
+from mjquad.apps.fly import main as fly_main
+from mjquad.errors import InputError
+
+ROOT = Path(__file__).resolve().parent.parent
+
+USER_MODULE = textwrap.dedent('''
+    import numpy as np
+    from mjquad import Command
+
+
+    class HoverPD:
+        """Holds the reference's x, y, z, psi with a PD on position and attitude (plain numpy)."""
+
+        name = "hover-pd"
+
+        def __init__(self, params):
+            self.m, self.g = params.mass, params.g
+            self.J = np.array([params.Ixx, params.Iyy, params.Izz])
+            self.times = []
+
+        def reset(self, n_vehicles, *, dt):
+            self.n, self.dt = n_vehicles, dt
+
+        def compute(self, t, X, ref):
+            self.times.append(t)
+            p, v = X[:, [8, 10, 6]], X[:, [9, 11, 7]]
+            a = ref[:, [4, 5, 3], 2] + 4.0 * (ref[:, [4, 5, 3], 0] - p) + 3.0 * (ref[:, [4, 5, 3], 1] - v)
+            a[:, 2] += self.g
+            c, s = np.cos(X[:, 4]), np.sin(X[:, 4])
+            fwd, left = c * a[:, 0] + s * a[:, 1], -s * a[:, 0] + c * a[:, 1]
+            att = np.stack([np.arctan2(-left, np.hypot(fwd, a[:, 2])), np.arctan2(fwd, a[:, 2]), ref[:, 2, 0]], 1)
+            e = att - X[:, [0, 2, 4]]
+            tau = self.J * (150.0 * e - 25.0 * X[:, [1, 3, 5]])
+            return Command(wrench=np.column_stack([self.m * np.linalg.norm(a, axis=1), tau]))
+
+
+    class NotAController:
+        def __init__(self, params):
+            pass
+''')
+
+
+@pytest.fixture
+def user_module(tmp_path, monkeypatch):
+    (tmp_path / "my_lab_controllers.py").write_text(USER_MODULE)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    sys.modules.pop("my_lab_controllers", None)
+    yield "my_lab_controllers"
+    sys.modules.pop("my_lab_controllers", None)
+
+
+# --------------------------------------------------------------------------------------------- registries
+def test_scenario_registry_register_as_decorator_and_call():
+    from mjquad.references import SCENARIOS, Scenario, get_scenario, register, scenario_names
+
+    @register("test-hover-2m")
+    def hover_2m() -> Scenario:
+        base = get_scenario("hover")
+        x0 = np.array(base.initial_state)
+        x0[6] = 2.0
+        return Scenario("test-hover-2m", "hover at 2 m", mjquad.references.ChannelReference(z=2.0), 2.0, x0, True)
+
+    try:
+        assert "test-hover-2m" in scenario_names() and SCENARIOS["test-hover-2m"] is hover_2m
+        sc = get_scenario("test-hover-2m")
+        log = mjquad.simulate(mjquad.MujocoPlant(), mjquad.BacksteppingController(mjquad.MujocoPlant().params), sc)
+        assert log.ok and abs(log.state[-1, 6] - 2.0) < 1e-6
+        with pytest.raises(InputError, match="already registered"):
+            register("test-hover-2m", lambda: None)
+        register("test-hover-2m", hover_2m, replace=True)
+        register("test-bad", lambda: 42)
+        with pytest.raises(InputError, match="not a Scenario"):
+            get_scenario("test-bad")
+    finally:
+        for name in ("test-hover-2m", "test-bad"):
+            if name in SCENARIOS:
+                SCENARIOS.unregister(name)
+    assert "test-hover-2m" not in scenario_names()
+
+
+@pytest.mark.parametrize("bad", ["", " x", "a:b", 3, None])
+def test_registry_names_are_checked(bad):
+    with pytest.raises(InputError):
+        mjquad.register_controller(bad, object)
+
+
+def test_registry_refuses_a_non_callable_and_lists_names_for_unknown():
+    with pytest.raises(InputError, match="callable"):
+        mjquad.register_scenario("test-x", 3)
+    with pytest.raises(InputError, match="backstepping, iofl"):
+        mjquad.CONTROLLERS.get("nope")
+
+
+def test_a_registered_user_controller_flies_through_fly_py(tmp_path, user_module, capsys):
+    import importlib
+    cls = importlib.import_module(user_module).HoverPD
+    mjquad.register_controller("test-hover-pd", cls)
+    try:
+        code = fly_main(["--controller", "test-hover-pd", "--scenario", "hover", "--duration", "1", "--no-video",
+                         "--out", str(tmp_path / "o")])
+        assert code == 0, capsys.readouterr().err
+        s = json.loads((tmp_path / "o" / "summary.json").read_text())
+        assert s["status"] == "ok" and s["path"] == "contract" and s["config"]["controller"] == "test-hover-pd"
+        assert s["metrics"]["z"]["rms"] is not None and s["metrics"]["z"]["rms"] < 1e-3
+    finally:
+        mjquad.CONTROLLERS.unregister("test-hover-pd")
+
+
+def test_tuner_registry_feeds_fly(tmp_path, capsys):
+    seen = []
+
+    def doubled(gains_file=None):
+        base = factory.tuned_gains("fixed")
+        seen.append(gains_file)
+        return factory.Tuning(2.0 * base.k, source="twice the hand-tuned gains")
+
+    factory.register_tuner("test-doubled", doubled)
+    try:
+        code = fly_main(["--tuner", "test-doubled", "--scenario", "hover", "--duration", "0.5", "--no-video",
+                         "--out", str(tmp_path / "o")])
+        assert code == 0, capsys.readouterr().err
+        s = json.loads((tmp_path / "o" / "summary.json").read_text())
+        assert s["config"]["gains_source"] == "twice the hand-tuned gains"
+        from mjquad.controllers.gains import DEFAULT_BACKSTEPPING
+        np.testing.assert_allclose(s["config"]["base_gains"], 2.0 * np.array(DEFAULT_BACKSTEPPING))
+        assert seen == [None]
+    finally:
+        factory.TUNERS.unregister("test-doubled")
+
+
+# ---------------------------------------------------------------------------------- module:Class on fly.py
+def test_fly_flies_a_user_controller_module_class(tmp_path):
+    (tmp_path / "my_lab_controllers.py").write_text(USER_MODULE)
+    env = dict(os.environ, PYTHONPATH=str(tmp_path))
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "fly.py"), "--controller",
+                           "my_lab_controllers:HoverPD", "--scenario", "helix", "--no-video", "--out",
+                           str(tmp_path / "out")], capture_output=True, text=True, env=env, timeout=300, check=False)
+    assert proc.returncode == 0, proc.stderr
+    s = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert s["status"] == "ok" and s["path"] == "contract"
+    assert s["position_rms_m"] < 0.05
+    for ch in ("psi", "z", "x", "y"):
+        assert None not in (s["metrics"][ch]["ise"], s["metrics"][ch]["rms"]), ch
+    assert {"summary.json", "flight.npz", "tracking.png"} <= {p.name for p in (tmp_path / "out").iterdir()}
+
+
+@pytest.mark.parametrize("spec, message", [
+    ("no_such_module_xyz:Thing", "cannot import module"),
+    ("my_lab_controllers:Missing", "has no attribute"),
+    ("my_lab_controllers:NotAController", "is not a controller"),
+    ("my_lab_controllers:", "expected 'module:attribute'"),
+])
+def test_bad_user_controllers_are_input_errors(tmp_path, user_module, capsys, spec, message):
+    code = fly_main(["--controller", spec, "--scenario", "hover", "--no-video", "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_tuner_options_are_refused_for_a_user_controller(tmp_path, user_module, capsys):
+    code = fly_main(["--controller", f"{user_module}:HoverPD", "--tuner", "fuzzy", "--no-video", "--out",
+                     str(tmp_path / "o")])
+    assert code == 2 and "built-in" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------------------------------------ factory
+def test_factory_plants_and_presets():
+    p = factory.make_plant("ideal", n_vehicles=2)
+    assert isinstance(p, mjquad.MujocoPlant) and p.ideal and p.n_vehicles == 2
+    a = factory.make_plant("analytic-ideal")
+    assert isinstance(a, mjquad.AnalyticPlant) and a.ideal
+    assert factory.default_control_rate(p, True) == pytest.approx(1.0 / p.timestep)
+    assert factory.default_control_rate(p, False) == 500.0
+    with pytest.raises(InputError, match="plant must be one of"):
+        factory.make_plant("gazebo")
+
+
+@pytest.mark.parametrize("kind", ["dir", "missing", ""])
+def test_model_paths_are_checked_with_the_right_words(tmp_path, kind):
+    path = {"dir": tmp_path, "missing": tmp_path / "nope.xml", "": ""}[kind]
+    words = {"dir": "is a directory", "missing": "does not exist", "": "must be the path"}[kind]
+    with pytest.raises(InputError, match=words):
+        factory.check_model_path(path)
+
+
+def test_factory_controllers_match_the_classes():
+    params = mjquad.MujocoPlant().params
+    k = (4.0, 4.0, 4.0, 4.0, 3.0, 3.0, 2.0, 2.0)
+    bs = factory.make_controller("backstepping", params, gains=k)
+    io = factory.make_controller("iofl", params, gains=k, mapped=True)
+    sc = mjquad.get_scenario("step-roll")
+    a = mjquad.simulate(mjquad.MujocoPlant(), bs, sc, duration=1.0)
+    b = mjquad.simulate(mjquad.MujocoPlant(), io, sc, duration=1.0)
+    np.testing.assert_allclose(a.state, b.state, atol=1e-9)
+    with pytest.raises(InputError, match="cannot import module"):
+        factory.make_controller("my_lab_controllers_absent:X", params, gains=k)
+    with pytest.raises(InputError, match="unknown controller"):
+        factory.make_controller("pid", params)
+
+
+# ---------------------------------------------------------------------------------------------- provenance
+def test_summary_carries_provenance(tmp_path, capsys):
+    gains = ROOT / "assets" / "gains" / "ga.json"
+    code = fly_main(["--tuner", "ga", "--scenario", "hover", "--duration", "0.5", "--no-video", "--seed", "7",
+                     "--out", str(tmp_path / "o")])
+    assert code == 0, capsys.readouterr().err
+    prov = json.loads((tmp_path / "o" / "summary.json").read_text())["provenance"]
+    assert prov["mjquad"] == mjquad.__version__
+    import mujoco
+    assert prov["mujoco"] == mujoco.__version__
+    assert prov["model_sha256"] == hashlib.sha256(mjquad.DEFAULT_MODEL.read_bytes()).hexdigest()
+    assert prov["gains_sha256"] == hashlib.sha256(gains.read_bytes()).hexdigest()
+    assert prov["seed"] == 7 and prov["command"].startswith("fly.py --tuner ga")
+    assert prov["git_commit"] is None or len(prov["git_commit"].split("-")[0]) == 40
+
+
+def test_tune_takes_model_and_records_provenance(tmp_path):
+    from mjquad.apps.tune import main as tune_main
+    out = tmp_path / "ga.json"
+    code = tune_main(["--plant", "analytic", "--population", "4", "--generations", "1", "--horizon", "0.2",
+                      "--workers", "1", "--no-progress", "--model", str(mjquad.DEFAULT_MODEL), "--out", str(out)])
+    assert code == 0
+    meta = json.loads(out.read_text())["meta"]
+    assert meta["problem"]["model"] == str(mjquad.DEFAULT_MODEL)
+    assert meta["provenance"]["model_sha256"] == hashlib.sha256(mjquad.DEFAULT_MODEL.read_bytes()).hexdigest()
+
+
+def test_compare_rejects_a_model_directory(tmp_path, capsys):
+    from mjquad.apps.compare import main as compare_main
+    code = compare_main(["--quick", "--model", str(tmp_path), "--out", str(tmp_path / "c")])
+    assert code == 2 and "is a directory" in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------------------------------------- import
+def test_import_mjquad_stays_light():
+    code = ("import sys, mjquad\n"
+            "from mjquad import simulate, MujocoPlant, BacksteppingController, Command, Controller, Mixer, state\n"
+            "from mjquad import AnalyticPlant, get_scenario, flight_metrics, IOFLController\n"
+            "heavy = [m for m in ('matplotlib', 'skfuzzy', 'mjquad.viz.render', 'mediapy') if m in sys.modules]\n"
+            "print(heavy)\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == "[]"
+
+
+def test_public_api_names_resolve():
+    for name in mjquad.__all__:
+        assert getattr(mjquad, name) is not None, name
+    with pytest.raises(AttributeError):
+        mjquad.no_such_thing  # noqa: B018
