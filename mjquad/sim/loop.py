@@ -73,7 +73,12 @@ class _ContractStep:
 
     def __call__(self, t: float, X: np.ndarray, ref: np.ndarray, out: np.ndarray, gains: np.ndarray,
                  bad: np.ndarray) -> None:
-        cmd = as_command(self.controller.compute(t, X, ref), self.N, self.name)
+        try:
+            cmd = as_command(self.controller.compute(t, X, ref), self.N, self.name)
+        except InputError as exc:      # e.g. a Command of the wrong shape built inside compute
+            msg = str(exc)
+            raise InputError(msg if msg.startswith(f"controller {self.name!r}") else
+                             f"controller {self.name!r}: {msg}") from None
         if cmd.wrench is not None:
             W = cmd.wrench
             finite = np.isfinite(W).all(axis=1)
@@ -92,11 +97,11 @@ class _ContractStep:
         out[:, K.OUT_OMEGA:K.OUT_OMEGA + 4] = om
         out[:, K.OUT_SAT] = sat
         out[:, K.OUT_V:K.OUT_V + 4] = np.nan if cmd.lyapunov is None else cmd.lyapunov
-        if cmd.attitude_ref is not None:
-            out[:, K.OUT_REF:K.OUT_REF + 6] = cmd.attitude_ref.reshape(-1, 6)
-        else:       # no attitude reference reported: the scenario's where it commands phi, theta
-            att = ref[:, 0:2, :].reshape(-1, 6)
-            out[:, K.OUT_REF:K.OUT_REF + 6] = np.where(self.position_loop[:, None], np.nan, att)
+        # the attitude reference: the scenario's where it commands phi, theta (position loop off), else the
+        # controller's (NaN when it reports none)
+        given = ref[:, 0:2, :].reshape(-1, 6)
+        own = np.nan if cmd.attitude_ref is None else cmd.attitude_ref.reshape(-1, 6)
+        out[:, K.OUT_REF:K.OUT_REF + 6] = np.where(self.position_loop[:, None], own, given)
         if cmd.gains is not None:
             if not self.n_gains:
                 self.n_gains.append(cmd.gains.shape[1])
@@ -215,6 +220,7 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
             np.add(xk, noise[:, k], out=measured)
             xin = measured
         out = OUT[:, k]
+        before = codes.copy() if not single else None
         if fast is not None:
             fast(xin, R[:, k], out, mixer)
         else:
@@ -224,7 +230,6 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
                 codes[fresh], values[fresh] = CODE_COMMAND, np.nan
                 bad[:] = False
         read_speeds(OMA[:, k])
-        before = codes.copy() if not single else None
         if _check(xk, R[:, k, 3, 0], lim, codes, values):
             if single:
                 n_valid[0] = k + 1
