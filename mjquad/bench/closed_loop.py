@@ -1,15 +1,63 @@
-"""Closed-loop speed: whole flights per physics step against a bare mj_step loop on the same model."""
+"""Closed-loop speed: whole flights per physics step against a bare mj_step loop on the same model.
+
+The built-in controllers (compiled fast path), the same back-stepping through the public contract path
+(the overhead of the contract itself), and a plain-numpy cascaded PD through the contract (what a user's
+controller costs).
+"""
 from __future__ import annotations
 
 import mujoco
+import numpy as np
 
 from mjquad.bench import _best
+from mjquad.controllers.backstepping import BacksteppingController
+from mjquad.controllers.contract import Command
+
+
+class CascadedPD:
+    """The README's plain-numpy cascaded PD (position PD -> thrust vector -> attitude PD -> torques)."""
+
+    name = "cascaded-pd"
+
+    def __init__(self, params, kp_pos=4.0, kd_pos=3.0, kp_att=150.0, kd_att=25.0):
+        self.m, self.g = params.mass, params.g
+        self.J = np.array([params.Ixx, params.Iyy, params.Izz])
+        self.kp_pos, self.kd_pos, self.kp_att, self.kd_att = kp_pos, kd_pos, kp_att, kd_att
+
+    def reset(self, n_vehicles, *, dt):
+        pass
+
+    def compute(self, t, X, ref):
+        # (z, x, y): X[:, 6:12:2] positions, X[:, 7:12:2] velocities; ref[:, 3:6] their references
+        a = ref[:, 3:6, 2] + self.kp_pos * (ref[:, 3:6, 0] - X[:, 6:12:2]) + self.kd_pos * (ref[:, 3:6, 1] - X[:, 7:12:2])
+        a[:, 0] += self.g                                                # wanted acceleration + g, m/s^2
+        c, s = np.cos(X[:, 4]), np.sin(X[:, 4])
+        fwd, left = c * a[:, 1] + s * a[:, 2], c * a[:, 2] - s * a[:, 1]   # in the heading frame
+        att = np.empty((len(X), 3))                                       # phi_d, theta_d, psi_d
+        att[:, 1] = np.arctan2(fwd, a[:, 0])
+        att[:, 0] = np.arctan2(-left, np.hypot(fwd, a[:, 0]))
+        att[:, 2] = ref[:, 2, 0]
+        err = att - X[:, 0:6:2]                                           # phi, theta, psi errors
+        err[:, 2] = (err[:, 2] + np.pi) % (2 * np.pi) - np.pi              # wrapped yaw error
+        rate_err = -X[:, 1:6:2]
+        rate_err[:, 2] += ref[:, 2, 1]
+        W = np.empty((len(X), 4))
+        W[:, 0] = self.m * np.sqrt(np.einsum("ij,ij->i", a, a))          # thrust, N
+        W[:, 1:] = self.J * (self.kp_att * err + self.kd_att * rate_err)  # torques, N m
+        return Command(wrench=W, attitude_ref=att[:, :2])
+
+
+class _ThroughTheContract(BacksteppingController):
+    """Back-stepping with compute overridden (by itself): simulate must take the public contract path."""
+
+    def compute(self, t, X, ref):
+        return super().compute(t, X, ref)
 
 
 def closed_loop(*, duration: float = 10.0, repeats: int = 3) -> dict:
     """Real-time factor of a 10 s helix on the default plant (500 Hz control, 1 kHz physics, no video), with
-    the fixed and the fuzzy tuner, and the cost per physics step relative to a bare mj_step loop."""
-    from mjquad.controllers import BacksteppingController
+    the fixed and the fuzzy tuner, the cost per physics step relative to a bare mj_step loop on the same
+    model, and the same for back-stepping through the contract path and for the plain-numpy cascaded PD."""
     from mjquad.plant import MujocoPlant
     from mjquad.references import get_scenario
     from mjquad.sim import simulate
@@ -17,13 +65,19 @@ def closed_loop(*, duration: float = 10.0, repeats: int = 3) -> dict:
 
     plant = MujocoPlant()
     scenario = get_scenario("helix")
-    out = {}
-    for label, sched in (("fixed", None), ("fuzzy", FuzzyGainScheduler())):
-        ctrl = BacksteppingController(plant.params, scheduler=sched)
-        simulate(plant, ctrl, scenario, duration=1.0)  # compile / warm up
-        wall = _best(lambda: simulate(plant, ctrl, scenario, duration=duration), repeats)
+    out, paths = {}, {}
+    for label, ctrl in (("fixed", BacksteppingController(plant.params)),
+                        ("fuzzy", BacksteppingController(plant.params, scheduler=FuzzyGainScheduler())),
+                        ("contract", _ThroughTheContract(plant.params)),
+                        ("python", CascadedPD(plant.params))):
+        log = simulate(plant, ctrl, scenario, duration=1.0)  # compile / warm up
+        paths[label] = log.meta["path"]
+        wall = _best(lambda c=ctrl: simulate(plant, c, scenario, duration=duration), repeats)
         out[label] = wall
+    if paths["contract"] != "contract" or paths["python"] != "contract" or paths["fixed"] != "compiled":
+        raise RuntimeError(f"unexpected loop paths {paths}")
     n_steps = int(round(duration / plant.timestep))
+    n_control = int(round(duration * 500.0))
     m = plant.model
     d = mujoco.MjData(m)
 
@@ -34,6 +88,11 @@ def closed_loop(*, duration: float = 10.0, repeats: int = 3) -> dict:
             step(m, d)
     bare_wall = _best(bare, repeats)
     return {"rtf": duration / out["fixed"], "rtf_fuzzy": duration / out["fuzzy"],
+            "rtf_python_controller": duration / out["python"],
             "step_cost_ratio": out["fixed"] / bare_wall, "step_cost_ratio_fuzzy": out["fuzzy"] / bare_wall,
+            "contract_path_cost_ratio": out["contract"] / bare_wall,
+            "python_controller_cost_ratio": out["python"] / bare_wall,
+            "contract_overhead_us_per_control_step": 1e6 * (out["contract"] - out["fixed"]) / n_control,
+            "python_controller_us_per_control_step": 1e6 * (out["python"] - out["fixed"]) / n_control,
             "bare_mj_step_us": 1e6 * bare_wall / n_steps, "loop_us_per_physics_step": 1e6 * out["fixed"] / n_steps,
             "duration_s": duration}

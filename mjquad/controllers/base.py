@@ -113,11 +113,21 @@ class CompiledController:
     def _fast_step(self, X: np.ndarray, ref: np.ndarray, out: np.ndarray, mixer: Mixer) -> np.ndarray:
         """Private fast path of simulate: X (N, 12), ref (N, 6, 3) -> out (N, OUT_SIZE) with the law, the
         given mixer's saturation and Omega_r in one compiled call (bit-identical to compute + mix + observe)."""
-        K.control_step(X, ref, self._gains, self._pv, mixer.allocation_inverse, mixer.allocation,
-                       mixer.wlim, mixer.priority, self._cfg, self._Phi, self._Gam,
-                       self._table, self._sched, self._cs, out)
+        self._fast_path(mixer)(X, ref, out)
         self.last = out
         return out
+
+    def _fast_path(self, mixer: Mixer):
+        """The fast step bound to this reset's arrays and the flight's mixer: step(X, ref, out). Valid until
+        the next reset (simulate binds it after resetting)."""
+        step = K.control_step
+        args = (self._gains, self._pv, mixer.allocation_inverse, mixer.allocation, mixer.wlim, mixer.priority,
+                self._cfg, self._Phi, self._Gam, self._table, self._sched, self._cs)
+        g, pv, ai, a, wl, pr, cfg, phi, gam, tab, sch, cs = args
+
+        def fast(X, ref, out):
+            step(X, ref, g, pv, ai, a, wl, pr, cfg, phi, gam, tab, sch, cs, out)
+        return fast
 
     def compute(self, t: float, X: np.ndarray, ref: np.ndarray) -> Command:
         """The Command for state X (N, 12) and reference ref (N, 6, 3) at control time t (s): the body wrench
@@ -137,7 +147,7 @@ class CompiledController:
         K.control_law(X2, ref2, self._gains, self._pv, self._cfg, self._Phi, self._Gam, self._table,
                       self._sched, self._cs, out)
         self.last = out
-        return Command(wrench=out[:, K.OUT_U:K.OUT_U + 4],
+        return Command(wrench=out[:, K.OUT_U:K.OUT_U + 4],           # (Command copies)
                        attitude_ref=out[:, K.OUT_REF:K.OUT_REF + 6].reshape(-1, 2, 3),
                        gains=out[:, K.OUT_GAINS:K.OUT_GAINS + 8], lyapunov=out[:, K.OUT_V:K.OUT_V + 4])
 

@@ -35,14 +35,15 @@ import numpy as np
 from mjquad.errors import InputError
 
 
-def _array(name: str, value, shape_tail: tuple[int, ...] | None) -> np.ndarray | None:
+def _array(name: str, value, width: int | None) -> np.ndarray | None:
+    """value as a read-only float copy (N, width) (any width when None)."""
     if value is None:
         return None
-    a = np.array(value, dtype=float)          # a copy: the log must not change when the caller reuses it
-    if a.ndim == 0 or (shape_tail is not None and a.shape[1:] != shape_tail) or a.ndim < 2:
-        want = "(N, " + ", ".join(str(s) for s in shape_tail) + ")" if shape_tail else "(N, G)"
+    a = np.array(value, dtype=float)
+    if a.ndim != 2 or (width is not None and a.shape[1] != width):
+        want = f"(N, {width})" if width is not None else "(N, G)"
         raise InputError(f"Command.{name} must have shape {want}, got {a.shape}")
-    a.setflags(write=False)
+    a.flags.writeable = False
     return a
 
 
@@ -59,7 +60,7 @@ class Command:
             the attitude the controller aimed for (an outer position loop's command).
         gains: (N, G) the gains used at this step (any G, the same at every step).
         lyapunov: (N, 4) Lyapunov functions of phi, theta, psi, z (units of the squared channel).
-    Arrays are copied and made read-only.
+    Arrays are copied and made read-only: a controller may reuse its own arrays from one step to the next.
     """
 
     wrench: np.ndarray | None = None
@@ -72,25 +73,33 @@ class Command:
         if (self.wrench is None) == (self.rotor_speeds is None):
             raise InputError("a Command holds exactly one of wrench (N, 4) or rotor_speeds (N, 4)")
         set_ = object.__setattr__
-        set_(self, "wrench", _array("wrench", self.wrench, (4,)))
-        set_(self, "rotor_speeds", _array("rotor_speeds", self.rotor_speeds, (4,)))
-        att = None if self.attitude_ref is None else np.array(self.attitude_ref, dtype=float)
+        main = _array("wrench", self.wrench, 4) if self.wrench is not None else None
+        if main is not None:
+            set_(self, "wrench", main)
+        else:
+            main = _array("rotor_speeds", self.rotor_speeds, 4)
+            set_(self, "rotor_speeds", main)
+        n = main.shape[0]
+        att = self.attitude_ref
         if att is not None:
+            att = np.array(att, dtype=float)
             if att.ndim == 2 and att.shape[1:] == (2,):
-                full = np.zeros(att.shape + (3,))
+                full = np.full(att.shape + (3,), np.nan)       # derivatives not given
                 full[..., 0] = att
-                full[..., 1:] = np.nan                   # derivatives not given
                 att = full
-            if att.ndim != 3 or att.shape[1:] != (2, 3):
+            elif att.ndim != 3 or att.shape[1:] != (2, 3):
                 raise InputError(f"Command.attitude_ref must have shape (N, 2) or (N, 2, 3), got {att.shape}")
-            att.setflags(write=False)
-        set_(self, "attitude_ref", att)
-        set_(self, "gains", _array("gains", self.gains, None))
-        set_(self, "lyapunov", _array("lyapunov", self.lyapunov, (4,)))
-        n = {a.shape[0] for a in (self.wrench, self.rotor_speeds, self.attitude_ref, self.gains, self.lyapunov)
-             if a is not None}
-        if len(n) != 1:
-            raise InputError(f"the arrays of a Command must share their first dimension N, got {sorted(n)}")
+            att.flags.writeable = False
+            set_(self, "attitude_ref", att)
+        if self.gains is not None:
+            set_(self, "gains", _array("gains", self.gains, None))
+        if self.lyapunov is not None:
+            set_(self, "lyapunov", _array("lyapunov", self.lyapunov, 4))
+        for what in ("attitude_ref", "gains", "lyapunov"):
+            a = getattr(self, what)
+            if a is not None and a.shape[0] != n:
+                raise InputError(f"the arrays of a Command must share their first dimension N: {what} has "
+                                 f"{a.shape[0]} rows, the {self.kind} {n}")
 
     @property
     def n_vehicles(self) -> int:

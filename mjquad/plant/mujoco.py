@@ -171,17 +171,30 @@ class MujocoPlant(_PlantBase):
         """
         if not (isinstance(omegas, np.ndarray) and omegas.shape == self._ctrl.shape):
             omegas = self._batch(omegas, 4, None, "omegas")
-        m, d = self.model, self.data
-        _prepare(omegas, self._ctrl, self._act, self._spin, self._signs, self._w_max, self.ideal, self.gyro)
-        if self.ideal:   # speeds are constant over the hold
-            mujoco.mj_step(m, d, n)
-            if self._lagged:
-                self._act[:] = self._ctrl
-            return
-        mujoco.mj_step(m, d)
-        for _ in range(n - 1):
-            _prepare(None, self._ctrl, self._act, self._spin, self._signs, self._w_max, False, self.gyro)
-            mujoco.mj_step(m, d)
+        self._hold(omegas, n)
+
+    def _hold(self, omegas: np.ndarray, n: int) -> None:
+        """step() for omegas already of shape (N, 4) (the loop's fast path)."""
+        self._bound_hold()(omegas, n)
+
+    def _bound_hold(self):
+        """_hold with this plant's arrays bound (fewer lookups per control step): hold(omegas (N, 4), n)."""
+        m, d, ctrl, act, spin, signs, w_max = (self.model, self.data, self._ctrl, self._act, self._spin,
+                                               self._signs, self._w_max)
+        ideal, gyro, lagged, step, prepare = self.ideal, self.gyro, self._lagged, mujoco.mj_step, _prepare
+
+        def hold(omegas, n):
+            prepare(omegas, ctrl, act, spin, signs, w_max, ideal, gyro)
+            if ideal:   # speeds are constant over the hold
+                step(m, d, n)
+                if lagged:
+                    act[:] = ctrl
+                return
+            step(m, d)
+            for _ in range(n - 1):
+                prepare(None, ctrl, act, spin, signs, w_max, False, gyro)
+                step(m, d)
+        return hold
 
     def apply_force(self, force: np.ndarray) -> None:
         """External force on each vehicle's centre of mass, world frame, N: (3,) or (N, 3); held until changed."""

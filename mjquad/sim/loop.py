@@ -24,13 +24,13 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from mjquad.controllers import kernel as K
-from mjquad.controllers.contract import Applied, as_command, check_controller, takes_keyword
+from mjquad.controllers.contract import Applied, Command, as_command, check_controller, takes_keyword
 from mjquad.errors import InputError
 from mjquad.plant import hover_state
 from mjquad.plant.perturbations import Disturbance
 from mjquad.sim.failure import _CODES, CODE_COMMAND, Limits, _check, _reason
 from mjquad.sim.log import FlightLog
-from mjquad.vehicle.mixer import Mixer
+from mjquad.vehicle.mixer import Mixer, mix_into
 
 
 def control_substeps(physics_dt: float, control_rate: float) -> int:
@@ -56,62 +56,89 @@ def _fast_path(controller):
     cls = type(controller)
     if cls.compute is not CompiledController.compute or cls.observe is not CompiledController.observe:
         return None
-    return controller._fast_step
+    return controller._fast_path
 
 
 class _ContractStep:
-    """One control step of a controller through the public contract, into the log's output row."""
+    """One control step of a controller through the public contract, into the log's output row.
+
+    Mixing uses the flight's mixer through the same compiled function as the fast path (so the built-ins
+    fly bit-identical flights on both paths), writing straight into the row's columns."""
 
     def __init__(self, controller, mixer: Mixer, N: int, position_loop: np.ndarray, n_gains: list):
         self.controller, self.mixer, self.N = controller, mixer, N
+        self.compute = controller.compute
         self.name = controller.name
         self.observe = getattr(controller, "observe", None)
         if self.observe is not None and not callable(self.observe):
             raise InputError(f"controller {self.name!r}: observe must be a method, got {self.observe!r}")
         self.position_loop = position_loop
+        self.all_loop, self.no_loop = bool(position_loop.all()), not position_loop.any()
         self.n_gains = n_gains          # [G] once known (the gains' width is fixed by the first command)
+        self.lo, self.hi = np.sqrt(mixer.w_lo), np.sqrt(mixer.w_hi)
+        self.W = np.empty((N, 4))
 
     def __call__(self, t: float, X: np.ndarray, ref: np.ndarray, out: np.ndarray, gains: np.ndarray,
                  bad: np.ndarray) -> None:
         try:
-            cmd = as_command(self.controller.compute(t, X, ref), self.N, self.name)
+            cmd = self.compute(t, X, ref)
+            if type(cmd) is not Command or cmd.wrench is None and cmd.rotor_speeds is None \
+                    or (cmd.wrench if cmd.wrench is not None else cmd.rotor_speeds).shape[0] != self.N:
+                as_command(cmd, self.N, self.name)          # raises the precise error
         except InputError as exc:      # e.g. a Command of the wrong shape built inside compute
             msg = str(exc)
             raise InputError(msg if msg.startswith(f"controller {self.name!r}") else
                              f"controller {self.name!r}: {msg}") from None
+        mixer, W = self.mixer, self.W
         if cmd.wrench is not None:
-            W = cmd.wrench
-            finite = np.isfinite(W).all(axis=1)
-            res = self.mixer.mix(np.where(finite[:, None], W, 0.0))
-            om, applied, sat = res.omegas, res.applied, res.saturated
+            W[:] = cmd.wrench
+            if not np.isfinite(W.sum()):
+                finite = np.isfinite(W).all(axis=1)
+                bad |= ~finite
+                out[:, K.OUT_U:K.OUT_U + 4] = W
+                W[~finite] = 0.0
+            else:
+                out[:, K.OUT_U:K.OUT_U + 4] = W
+            sat = mix_into(W, mixer.allocation_inverse, mixer.allocation, mixer.w_lo, mixer.w_hi,
+                           mixer.priority, out[:, K.OUT_OMEGA:K.OUT_OMEGA + 4], out[:, K.OUT_UA:K.OUT_UA + 4])
+            out[:, K.OUT_SAT] = sat
         else:
-            om_cmd = cmd.rotor_speeds
-            finite = np.isfinite(om_cmd).all(axis=1)
-            om, sat = self.mixer.clip(np.where(finite[:, None], om_cmd, 0.0))
-            W = self.mixer.wrench(np.maximum(np.where(finite[:, None], om_cmd, 0.0), 0.0))
-            W[~finite] = np.nan
-            applied = self.mixer.wrench(om)
-        bad |= ~finite
-        out[:, K.OUT_U:K.OUT_U + 4] = W
-        out[:, K.OUT_UA:K.OUT_UA + 4] = applied
-        out[:, K.OUT_OMEGA:K.OUT_OMEGA + 4] = om
-        out[:, K.OUT_SAT] = sat
-        out[:, K.OUT_V:K.OUT_V + 4] = np.nan if cmd.lyapunov is None else cmd.lyapunov
+            om = cmd.rotor_speeds
+            finite = np.isfinite(om).all(axis=1)
+            if not finite.all():
+                bad |= ~finite
+                om = np.where(finite[:, None], om, 0.0)
+            clipped = np.clip(om, self.lo, self.hi)
+            out[:, K.OUT_OMEGA:K.OUT_OMEGA + 4] = clipped
+            out[:, K.OUT_SAT] = np.any(clipped != om, axis=1)
+            Wc = np.square(np.maximum(om, 0.0)) @ mixer.allocation.T
+            Wc[~finite] = np.nan
+            out[:, K.OUT_U:K.OUT_U + 4] = Wc
+            out[:, K.OUT_UA:K.OUT_UA + 4] = np.square(clipped) @ mixer.allocation.T
+        if cmd.lyapunov is not None:
+            out[:, K.OUT_V:K.OUT_V + 4] = cmd.lyapunov
         # the attitude reference: the scenario's where it commands phi, theta (position loop off), else the
-        # controller's (NaN when it reports none)
-        given = ref[:, 0:2, :].reshape(-1, 6)
-        own = np.nan if cmd.attitude_ref is None else cmd.attitude_ref.reshape(-1, 6)
-        out[:, K.OUT_REF:K.OUT_REF + 6] = np.where(self.position_loop[:, None], own, given)
+        # controller's (the row stays NaN when it reports none)
+        if self.no_loop:
+            out[:, K.OUT_REF:K.OUT_REF + 6] = ref[:, 0:2, :].reshape(-1, 6)
+        elif self.all_loop:
+            if cmd.attitude_ref is not None:
+                out[:, K.OUT_REF:K.OUT_REF + 6] = cmd.attitude_ref.reshape(-1, 6)
+        else:
+            own = np.nan if cmd.attitude_ref is None else cmd.attitude_ref.reshape(-1, 6)
+            out[:, K.OUT_REF:K.OUT_REF + 6] = np.where(self.position_loop[:, None], own,
+                                                       ref[:, 0:2, :].reshape(-1, 6))
         if cmd.gains is not None:
+            G = cmd.gains.shape[1]
             if not self.n_gains:
-                self.n_gains.append(cmd.gains.shape[1])
-            if cmd.gains.shape[1] != self.n_gains[0] or cmd.gains.shape[1] > gains.shape[-1]:
+                self.n_gains.append(G)
+            if G != self.n_gains[0] or G > gains.shape[-1]:
                 raise InputError(f"controller {self.name!r}: Command.gains must keep one width (at most "
-                                 f"{gains.shape[-1]}) over a flight, got {cmd.gains.shape[1]} after "
-                                 f"{self.n_gains[0]}")
-            gains[:, :cmd.gains.shape[1]] = cmd.gains
+                                 f"{gains.shape[-1]}) over a flight, got {G} after {self.n_gains[0]}")
+            gains[:, :G] = cmd.gains
         if self.observe is not None:
-            self.observe(Applied(t=t, rotor_speeds=om.copy(), wrench=applied.copy(), saturated=sat.copy()))
+            self.observe(Applied(t, out[:, K.OUT_OMEGA:K.OUT_OMEGA + 4].copy(),
+                                 out[:, K.OUT_UA:K.OUT_UA + 4].copy(), out[:, K.OUT_SAT] > 0.5))
 
 
 #: Widest gain vector a contract controller may report (the built-ins report 8).
@@ -191,7 +218,7 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
         # compile (or load) the kernels before the clock starts, then start the controller afresh
         controller.reset(N, dt=dt_c, **reset_kw)
         plant.read_state(X[:, 0])     # with the very array layouts of the loop (strided views when N > 1)
-        fast(X[:, 0], R[:, 0], OUT[:, 0], mixer)
+        fast(mixer)(X[:, 0], R[:, 0], OUT[:, 0])
         _check(X[:, 0], R[:, 0, 3, 0], limits.vector(), np.zeros(N, dtype=np.int64), np.zeros(N))
         gains_log = None
         step = None
@@ -200,6 +227,8 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
         n_gains: list = []
         step = _ContractStep(controller, mixer, N, loop_flags, n_gains)
     controller.reset(N, dt=dt_c, **reset_kw)
+    if fast is not None:
+        fast = fast(mixer)            # bound to this reset's arrays
     codes = np.zeros(N, dtype=np.int64)
     values = np.zeros(N)
     n_valid = np.full(N, T)
@@ -208,6 +237,7 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
     single = N == 1
     bad = np.zeros(N, dtype=bool)
     read_state, read_speeds = plant.read_state, plant.read_rotor_speeds
+    hold = plant._bound_hold() if hasattr(plant, "_bound_hold") else plant.step   # MujocoPlant: arrays bound
     t0 = _time.perf_counter()
     k_end = T
     for k in range(T):
@@ -222,7 +252,7 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
         out = OUT[:, k]
         before = codes.copy() if not single else None
         if fast is not None:
-            fast(xin, R[:, k], out, mixer)
+            fast(xin, R[:, k], out)
         else:
             step(float(t[k]), xin.copy(), R[:, k].copy(), out, gains_log[:, k], bad)
             if bad.any():
@@ -252,7 +282,7 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
             command = pending.pop(0)
         if wind is not None:
             plant.apply_force(wind[:, k])
-        plant.step(command, n_sub)
+        hold(command, n_sub)
         if progress is not None and k % 500 == 0:
             progress(k, T)
     wall = _time.perf_counter() - t0
