@@ -51,6 +51,7 @@ def ga_bench(quick: bool = False) -> dict:
         out[f"batch_candidates{label}"] = n
         out[f"batch_eval_s{label}"] = t_batch
     workers = os.cpu_count() or 1
+    out.update(floor_ratio(workers=workers, population=20 if quick else 40, repeats=1 if quick else 3))
     with tempfile.TemporaryDirectory() as tmp:
         cfg = GAConfig(generations=5) if quick else GAConfig()
         t0 = time.perf_counter()
@@ -63,3 +64,48 @@ def ga_bench(quick: bool = False) -> dict:
         out["default_run_s"] = wall
         out["default_run_cost"] = r["cost"]
     return out
+
+
+def floor_ratio(*, workers: int, population: int = 40, repeats: int = 3, seed: int = 0) -> dict:
+    """Wall time of one GA population evaluation (the default problem: the four unit steps on the MuJoCo
+    plant, 1 s each at 1 kHz, batched in chunks as in tuning, through the tuner's executor with ``workers``
+    local processes, warmed up) over its physics floor: vehicle-steps x the cost of a bare ``mj_step`` of
+    one single-vehicle model / workers. Vehicle-steps count the flights (population x runs x horizon /
+    timestep; a failed vehicle is parked and stepped on in its batch) and the linearised holds of the cost's
+    tail (24 vehicles x one control period per run). Best of ``repeats``."""
+    import time
+
+    import mujoco
+
+    from mjquad.bench import _best
+    from mjquad.controllers.gains import DEFAULT_BACKSTEPPING
+    from mjquad.plant import MujocoPlant
+    from mjquad.tuning.cost import TuningProblem, control_substeps
+    from mjquad.tuning.executor import chunk_size, evaluate_population, make_executor
+
+    problem = TuningProblem()
+    rng = np.random.default_rng(seed)
+    k = np.array(DEFAULT_BACKSTEPPING) * 10.0 ** rng.uniform(-0.3, 0.3, size=(population, 8))
+    c = chunk_size(problem)
+    single = MujocoPlant(problem.model)
+    dt = single.timestep
+    n_sub = control_substeps(dt, problem.rate(dt))
+    runs = population * len(problem.scenarios)
+    vehicle_steps = runs * round(problem.horizon / dt) + runs * 24 * n_sub
+    m, d = single.model, mujoco.MjData(single.model)
+
+    def bare():
+        mujoco.mj_resetDataKeyframe(m, d, 0)
+        for _ in range(20000):
+            mujoco.mj_step(m, d)
+    t_step = _best(bare, repeats) / 20000
+    with make_executor(workers, problem=problem, chunk=c) as ex:
+        evaluate_population(k[:c * workers], problem, executor=ex, chunk=c)          # warm the workers
+        walls = []
+        for _ in range(repeats):
+            t0 = time.perf_counter()
+            evaluate_population(k, problem, executor=ex, chunk=c)
+            walls.append(time.perf_counter() - t0)
+    floor = vehicle_steps * t_step / workers
+    return {"floor_ratio": min(walls) / floor, "population_eval_s": min(walls), "physics_floor_s": floor,
+            "vehicle_steps": int(vehicle_steps), "bare_mj_step_us": 1e6 * t_step, "floor_workers": workers}

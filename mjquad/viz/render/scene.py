@@ -124,6 +124,15 @@ def check_options(width, height, fps, quality, camera) -> Quality:
     return QUALITIES[quality]
 
 
+def _free_joint(m: mujoco.MjModel, body: str) -> int:
+    """The id of the free joint of the named body (KeyError when there is none)."""
+    b = m.body(body).id
+    for j in range(m.njnt):
+        if m.jnt_bodyid[j] == b and m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
+            return j
+    raise KeyError(f"free joint on body '{body}'")
+
+
 class _Scene:
     """N vehicles in one model, a renderer, and the per-frame plan (log rows, camera, markers)."""
 
@@ -135,11 +144,11 @@ class _Scene:
         self.model = m = _scene_model(model_path, n, self.q, width, height)
         prefixes = [""] if n == 1 else [f"v{i}/" for i in range(n)]
         try:
-            self.qadr = [m.joint(p + "root").qposadr[0] for p in prefixes]
+            self.qadr = [m.jnt_qposadr[_free_joint(m, p + "quad")] for p in prefixes]
             self.sadr = [[m.joint(f"{p}spin{i}").qposadr[0] for i in ROTORS] for p in prefixes]
         except KeyError as exc:
-            raise InputError(f"model '{model_path or DEFAULT_MODEL}' has no joint {exc} (a vehicle needs the "
-                             "free joint 'root' and hinges 'spin1'..'spin4')") from None
+            raise InputError(f"model '{model_path or DEFAULT_MODEL}' has no {exc} (a vehicle needs the body "
+                             "'quad' with a free joint and hinges 'spin1'..'spin4')") from None
         self.data = mujoco.MjData(m)
         self.times = _frame_times(replays, self.fps)
         self.idx = [r.rows(self.times) for r in replays]
