@@ -17,8 +17,8 @@ Controllers::
 
 Names come from :data:`mjquad.controllers.CONTROLLERS` (add yours with ``register``) or ``module:attr``.
 Gains files (``{"k": [k1..k8], "position": [...], "c": [...]}``) are read by
-:func:`mjquad.controllers.gains.load_gains_file`; :func:`tuned_gains` resolves the ``--tuner`` vocabulary
-(the registry :data:`TUNERS`: fixed, ga, fuzzy; add yours with :func:`register_tuner`).
+:func:`mjquad.controllers.gains.load_gains_file`; the ``--tuner`` vocabulary (fixed, ga, fuzzy) is the
+registry :data:`mjquad.tuning.tuners.TUNERS`.
 """
 from __future__ import annotations
 
@@ -26,13 +26,10 @@ import dataclasses
 import importlib
 from pathlib import Path
 
-import numpy as np
-
 from mjquad import DEFAULT_MODEL
 from mjquad.controllers import CONTROLLERS
 from mjquad.controllers.contract import check_controller
 from mjquad.errors import InputError
-from mjquad.registry import Registry
 
 #: Kinds of plant.
 PLANT_KINDS = ("mujoco", "analytic")
@@ -181,60 +178,3 @@ def make_controller(name: str, params, *, gains=None, position_gains=None, sched
         raise InputError(f"cannot build controller {name!r} as {name.split(':')[-1]}(params): {exc}") from None
     check_controller(ctrl)
     return ctrl
-
-
-@dataclasses.dataclass(frozen=True)
-class Tuning:
-    """What a tuner gives a built-in controller: base gains k (8,) in back-stepping form, position gains (4,)
-    or None (the defaults), IOFL gains c (8,) or None (map k), a description of the source, the gains file
-    (None: none was read), and a gain scheduler or None."""
-
-    k: np.ndarray
-    position: np.ndarray | None = None
-    c: np.ndarray | None = None
-    source: str = ""
-    gains_file: str | None = None
-    scheduler: object = None
-
-
-def _from_file(path: str) -> Tuning:
-    from mjquad.controllers.gains import load_gains_file
-    g = load_gains_file(path)
-    return Tuning(g["k"], g["position"], g["c"], path, path)
-
-
-def _fixed(gains_file: str | None = None) -> Tuning:
-    """The hand-tuned defaults (or the gains file)."""
-    from mjquad.controllers.gains import DEFAULT_BACKSTEPPING
-    if gains_file is not None:
-        return _from_file(gains_file)
-    return Tuning(np.array(DEFAULT_BACKSTEPPING), source="hand-tuned defaults")
-
-
-def _ga(gains_file: str | None = None) -> Tuning:
-    """The shipped GA gains assets/gains/ga.json (or the gains file)."""
-    if gains_file is None and not GA_GAINS.is_file():
-        raise InputError(f"the GA gains {GA_GAINS} are missing; run python scripts/tune.py --method ga --out "
-                         "assets/gains/ga.json, or pass --gains FILE")
-    return _from_file(str(GA_GAINS) if gains_file is None else gains_file)
-
-
-def _fuzzy(gains_file: str | None = None) -> Tuning:
-    """The GA gains (or the gains file) scheduled by the Table 2 fuzzy system (§7)."""
-    from mjquad.tuning.fuzzy import FuzzyGainScheduler
-    return dataclasses.replace(_ga(gains_file), scheduler=FuzzyGainScheduler())
-
-
-#: Registry of fly.py's --tuner values: name -> f(gains_file or None) -> Tuning.
-TUNERS: Registry = Registry("tuner", {"fixed": _fixed, "ga": _ga, "fuzzy": _fuzzy})
-register_tuner = TUNERS.register
-
-
-def tuned_gains(tuner: str, gains_file: str | None = None) -> Tuning:
-    """The Tuning of a registered tuner (fixed, ga, fuzzy, or one you registered); a gains file overrides
-    its base gains."""
-    entry = TUNERS.get(tuner)
-    result = entry(gains_file)
-    if not isinstance(result, Tuning):
-        raise InputError(f"tuner {tuner!r} returned {type(result).__name__}, not an mjquad.factory.Tuning")
-    return result

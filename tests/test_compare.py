@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mjquad.apps.compare import FIGURES, main
 from mjquad.plant.perturbations import Perturber
 from mjquad.study import report, robust, study, verdict
-from mjquad.study.cli import FIGURES, main
 from mjquad.study.jobs import FlightJob, Vehicle, make_plant, run_job, run_jobs
 from mjquad.study.robust import CONDITION_NAMES, NOISE_STD, condition_runs
 from mjquad.tuning.executor import make_executor

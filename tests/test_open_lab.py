@@ -17,6 +17,7 @@ import mjquad
 from mjquad import factory
 from mjquad.apps.fly import main as fly_main
 from mjquad.errors import InputError
+from mjquad.tuning import tuners
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -127,11 +128,11 @@ def test_tuner_registry_feeds_fly(tmp_path, capsys):
     seen = []
 
     def doubled(gains_file=None):
-        base = factory.tuned_gains("fixed")
+        base = tuners.tuned_gains("fixed")
         seen.append(gains_file)
-        return factory.Tuning(2.0 * base.k, source="twice the hand-tuned gains")
+        return tuners.Tuning(2.0 * base.k, source="twice the hand-tuned gains")
 
-    factory.register_tuner("test-doubled", doubled)
+    tuners.register_tuner("test-doubled", doubled)
     try:
         code = fly_main(["--tuner", "test-doubled", "--scenario", "hover", "--duration", "0.5", "--no-video",
                          "--out", str(tmp_path / "o")])
@@ -142,7 +143,7 @@ def test_tuner_registry_feeds_fly(tmp_path, capsys):
         np.testing.assert_allclose(s["config"]["base_gains"], 2.0 * np.array(DEFAULT_BACKSTEPPING))
         assert seen == [None]
     finally:
-        factory.TUNERS.unregister("test-doubled")
+        tuners.TUNERS.unregister("test-doubled")
 
 
 # ---------------------------------------------------------------------------------- module:Class on fly.py

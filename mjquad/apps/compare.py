@@ -1,4 +1,166 @@
-"""The compare command (scripts/compare.py): the paper's comparisons and the robustness study."""
-from mjquad.study.cli import main
+"""The compare command (scripts/compare.py): parse -> validate -> fly the study through an Executor ->
+figures, video -> verdicts -> results.json and report.md. Bad input exits 2 with a one-line message before anything is written."""
+from __future__ import annotations
 
-__all__ = ["main"]
+import argparse
+import dataclasses
+import json
+import shlex
+import sys
+import time
+from pathlib import Path
+
+import mujoco
+
+from mjquad import DEFAULT_MODEL, __version__
+from mjquad.apps.cli import ArgumentParser
+from mjquad.controllers.gains import DEFAULT_POSITION, load_gains_file
+from mjquad.errors import InputError, MjquadError
+from mjquad.factory import check_model_path
+from mjquad.io import check_writable_folder, command_line, provenance, write_text_atomic
+from mjquad.study import figures, report
+from mjquad.study.study import StudyConfig, run_study
+from mjquad.study.verdict import verdicts
+from mjquad.vehicle.params import QuadParams
+
+GA_GAINS = DEFAULT_MODEL.parent / "gains" / "ga.json"
+#: Study sizes: the full run and --quick (fewer runs, shorter horizons, a coarser sweep, a smaller video).
+FULL = {"runs": 50, "step_horizon": 5.0, "helix_horizon": 15.0,
+        "sweep_k": (1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0)}
+QUICK = {"runs": 3, "step_horizon": 3.0, "helix_horizon": 6.0, "sweep_k": (2.0, 8.0, 32.0)}
+VIDEO_SIZE = {False: (640, 480), True: (320, 240)}
+FIGURES = ("bs_vs_iofl_ideal.png", "bs_vs_iofl_default.png", "ga_vs_fuzzy_ideal.png",
+           "ga_vs_fuzzy_default.png", "sweep.png", "robust_helix.png", "robust_steps.png")
+VIDEO = "ga_vs_fuzzy.mp4"
+
+
+def parser() -> argparse.ArgumentParser:
+    p = ArgumentParser(
+        prog="compare.py", description="Reproduce the paper's comparisons (Figs. 2-4: back-stepping vs IOFL; "
+        "Figs. 10-12: GA vs fuzzy gains) on the MuJoCo plant, with a gain sweep and a robustness "
+        "Monte-Carlo; "
+        "write report.md, its figures and results.json to --out.")
+    p.add_argument("--out", default="runs/compare", help="output folder (default runs/compare)")
+    p.add_argument("--quick", action="store_true", help=f"a small study (runs {QUICK['runs']}, steps "
+                   f"{QUICK['step_horizon']:g} s, helix {QUICK['helix_horizon']:g} s): under two minutes")
+    p.add_argument("--workers", type=int, default=1,
+                   help="local worker processes (default 1: in this process)")
+    p.add_argument("--scheduler", help="address of a Dask distributed scheduler (overrides --workers)")
+    p.add_argument("--gains", default=str(GA_GAINS), help="GA gains JSON {\"k\": [k1..k8]} (default "
+                   "assets/gains/ga.json)")
+    p.add_argument("--runs", type=int, help="Monte-Carlo runs per random condition (default 50, --quick 3)")
+    p.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
+    p.add_argument("--no-video", action="store_true", help="skip the side-by-side video")
+    p.add_argument("--model", help="vehicle MJCF (default assets/quadrotor.xml)")
+    return p
+
+
+def config(ns) -> tuple[StudyConfig, dict]:
+    """The study configuration and the gains-file description from parsed arguments. Raises InputError."""
+    if ns.workers < 1:
+        raise InputError(f"--workers must be >= 1, got {ns.workers}")
+    if ns.runs is not None and ns.runs < 1:
+        raise InputError(f"--runs must be >= 1, got {ns.runs}")
+    path = Path(ns.gains)
+    if not path.is_file():
+        raise InputError(f"gains file '{path}' is missing; run python scripts/tune.py --method ga --out "
+                         f"assets/gains/ga.json, or pass --gains FILE")
+    g = load_gains_file(path)
+    position = tuple(float(x) for x in (g["position"] if g["position"] is not None else DEFAULT_POSITION))
+    size = dict(QUICK if ns.quick else FULL)
+    if ns.runs is not None:
+        size["runs"] = ns.runs
+    model = None if ns.model is None else str(check_model_path(ns.model))
+    cfg = StudyConfig(k=tuple(float(x) for x in g["k"]), position=position, seed=ns.seed, model=model, **size)
+    raw = g["raw"]
+    try:
+        shown = str(path.resolve().relative_to(DEFAULT_MODEL.parent.parent))   # relative to the repository
+    except ValueError:
+        shown = str(path)
+    desc = {"path": shown, "k": list(cfg.k), "position": list(position), "cost": raw.get("cost"),
+            "meta": raw.get("meta", {})}
+    return cfg, desc
+
+
+def _progress(done: int, total: int) -> None:
+    if done == total or done % 10 == 0:
+        print(f"  {done}/{total} flight jobs", file=sys.stderr, flush=True)
+
+
+def run(ns, argv) -> dict:
+    t0 = time.perf_counter()
+    cfg, gains = config(ns)
+    out = Path(ns.out)
+    check_writable_folder(out)
+    from mjquad.tuning.executor import make_executor
+    executor_name = (f"Dask scheduler {ns.scheduler}" if ns.scheduler else
+                     f"{ns.workers} local processes" if ns.workers > 1 else "1 process (in-process)")
+    print(f"compare: {executor_name}, gains {gains['path']}, {'quick' if ns.quick else 'full'} study",
+          file=sys.stderr)
+    with make_executor(ns.workers, ns.scheduler) as ex:
+        numbers, raw = run_study(cfg, ex, progress=_progress)
+    out.mkdir(parents=True, exist_ok=True)
+    for plant in ("ideal", "default"):
+        figures.bs_vs_iofl(raw, plant, out / f"bs_vs_iofl_{plant}.png")
+        figures.ga_vs_fuzzy(raw, plant, out / f"ga_vs_fuzzy_{plant}.png")
+    figures.sweep(numbers, out / "sweep.png")
+    for sset, unit in (("helix", "m² s"), ("steps", "sum of ISE")):
+        figures.robustness(numbers, sset, out / f"robust_{sset}.png", unit)
+    video = {"reason": "--no-video"}
+    if not ns.no_video:
+        video = _video(raw, out / VIDEO, ns.quick, cfg.model)
+    params = QuadParams.from_mjcf(cfg.model)
+    jobs = numbers.pop("jobs")
+    res = {**numbers,
+           "meta": {"command": "python scripts/compare.py " + shlex.join(argv), "version": __version__,
+                    "mujoco": mujoco.__version__, "quick": bool(ns.quick), "seed": cfg.seed, "runs": cfg.runs,
+                    "step_horizon": cfg.step_horizon, "helix_horizon": cfg.helix_horizon,
+                    "sweep_k": list(cfg.sweep_k), "workers": ns.workers, "executor": executor_name,
+                    "gains": gains, "rates": {"ideal": 1.0 / _physics_dt(cfg.model), "default": 500.0},
+                    "physics_dt": _physics_dt(cfg.model), "motor_tau": params.motor_tau, "jobs": jobs,
+                    "provenance": provenance(model=cfg.model, gains=ns.gains, seed=cfg.seed,
+                                             command=command_line("compare.py", argv)),
+                    "config": {k: v for k, v in dataclasses.asdict(cfg).items()
+                               if k not in ("k", "position", "conditions", "sets")},
+                    "figures": list(FIGURES), "video": video}}
+    res["verdicts"] = verdicts(res)
+    res["meta"]["wall_time_s"] = time.perf_counter() - t0
+    res = json.loads(json.dumps(res))
+    write_text_atomic(out / "results.json", json.dumps(res, indent=1) + "\n")
+    write_text_atomic(out / "report.md", report.render(res))
+    return res
+
+
+def _physics_dt(model=None) -> float:
+    from mjquad.vehicle.params import load_model
+    return float(load_model(model or DEFAULT_MODEL).opt.timestep)
+
+
+def _video(raw: dict, path: Path, quick: bool, model=None) -> dict:
+    try:
+        w, h = VIDEO_SIZE[quick]
+        info = figures.comparison_video(raw, path, width=w, height=h, model_path=model)
+    except ImportError as exc:
+        return {"reason": f"rendering is not available ({exc})"}
+    except MjquadError as exc:   # e.g. no OpenGL context on this machine: the study is still worth writing
+        return {"reason": f"rendering failed: {type(exc).__name__}: {exc}"}
+    return {"path": str(path), "file": path.name, "frames": info["frames"], "seconds": info["seconds"],
+            "what": "GA-fixed gains (left, drawn 0.5 m to -x) vs fuzzy-adapted gains (right, +x), z unit "
+                    "step on "
+                    "the default plant"}
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    try:
+        ns = parser().parse_args(argv)
+        res = run(ns, argv)
+    except InputError as exc:
+        print(f"compare.py: error: {exc}", file=sys.stderr)
+        return 2
+    v = res["verdicts"]
+    print(f"claim 1 (back-stepping beats IOFL): {v['claim1']['status']}")
+    print(f"claim 2 (fuzzy beats GA gains): {v['claim2']['summary']}")
+    print(f"wrote {ns.out}/report.md, results.json and {len(FIGURES)} figures in "
+          f"{res['meta']['wall_time_s']:.1f} s")
+    return 0

@@ -23,19 +23,18 @@ from mjquad.controllers.gains import (
 )
 from mjquad.errors import InputError
 from mjquad.factory import (
-    TUNERS,
     PlantSpec,
     controller_names,
     default_control_rate,
     is_builtin,
     make_controller,
     make_plant,
-    tuned_gains,
 )
 from mjquad.io import check_writable_folder, command_line, provenance, write_atomic, write_json_atomic
 from mjquad.plant import MujocoPlant
 from mjquad.references import DEFAULT_SCENARIO, get_scenario, scenario_names
 from mjquad.sim import FlightLog, simulate
+from mjquad.tuning.tuners import TUNERS, tuned_gains
 from mjquad.vehicle import state as S
 
 MAX_DURATION = 3600.0

@@ -1,4 +1,4 @@
-"""The paper's comparisons, reproduced on the MuJoCo plant (issue 7; scripts/compare.py).
+"""The paper's comparisons, reproduced on the MuJoCo plant (scripts/compare.py).
 
     python scripts/compare.py [--out DIR] [--quick] [--workers N] [--scheduler ADDR] [--gains FILE]
 
@@ -9,8 +9,5 @@
 - :mod:`~mjquad.study.verdict`: margins and verdicts on the two claims, computed from the numbers.
 - :mod:`~mjquad.study.figures`, :mod:`~mjquad.study.report`: the PNGs, the video, report.md (a pure
   function of results.json).
-- :mod:`~mjquad.study.cli`: the command line.
+The command line is :mod:`mjquad.apps.compare` (scripts/compare.py).
 """
-from mjquad.study.cli import main
-
-__all__ = ["main"]
