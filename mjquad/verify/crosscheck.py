@@ -37,6 +37,7 @@ import mujoco
 import numpy as np
 
 from mjquad import DEFAULT_MODEL
+from mjquad.errors import ModelError
 from mjquad.plant import AnalyticPlant, MujocoPlant, hover_state
 from mjquad.vehicle import state as S
 from mjquad.vehicle.dynamics import exact_derivative, paper_derivative
@@ -89,12 +90,47 @@ class _Context:
         self.mj = MujocoPlant(self.model_path, ideal=True)
         self.h = self.mj.timestep
         self.mixer = Mixer(self.params)
+        self._check_feasible()
         m = self.mj.model
         arm = [m.dof_armature[m.jnt_dofadr[m.joint(f"spin{i}").id]] for i in ROTORS]
         p = self.params
         #: relative yaw-inertia deficit of MuJoCo's airframe caused by the hinge armature
         self.eps_arm = float(sum(p.Jr ** 2 / (a + p.Jr) for a in arm) / p.Izz)
         self._cache: dict = {}
+
+    def _check_feasible(self) -> None:
+        """ModelError when the vehicle cannot hover within its control range, or leaves no room for the
+        §8 cases' speed differentials (D_SPEED, DELTA_W2) below Omega_max."""
+        p = self.params
+        w, top = p.hover_speed, p.omega_max
+        if not w < top:
+            raise ModelError(f"{self.model_path}: infeasible vehicle: hovering needs Omega = {w:.1f} rad/s per "
+                             f"rotor, above its limit Omega_max = {top:.1f} rad/s (the actuators' ctrlrange); "
+                             "it cannot lift itself")
+        need = max(w + D_SPEED, math.sqrt(w * w + DELTA_W2))
+        if need > top:
+            raise ModelError(f"{self.model_path}: hover speed {w:.1f} rad/s leaves {top - w:.1f} rad/s below "
+                             f"Omega_max = {top:.1f} rad/s; the cross-check's cases need {need - w:.1f} rad/s "
+                             "of headroom")
+
+    def speed_range(self) -> tuple[float, float]:
+        """(low, high) rotor speeds, rad/s, for the cases' random and step inputs: half to 1.5 times the hover
+        speed, the top cut at Omega_max (inputs inside the control range: MuJoCo clips beyond it, the
+        analytic side does not)."""
+        w = self.params.hover_speed
+        return 0.5 * w, min(1.5 * w, self.params.omega_max)
+
+    def fit(self, man: "Manoeuvre") -> "Manoeuvre":
+        """The manoeuvre with its amplitudes scaled (by the largest factor <= 1) so that every rotor speed
+        stays within [0, Omega_max] around the hover speed."""
+        w, top = self.params.hover_speed, self.params.omega_max
+        swing = max(abs(man.pitch), abs(man.roll)) + abs(man.yaw)      # Manoeuvre.speeds: w + b + c + z, ...
+        up, down = swing + max(man.thrust, 0.0), swing + max(-man.thrust, 0.0)
+        scale = min(1.0, (top - w) / up, w / down)
+        if scale >= 1.0:
+            return man
+        return dataclasses.replace(man, name=f"{man.name}x{scale:.4f}", roll=man.roll * scale,
+                                   pitch=man.pitch * scale, yaw=man.yaw * scale, thrust=man.thrust * scale)
 
     def once(self, key, fn):
         if key not in self._cache:
@@ -274,13 +310,14 @@ def _mixer_run(ctx: _Context) -> tuple[float, float, str]:
 def _wrenches(ctx: _Context) -> dict:
     """Body-frame [F (3) N, tau (3) N m] from MuJoCo's actuator forces and site geometry, from MuJoCo's
     qfrc_actuator on the free joint, and from the mixer, for seeded random speeds at a tilted attitude."""
-    m, d, p = ctx.mj.model, ctx.mj.data, ctx.params
+    m, d = ctx.mj.model, ctx.mj.data
     rng = np.random.default_rng(20240601)
     X = np.array(_state(phi=0.3, theta=-0.2, psi=1.0))
     out = {"geometry": [], "qfrc_actuator": [], "mixer": []}
     ctx.mj.gyro = True
+    lo, hi = ctx.speed_range()
     for _ in range(5):
-        om = p.hover_speed * rng.uniform(0.5, 1.5, 4)
+        om = rng.uniform(lo, hi, 4)
         ctx.mj.reset(X, om)
         ctx.mj.forward()
         F, T = np.zeros(3), np.zeros(3)
@@ -332,7 +369,7 @@ def _lag_run(integrator: str, ctx: _Context) -> tuple[float, float, str]:
     if p.motor_tau == 0.0:
         return 0.0, 0.0, "the model has no motor lag"
     plant = MujocoPlant(ctx.model_path, integrator=integrator)
-    w0, w1, n = 0.5 * p.hover_speed, 1.5 * p.hover_speed, 60
+    (w0, w1), n = ctx.speed_range(), 60
     plant.reset(hover_state(), np.full(4, w0))
     got = []
     for _ in range(n):
@@ -381,7 +418,10 @@ LARGE = Manoeuvre("large", roll=20.0, pitch=20.0, yaw=60.0, thrust=10.0)  # ~0.9
 
 
 def _fly(ctx: _Context, kind: str, man: Manoeuvre, ideal: bool, integrator: str | None, sub: int):
-    """(X (n+1, 12), rotor speeds (n+1, 4)) at the control instants k h, physics step h / sub."""
+    """(X (n+1, 12), rotor speeds (n+1, 4)) at the control instants k h, physics step h / sub; the
+    manoeuvre scaled into the control range (_Context.fit)."""
+    man = ctx.fit(man)
+
     def run():
         h = ctx.h / sub
         if kind == "mujoco":
