@@ -176,6 +176,8 @@ def summarize(cfg: FlightConfig, b: Built, log: FlightLog) -> dict:
             m["metrics"][ch] = {k: None for k in m["metrics"][ch]}
         m["position_rms_m"] = None
         conf["uncontrolled"] = ["x", "y"]
+    every = int(log.meta.get("log_every", 1))
+    conf.update(log_every=every, log_rate_hz=b.control_rate / every, log_rows=int(len(log.time)))
     missing = [c for i, c in enumerate(S.CHANNEL_NAMES) if not np.isfinite(log.reference[:, i, 0]).any()]
     if missing:   # e.g. a user controller that reports no attitude_ref while its position loop flies
         conf["reference_not_reported"] = missing

@@ -142,12 +142,14 @@ class _ContractStep:
 
 
 #: Widest gain vector a contract controller may report (the built-ins report 8).
-MAX_GAINS = 64
+MAX_GAINS = 16
+#: Most rows a flight log holds (and steps of reference evaluated at once): 2^18, 524 s at 500 Hz.
+MAX_LOG_ROWS = 1 << 18
 
 
 def simulate(plant, controller, reference, *, duration: float | None = None, control_rate: float = 500.0,
              initial_state: np.ndarray | None = None, position_loop=None, limits: Limits = Limits(),
-             disturbance: Disturbance | None = None, mixer: Mixer | None = None,
+             disturbance: Disturbance | None = None, mixer: Mixer | None = None, log_every: int | None = None,
              progress: Callable[[int, int], None] | None = None) -> FlightLog:
     """Fly the closed loop and return its log.
 
@@ -158,8 +160,13 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
     or (N,) (default: the scenario's, else True), passed to ``controller.reset`` when it takes that
     keyword.  limits: divergence limits.  disturbance: sensor noise, wind gusts and a control delay (the
     log keeps the true state; the controller sees the noisy one).  mixer: the one mixer of the flight
-    (default ``Mixer(plant.params)``; ``priority=True`` for the §3 priority mode).  progress: called as
-    progress(k, n_steps) every 500 control steps.
+    (default ``Mixer(plant.params)``; ``priority=True`` for the §3 priority mode).  log_every: record every
+    k-th control step in the log (the controller still runs at every step; default: 1 up to MAX_LOG_ROWS
+    control steps, beyond that the smallest k that keeps the log within MAX_LOG_ROWS rows, so memory stays
+    bounded on long flights; ``log.meta["log_every"]`` says which; a single flight's failure is always
+    recorded as its last row).  progress: called as progress(k, n_steps) every 500 control steps.
+
+    The reference is evaluated on the control grid in chunks of MAX_LOG_ROWS steps.
     """
     check_controller(controller)
     N = plant.n_vehicles
@@ -182,17 +189,30 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
     n_ctrl = int(round(duration / dt_c))
     t = np.arange(n_ctrl + 1) * dt_c
     T = n_ctrl + 1
-    R = np.empty((N, T, 6, 3))
-    try:
-        if len(fns) == 1:
-            R[:] = fns[0](t)
-        else:
-            for i, f in enumerate(fns):
-                R[i] = f(t)
-    except ValueError as exc:
-        raise InputError(f"a reference must return (T, 6, 3) values for T times: {exc}") from None
-    if not np.all(np.isfinite(R)):
-        raise InputError("the reference is not finite (NaN or infinite values) on the flight's time grid")
+    if log_every is None:
+        log_every = max(1, -(-T // MAX_LOG_ROWS))
+    if isinstance(log_every, bool) or not isinstance(log_every, (int, np.integer)) or log_every < 1:
+        raise InputError(f"log_every must be a whole number >= 1, got {log_every!r}")
+    every = int(log_every)
+    T_log = -(-T // every)                   # rows k = 0, every, 2 every, ...
+    chunk = min(T, MAX_LOG_ROWS)
+
+    def reference_chunk(c0: int) -> np.ndarray:
+        tc = t[c0:c0 + chunk]
+        Rc = np.empty((N, len(tc), 6, 3))
+        try:
+            if len(fns) == 1:
+                Rc[:] = fns[0](tc)
+            else:
+                for i, f in enumerate(fns):
+                    Rc[i] = f(tc)
+        except ValueError as exc:
+            raise InputError(f"a reference must return (T, 6, 3) values for T times: {exc}") from None
+        if not np.all(np.isfinite(Rc)):
+            raise InputError("the reference is not finite (NaN or infinite values) on the flight's time grid")
+        return Rc
+
+    R = reference_chunk(0)
     if initial_state is None:
         if any(x is not None for x in x0s):
             initial_state = np.array([x if x is not None else hover_state() for x in x0s])
@@ -211,9 +231,13 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
     reset_kw = {"position_loop": position_loop} if (fast is not None or takes_keyword(controller.reset,
                                                                                    "position_loop")) else {}
     plant.reset(initial_state)
-    X = np.full((N, T, 12), np.nan)
-    OUT = np.full((N, T, K.OUT_SIZE), np.nan)
-    OMA = np.full((N, T, 4), np.nan)
+    rows = T_log + 1                        # the last row is scratch for the steps not recorded
+    scratch = T_log
+    X = np.full((N, rows, 12), np.nan)
+    OUT = np.full((N, rows, K.OUT_SIZE), np.nan)
+    OMA = np.full((N, rows, 4), np.nan)
+    REF = R if (every == 1 and chunk == T) else np.full((N, rows, 6, 3), np.nan)
+    time_log = np.append(t[::every], np.nan)
     if fast is not None:
         # compile (or load) the kernels before the clock starts, then start the controller afresh
         controller.reset(N, dt=dt_c, **reset_kw)
@@ -223,7 +247,7 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
         gains_log = None
         step = None
     else:
-        gains_log = np.full((N, T, MAX_GAINS), np.nan)
+        gains_log = np.full((N, rows, MAX_GAINS), np.nan)
         n_gains: list = []
         step = _ContractStep(controller, mixer, N, loop_flags, n_gains)
     controller.reset(N, dt=dt_c, **reset_kw)
@@ -231,17 +255,23 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
         fast = fast(mixer)            # bound to this reset's arrays
     codes = np.zeros(N, dtype=np.int64)
     values = np.zeros(N)
-    n_valid = np.full(N, T)
+    n_valid = np.full(N, T_log)
+    k_fail = np.full(N, -1)
     lim = limits.vector()
     failed_any = False
     single = N == 1
     bad = np.zeros(N, dtype=bool)
     read_state, read_speeds = plant.read_state, plant.read_rotor_speeds
     hold = plant._bound_hold() if hasattr(plant, "_bound_hold") else plant.step   # MujocoPlant: arrays bound
+    c0, c_end = 0, chunk
     t0 = _time.perf_counter()
-    k_end = T
+    j_end = T_log
     for k in range(T):
-        xk = X[:, k]
+        if k == c_end:                # the next chunk of the reference
+            c0, c_end = k, k + chunk
+            R = reference_chunk(c0)
+        j = k if every == 1 else (k // every if k % every == 0 else scratch)
+        xk = X[:, j]
         read_state(xk)
         if failed_any:
             xk[codes != 0] = np.nan
@@ -249,29 +279,40 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
         if noise is not None:
             np.add(xk, noise[:, k], out=measured)
             xin = measured
-        out = OUT[:, k]
+        out = OUT[:, j]
+        rk = R[:, k - c0]
+        if REF is not R and j != scratch:
+            REF[:, j] = rk
         before = codes.copy() if not single else None
         if fast is not None:
-            fast(xin, R[:, k], out)
+            fast(xin, rk, out)
         else:
-            step(float(t[k]), xin.copy(), R[:, k].copy(), out, gains_log[:, k], bad)
+            step(float(t[k]), xin.copy(), rk.copy(), out, gains_log[:, j], bad)
             if bad.any():
                 fresh = bad & (codes == 0)
                 codes[fresh], values[fresh] = CODE_COMMAND, np.nan
                 bad[:] = False
-        read_speeds(OMA[:, k])
-        if _check(xk, R[:, k, 3, 0], lim, codes, values):
+        read_speeds(OMA[:, j])
+        if _check(xk, rk[:, 3, 0], lim, codes, values):
             if single:
-                n_valid[0] = k + 1
-                k_end = k + 1
+                k_fail[0] = k
+                if j == scratch:      # the failure is always the last row of a single flight's log
+                    j = k // every + 1
+                    for a in (X, OUT, OMA) + ((gains_log,) if gains_log is not None else ()):
+                        a[:, j] = a[:, scratch]
+                    REF[:, j] = rk
+                    time_log[j] = t[k]
+                n_valid[0] = j + 1
+                j_end = j + 1
                 break
             new = (codes != 0) & (before == 0)
             if new.any():
-                n_valid[new] = k + 1
+                k_fail[new] = k
+                n_valid[new] = k // every + 1      # up to the row at or before the failure
                 failed_any = True
                 plant.park(new)
             if (codes != 0).all():
-                k_end = k + 1
+                j_end = k // every + 1
                 break
             out[codes != 0, K.OUT_OMEGA:K.OUT_OMEGA + 4] = plant.params.hover_speed
         if k == T - 1:
@@ -290,8 +331,8 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
         for i in range(N):
             OUT[i, n_valid[i]:] = np.nan
             OMA[i, n_valid[i]:] = np.nan
-    sl = slice(0, k_end)
-    ref_used = R[:, sl].copy()
+    sl = slice(0, j_end)
+    ref_used = REF[:, sl].copy()
     ref_used[:, :, 0, :] = OUT[:, sl, K.OUT_REF:K.OUT_REF + 3]
     ref_used[:, :, 1, :] = OUT[:, sl, K.OUT_REF + 3:K.OUT_REF + 6]
     if fast is not None:
@@ -302,11 +343,10 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
             for i in range(N):
                 gains[i, n_valid[i]:] = np.nan
     status = [_CODES[int(c)] for c in codes]
-    reason = [_reason(int(c), float(v), float(t[n_valid[i] - 1]), limits) for i, (c, v) in
-              enumerate(zip(codes, values))]
-    t_fail = np.array([t[n_valid[i] - 1] if codes[i] else np.nan for i in range(N)])
+    t_fail = np.array([t[k_fail[i]] if codes[i] else np.nan for i in range(N)])
+    reason = [_reason(int(c), float(v), float(t_fail[i]), limits) for i, (c, v) in enumerate(zip(codes, values))]
     log = FlightLog(
-        time=t[sl], state=X[:, sl], reference=ref_used, wrench_cmd=OUT[:, sl, K.OUT_U:K.OUT_U + 4],
+        time=time_log[sl], state=X[:, sl], reference=ref_used, wrench_cmd=OUT[:, sl, K.OUT_U:K.OUT_U + 4],
         wrench_applied=OUT[:, sl, K.OUT_UA:K.OUT_UA + 4], omegas=OUT[:, sl, K.OUT_OMEGA:K.OUT_OMEGA + 4],
         omegas_actual=OMA[:, sl], saturated=OUT[:, sl, K.OUT_SAT] > 0.5,
         gains=gains, lyapunov=OUT[:, sl, K.OUT_V:K.OUT_V + 4],
@@ -314,5 +354,6 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
         wall_time_s=wall,
         meta={"n_valid": n_valid, "controller": controller.name, "control_rate_hz": 1.0 / dt_c,
               "hover_speed": plant.params.hover_speed, "n_substeps": n_sub,
-              "path": "compiled" if fast is not None else "contract"})
+              "path": "compiled" if fast is not None else "contract", "log_every": every,
+              "control_steps": int(k_fail.max() + 1 if single and codes[0] else min(T, k + 1))})
     return log.vehicle(0) if single else log
