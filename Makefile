@@ -1,15 +1,41 @@
 # The README's two commands: `make fly` and `make test`. Each creates .venv when it is missing.
+# PYTHON may name any interpreter (make test PYTHON=python3.13); it must be one of SUPPORTED, the range
+# pyproject.toml declares (requires-python). A .venv made by another Python version is made anew.
 PYTHON ?= python3
+SUPPORTED := 3.10 3.11 3.12 3.13
+SUPPORTED_TEXT := 3.10, 3.11, 3.12 and 3.13
+# dm-control depends on labmaze, which has no wheel for these Pythons and needs Bazel to build. mjquad uses
+# no part of dm_control that imports it (rl.control, suite and mujoco run without it), so here dm-control
+# is installed without its dependencies, at the release that asks for the pinned MuJoCo; pyproject.toml
+# declares its other dependencies for these Pythons.
+DM_CONTROL_NO_DEPS := 3.13
+DM_CONTROL := 1.0.52
 VENV := .venv
 PY := $(VENV)/bin/python
-STAMP := $(VENV)/.installed
+PYVER := $(shell $(PYTHON) -c 'import sys; print("%d.%d" % sys.version_info[:2])' 2>/dev/null)
+STAMP := $(VENV)/.installed-$(PYVER)
 
-.PHONY: fly test venv bench compare clean
+.PHONY: fly test venv bench clean
+
+# Checked when make reads this file, so a wrong interpreter stops make in one line, before anything is made.
+ifneq ($(filter venv fly test bench,$(or $(MAKECMDGOALS),venv)),)
+ifeq ($(PYVER),)
+$(error no Python interpreter '$(PYTHON)'. mjquad supports Python $(SUPPORTED_TEXT): make $(or $(MAKECMDGOALS),venv) PYTHON=python3.X)
+endif
+ifeq ($(filter $(PYVER),$(SUPPORTED)),)
+$(error $(PYTHON) is Python $(PYVER). mjquad supports Python $(SUPPORTED_TEXT): make $(or $(MAKECMDGOALS),venv) PYTHON=python3.X)
+endif
+endif
 
 $(STAMP): pyproject.toml
+	@if [ -x $(PY) ] && [ "$$($(PY) -c 'import sys; print("%d.%d" % sys.version_info[:2])')" != "$(PYVER)" ]; then \
+	  echo "make: $(VENV) was made by another Python version; making it anew with Python $(PYVER)"; rm -rf $(VENV); fi
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e ".[dev,distributed]"
+	case " $(DM_CONTROL_NO_DEPS) " in *" $(PYVER) "*) \
+	  $(PY) -m pip install --quiet --no-deps "dm-control==$(DM_CONTROL)";; esac
+	rm -f $(VENV)/.installed*
 	touch $(STAMP)
 
 venv: $(STAMP)
