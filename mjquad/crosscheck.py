@@ -17,9 +17,9 @@ pass; ``Case.why`` says how. The ingredients:
 - Paper model (§2.4): its rate rows are the exact body-rate equations, so its only error is eta_dot := omega;
   the angle deviation is bounded by int |eta_dot - omega| dt along the true trajectory, an O(A^2) quantity.
 
-Findings measured on MuJoCo 4.0.1 that shape the lagged cases: with the Euler and implicitfast integrators
-MuJoCo's filterexact activation after one step is exactly c + (a - c) e^(-h/tau), with the thrust held at the
-start-of-step activation, which is what AnalyticPlant does. With RK4 the stage activations drive the thrust
+Findings measured on MuJoCo 3.17.0 and 4.0.1 that shape the lagged cases: with the Euler and implicitfast
+integrators MuJoCo's filterexact activation after one step is exactly c + (a - c) e^(-h/tau), with the thrust
+held at the start-of-step activation, which is what AnalyticPlant does. With RK4 the stage activations drive the thrust
 (a continuous lag inside the step), but the step's activation update passes the RK4-weighted act_dot through
 filterexact's factor tau (1 - e^(-h/tau)) as well: the per-step gain is P(x) (1 - e^(-x)), x = h / tau,
 P(x) = 1 - x/2 + x^2/6 - x^3/24, instead of 1 - e^(-x). The motor is then slower (tau_eff = 20.5 ms for
@@ -54,6 +54,11 @@ ARMATURE_BUDGET = 1e-8
 DURATION = 1.0  # s, every open-loop trajectory
 D_SPEED = 10.0  # rad/s, the §8 speed differential d
 DELTA_W2 = 2000.0  # rad^2/s^2, the §8 Omega^2 differential delta
+#: Order of MuJoCo's RK4 in a free body's attitude. MuJoCo 3 advances the quaternion by one exponential map
+#: of the RK4-weighted angular velocity, which drops the second Magnus term h^3/12 w x dw/dt of each step:
+#: second order whenever the rotation axis turns, a global error up to (h^2/12) int |w x dw/dt| dt (measured
+#: on 3.17.0: the error falls 4x per halving of h). MuJoCo 4.0.1 is fourth order there.
+MUJOCO_RK4_ORDER = 4 if int(mujoco.__version__.split(".")[0]) >= 4 else 2
 
 
 @dataclasses.dataclass(frozen=True)
@@ -317,7 +322,7 @@ def activation_gain(x: float, integrator: str) -> float:
 
     euler / implicitfast: the exact 1 - e^-x. rk4: the RK4-weighted act_dot, (ctrl - act) P(x) / tau with
     P(x) = 1 - x/2 + x^2/6 - x^3/24, is passed through filterexact's tau (1 - e^-x) again (measured on
-    MuJoCo 4.0.1; see the module doc): P(x) (1 - e^-x).
+    MuJoCo 3.17.0 and 4.0.1; see the module doc): P(x) (1 - e^-x).
     """
     exact = -math.expm1(-x)
     if integrator == "rk4":
@@ -412,7 +417,9 @@ def _pick(XW, quantity: str) -> np.ndarray:
 
 def _richardson(ctx, kind, man, ideal, integrator, quantity) -> float:
     """Leading-order error estimate of one plant at step h, from the run at h / 2."""
-    order = 4 if ideal and (kind != "mujoco" or integrator == "rk4") else 1
+    order = 1 if not ideal or (kind == "mujoco" and integrator != "rk4") else 4
+    if kind == "mujoco" and order == 4:
+        order = MUJOCO_RK4_ORDER
     a = _pick(_fly(ctx, kind, man, ideal, integrator, 1), quantity)
     b = _pick(_fly(ctx, kind, man, ideal, integrator, 2), quantity)
     return 2 ** order / (2 ** order - 1) * _maxabs(a - b)
@@ -421,6 +428,17 @@ def _richardson(ctx, kind, man, ideal, integrator, quantity) -> float:
 def _body_rates(X: np.ndarray) -> np.ndarray:
     W = S.euler_rate_matrix(X[:, S.PHI], X[:, S.THETA])
     return np.einsum("nij,nj->ni", W, X[:, [S.DPHI, S.DTHETA, S.DPSI]])
+
+
+def rk4_attitude_defect(X: np.ndarray, dt: float, h: float) -> float:
+    """Bound on the attitude error MuJoCo 3's RK4 adds (MUJOCO_RK4_ORDER), rad: (h^2/12) int |w x dw/dt| dt
+    along X ((n+1, 12) states dt s apart, body rates w) at physics step h, s; 0.0 on MuJoCo 4, whose RK4
+    keeps that term."""
+    if MUJOCO_RK4_ORDER == 4:
+        return 0.0
+    w = _body_rates(X)
+    c = np.linalg.norm(np.cross(w, np.gradient(w, dt, axis=0)), axis=1)
+    return h * h / 12 * float(_integral(c, dt)[-1])
 
 
 def _integral(y: np.ndarray, h: float) -> np.ndarray:

@@ -37,6 +37,15 @@ def by_name(results):
     return {r.name: r for r in results}
 
 
+@pytest.fixture(scope="module")
+def rk4_defect():
+    """MuJoCo 3's RK4 attitude error bound along each manoeuvre, rad (0.0 on MuJoCo 4)."""
+    ctx = crosscheck._Context(None)
+    return {man.name: crosscheck.rk4_attitude_defect(crosscheck._fly(ctx, "exact", man, True, None, 1)[0],
+                                                     ctx.h, ctx.h)
+            for man in (crosscheck.SMALL, crosscheck.LARGE)}
+
+
 def _variant(tmp_path: Path, old: str, new: str, count: int = 1) -> Path:
     text = DEFAULT_MODEL.read_text()
     assert text.count(old) >= count, old
@@ -72,13 +81,17 @@ def test_case_names_cover_the_brief(results):
     assert units <= {"m/s^2", "rad/s^2", "ratio", "N", "N m", "rad/s", "rad", "m"}
 
 
-def test_tolerances_are_tight_where_the_models_coincide(by_name):
-    """Same equations: accelerations at round-off, RK4 trajectories at the armature level."""
+def test_tolerances_are_tight_where_the_models_coincide(by_name, rk4_defect):
+    """Same equations: accelerations at round-off, RK4 trajectories at the armature level, plus, on MuJoCo 3,
+    the Magnus term its RK4 drops (crosscheck.MUJOCO_RK4_ORDER): up to (h^2/12) int |w x dw/dt| dt, 3.3e-8 rad
+    on the small manoeuvre (measured 2.6e-8 on 3.17.0, against 2.8e-11 on 4.0.1)."""
     for name, r in by_name.items():
         if name.endswith(("_linear", "_angular")) or name.startswith("wrench"):
             assert r.tolerance < 1e-11, r
-    for name in ("traj_small_rk4_ideal_attitude", "traj_large_rk4_ideal_attitude"):
-        assert by_name[name].tolerance < 1e-8
+    for man in ("small", "large"):
+        r = by_name[f"traj_{man}_rk4_ideal_attitude"]
+        assert r.max_error <= 1e-8 + rk4_defect[man], (r, rk4_defect[man])
+        assert r.tolerance < 1e-8 + 2 * rk4_defect[man], (r, rk4_defect[man])
     assert by_name["traj_small_implicitfast_lagged_rotors"].tolerance < 1e-9  # same discretisation of the lag
 
 
@@ -89,11 +102,12 @@ def test_first_order_tolerance_matches_the_observed_error(by_name):
         assert 0.8 / crosscheck.MARGIN < r.max_error / r.tolerance <= 1.0, r
 
 
-def test_the_paper_model_really_differs_and_the_difference_is_predicted(by_name):
+def test_the_paper_model_really_differs_and_the_difference_is_predicted(by_name, rk4_defect):
     raw = by_name["traj_small_rk4_ideal_paper_attitude"]
     assert raw.max_error > 1e-3  # O(A^2) at A ~ 0.09 rad, open loop
     exact = by_name["traj_small_rk4_ideal_attitude"]
-    assert exact.max_error < 1e-6 * raw.max_error
+    assert rk4_defect["small"] < 1e-5 * raw.max_error  # MuJoCo 3's RK4 defect does not blur the difference
+    assert exact.max_error < 1e-6 * raw.max_error + rk4_defect["small"]
     ident = by_name["traj_small_rk4_ideal_paper_kinematics"]
     assert ident.max_error < 1e-4 * raw.max_error
 

@@ -16,6 +16,7 @@ from test_dynamics import ACC, SECTION8_ROWS, _random_states, body_rate_derivati
 
 from mjquad import DEFAULT_MODEL
 from mjquad import state as S
+from mjquad.crosscheck import rk4_attitude_defect
 from mjquad.errors import InputError
 from mjquad.mixer import Mixer
 from mjquad.params import QuadParams
@@ -243,7 +244,7 @@ def test_motor_lag_is_first_order_exact(kind):
 
 
 def test_motor_lag_under_mujoco_rk4_is_close_to_first_order():
-    """MuJoCo 4.0.1's RK4 advances a filterexact activation with the RK4-weighted rate passed through the
+    """MuJoCo 3.17.0's and 4.0.1's RK4 advances a filterexact activation with the RK4-weighted rate passed through the
     exact filter factor again, an effective tau of ~20.5 ms instead of 20 ms at 1 ms steps (a first-order
     error in the step; see the plant docstring). The default integrator is exact (test above); under RK4 the
     lag stays within 0.5 % of Omega^2 of the exact law over 100 steps (measured 2.9e-3)."""
@@ -371,10 +372,12 @@ def test_analytic_vs_mujoco_default_integrator(tmp_path, ideal):
 
 def test_analytic_vs_mujoco_rk4_ideal():
     """Same RK4, same zero-order hold, same equations: they agree to the armature effect (~1e-9 relative of
-    accelerations below 10 rad/s^2 over 1 s, i.e. ~1e-8) and rounding; measured ~5e-11."""
+    accelerations below 10 rad/s^2 over 1 s, i.e. ~1e-8) and rounding; measured ~5e-11 on MuJoCo 4.0.1. On
+    MuJoCo 3 its RK4 also drops a Magnus term of the attitude (crosscheck.rk4_attitude_defect)."""
     Xa = _fly(AnalyticPlant(ideal=True), SMALL_MANOEUVRE, 2)
     Xm = _fly(MujocoPlant(ideal=True, integrator="rk4"), SMALL_MANOEUVRE, 2)
-    assert np.abs(Xa - Xm).max() < 1e-8
+    defect = rk4_attitude_defect(Xa, PERIOD, 1e-3)
+    assert np.abs(Xa - Xm).max() < 1e-8 + defect, defect
 
 
 def test_omega_r_in_mujoco_matches_mixer(ideal_plant):
