@@ -20,7 +20,7 @@ STAMP := $(VENV)/.installed-$(PYVER)
 # Checked when make reads this file, so a wrong interpreter stops make in one line, before anything is made.
 ifneq ($(filter venv fly test bench,$(or $(MAKECMDGOALS),venv)),)
 ifeq ($(PYVER),)
-$(error no Python interpreter '$(PYTHON)'. mjquad supports Python $(SUPPORTED_TEXT): make $(or $(MAKECMDGOALS),venv) PYTHON=python3.X)
+$(error '$(PYTHON)' does not run as a Python interpreter here. mjquad supports Python $(SUPPORTED_TEXT): make $(or $(MAKECMDGOALS),venv) PYTHON=python3.X)
 endif
 ifeq ($(filter $(PYVER),$(SUPPORTED)),)
 $(error $(PYTHON) is Python $(PYVER). mjquad supports Python $(SUPPORTED_TEXT): make $(or $(MAKECMDGOALS),venv) PYTHON=python3.X)

@@ -10,6 +10,7 @@ from __future__ import annotations
 import importlib.metadata as md
 import itertools
 import math
+import os
 import re
 import shutil
 import subprocess
@@ -160,11 +161,13 @@ def test_make_refuses_an_unsupported_python_in_one_line_before_making_anything(t
     if fake is not None:  # answers the Makefile's version question like an interpreter of that version
         python.write_text(f"#!/bin/sh\necho {fake}\n")
         python.chmod(0o755)
-    run = subprocess.run(["make", "test", f"PYTHON={python}"], cwd=tmp_path, capture_output=True, text=True,
-                         timeout=60, check=False)
+    # as from a shell, not from inside `make test` (whose MAKEFLAGS and MAKELEVEL would reach this make)
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MAKE") and k not in ("MFLAGS", "PYTHON")}
+    run = subprocess.run(["make", "test", f"PYTHON={python}"], cwd=tmp_path, env=env, capture_output=True,
+                         text=True, timeout=60, check=False)
     lines = (run.stdout + run.stderr).strip().splitlines()
     assert run.returncode != 0 and len(lines) == 1, lines
     assert "3.10, 3.11, 3.12 and 3.13" in lines[0] and "PYTHON=" in lines[0]
-    assert (fake or "no Python interpreter") in lines[0]
+    assert (fake or "does not run as a Python interpreter") in lines[0]
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["Makefile", "pyproject.toml"]
                                                                 + (["fakepython"] if fake else []))
