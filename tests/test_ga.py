@@ -264,14 +264,26 @@ def test_sigint_saves_the_checkpoint_and_exits_130(tmp_path):
     out = tmp_path / "ga.json"
     cmd = [sys.executable, str(ROOT / "scripts" / "tune.py"), "--plant", "analytic", "--population", "4",
            "--generations", "100000", "--horizon", "0.2", "--workers", "2", "--out", str(out), "--no-progress"]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
-                            start_new_session=True)
-    ckpt = checkpoint_path(out)
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and not (ckpt.exists() and load_checkpoint(ckpt)[0].generation >= 1):
-        time.sleep(0.2)
-    os.killpg(proc.pid, signal.SIGINT)       # as Ctrl-C does: the whole process group
-    _, err = proc.communicate(timeout=60)
+    # As from a terminal, the tuner must not start with SIGINT ignored: a run started in the background by
+    # a non-interactive shell (`make test &`) ignores it, and an ignored signal stays ignored across exec. A
+    # Python handler here does not: the child starts with the default disposition.
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT,
+                                start_new_session=True)
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    try:
+        ckpt = checkpoint_path(out)
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and not (ckpt.exists() and load_checkpoint(ckpt)[0].generation >= 1):
+            time.sleep(0.2)
+        os.killpg(proc.pid, signal.SIGINT)       # as Ctrl-C does: the whole process group
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:  # a hung tuner must not outlive the test
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
     assert proc.returncode == 130, err
     assert "--resume" in err and "checkpoint saved" in err
     state = load_checkpoint(ckpt)[0]
