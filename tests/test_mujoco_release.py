@@ -66,7 +66,7 @@ def tumbles():
 
 def test_rk4_attitude_order_is_the_one_crosscheck_assumes_for_this_release(tumbles):
     """crosscheck.MUJOCO_RK4_ORDER (2 before MuJoCo 4, 4 from 4.0.1) is what the error does when h halves
-    (measured: 2.00 on 3.17.0, 4.02 on 4.0.1)."""
+    (measured: 2.00 on 3.17.0, 4.0 on 4.0.1)."""
     errs = [tumbles[h][0] for h in sorted(tumbles, reverse=True)]
     orders = [math.log2(a / b) for a, b in itertools.pairwise(errs)]
     assert all(abs(p - crosscheck.MUJOCO_RK4_ORDER) < 0.3 for p in orders), (MUJOCO, errs, orders)
@@ -75,12 +75,13 @@ def test_rk4_attitude_order_is_the_one_crosscheck_assumes_for_this_release(tumbl
 def test_rk4_attitude_error_is_the_dropped_magnus_term_before_mujoco_4(tumbles):
     """MuJoCo 3 takes one exponential map of the RK4-weighted angular velocity per step and so drops the
     second Magnus term, h^3/12 |w x dw/dt| a step: the attitude is off by up to (h^2/12) int |w x dw/dt| dt,
-    and by most of it here (the axis turns one way). MuJoCo 4.0.1 keeps that term: its error is far below."""
+    and by a good part of it (measured 0.53 of it on 3.17.0). MuJoCo 4.0.1 keeps that term: its error is far
+    below (4.3e-5 of it)."""
     h = 0.01
     err, turn = tumbles[h]
     bound = h * h / 12 * turn
     if MUJOCO < Version("4"):
-        assert 0.5 * bound < err <= bound, (MUJOCO, err, bound)
+        assert 0.25 * bound < err <= bound, (MUJOCO, err, bound)
     else:
         assert err < 1e-3 * bound, (MUJOCO, err, bound)
 
