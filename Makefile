@@ -44,6 +44,7 @@ fly: $(STAMP)
 	MUJOCO_GL=$${MUJOCO_GL:-egl} $(PY) scripts/fly.py --tuner fuzzy
 
 test: $(STAMP)
+	$(PY) -m ruff check .
 	MUJOCO_GL=$${MUJOCO_GL:-egl} $(PY) -m pytest -q
 
 bench: $(STAMP)

@@ -11,15 +11,13 @@ neither MuJoCo's renderer, matplotlib nor scikit-fuzzy)::
     from mjquad import (MujocoPlant, AnalyticPlant, simulate, get_scenario, flight_metrics, Command,
                         Controller, Mixer, BacksteppingController, IOFLController, FuzzyGainScheduler, state)
 """
-from __future__ import annotations
-
-import importlib
-from pathlib import Path
+import importlib as _importlib
+from pathlib import Path as _Path
 
 __version__ = "0.2.0"
 
 #: The default vehicle, the one source of physical truth.
-DEFAULT_MODEL = Path(__file__).resolve().parent.parent / "assets" / "quadrotor.xml"
+DEFAULT_MODEL = _Path(__file__).resolve().parent.parent / "assets" / "quadrotor.xml"
 
 #: name -> (module, attribute or None for the module itself)
 _PUBLIC = {
@@ -59,11 +57,11 @@ def __getattr__(name: str):
         module, attr = _PUBLIC[name]
     except KeyError:
         raise AttributeError(f"module 'mjquad' has no attribute {name!r}") from None
-    mod = importlib.import_module(module)
+    mod = _importlib.import_module(module)
     value = mod if attr is None else getattr(mod, attr)
     globals()[name] = value
     return value
 
 
 def __dir__():
-    return sorted(set(globals()) | set(_PUBLIC))
+    return sorted(__all__)

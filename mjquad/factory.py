@@ -107,10 +107,15 @@ def default_control_rate(plant, ideal: bool, requested: float | None = None) -> 
 
 
 def load_object(path: str):
-    """The attribute named by 'package.module:attr' (the module found on sys.path); InputError otherwise."""
+    """The attribute named by 'package.module:attr' (the module found on sys.path, where the current folder
+    is added last); InputError otherwise."""
     if not isinstance(path, str) or path.count(":") != 1 or not all(path.split(":")):
         raise InputError(f"expected 'module:attribute', got {path!r}")
     mod_name, attr = path.split(":")
+    import os
+    import sys
+    if os.getcwd() not in sys.path and "" not in sys.path:   # the current folder, as `python -m` would
+        sys.path.append(os.getcwd())
     try:
         module = importlib.import_module(mod_name)
     except ImportError as exc:

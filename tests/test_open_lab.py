@@ -266,3 +266,64 @@ def test_public_api_names_resolve():
         assert getattr(mjquad, name) is not None, name
     with pytest.raises(AttributeError):
         mjquad.no_such_thing  # noqa: B018
+
+
+# --------------------------------------------------------------------------------- a user's mistakes
+BUGGY = textwrap.dedent('''
+    import numpy as np
+    from mjquad import Command
+
+
+    class Buggy:
+        name = "buggy"
+
+        def __init__(self, params):
+            pass
+
+        def reset(self, n_vehicles, *, dt):
+            self.k = 0
+
+        def compute(self, t, X, ref):
+            self.k += 1
+            if self.k > 3:
+                raise ZeroDivisionError("the user's bug")
+            return Command(wrench=np.tile([6.4, 0.0, 0.0, 0.0], (len(X), 1)))
+
+
+    class OldReset:
+        name = "old-reset"
+
+        def __init__(self, params):
+            pass
+
+        def reset(self, n_vehicles):
+            pass
+
+        def compute(self, t, X, ref):
+            return None
+''')
+
+
+@pytest.mark.parametrize("cls, words", [("Buggy", "compute() raised ZeroDivisionError: the user's bug at"),
+                                        ("OldReset", "reset must accept reset(n_vehicles, *, dt)")])
+def test_a_users_bug_is_one_line_naming_the_controller(tmp_path, cls, words):
+    (tmp_path / "buggy_ctrl.py").write_text(BUGGY)
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "fly.py"), "--controller", f"buggy_ctrl:{cls}",
+                           "--scenario", "hover", "--no-video", "--out", str(tmp_path / "o")],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=120, check=False)
+    assert proc.returncode == 2, proc.stderr
+    assert words in proc.stderr and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def test_the_current_folder_is_searched_for_module_class(tmp_path):
+    """From the folder holding the module, without PYTHONPATH (the README says the current folder counts)."""
+    (tmp_path / "my_lab_controllers.py").write_text(USER_MODULE)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "fly.py"), "--controller",
+                           "my_lab_controllers:HoverPD", "--scenario", "hover", "--duration", "0.5", "--no-video",
+                           "--out", str(tmp_path / "o")], capture_output=True, text=True, cwd=tmp_path, env=env,
+                          timeout=120, check=False)
+    assert proc.returncode == 0, proc.stderr
+    s = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert s["config"]["tuner"] is None and s["path"] == "contract"

@@ -176,6 +176,8 @@ def summarize(cfg: FlightConfig, b: Built, log: FlightLog) -> dict:
             m["metrics"][ch] = {k: None for k in m["metrics"][ch]}
         m["position_rms_m"] = None
         conf["uncontrolled"] = ["x", "y"]
+    if not is_builtin(cfg.controller):
+        conf["tuner"] = None
     every = int(log.meta.get("log_every", 1))
     conf.update(log_every=every, log_rate_hz=b.control_rate / every, log_rows=int(len(log.time)))
     missing = [c for i, c in enumerate(S.CHANNEL_NAMES) if not np.isfinite(log.reference[:, i, 0]).any()]
@@ -233,8 +235,10 @@ def run(cfg: FlightConfig, *, stdout=None) -> int:
         check_writable_folder(video.parent, "the video's folder")
     t0 = time.perf_counter()
     log = simulate(b.plant, b.controller, b.scenario, duration=b.duration, control_rate=b.control_rate)
-    title = f"{cfg.controller} · {cfg.tuner} gains · {cfg.scenario}" + (" · ideal plant" if cfg.ideal else "")
-    log.meta.update(controller=cfg.controller, tuner=cfg.tuner, scenario=cfg.scenario, label=title)
+    tuner = cfg.tuner if is_builtin(cfg.controller) else None      # a user's controller brings its own gains
+    title = (f"{cfg.controller} · {tuner + ' gains · ' if tuner else ''}{cfg.scenario}"
+             + (" · ideal plant" if cfg.ideal else ""))
+    log.meta.update(controller=cfg.controller, tuner=tuner or "", scenario=cfg.scenario, label=title)
     summary = summarize(cfg, b, log)
     write_outputs(out, summary, log, omega_max=b.plant.params.omega_max, title=title)
     print(table(summary), file=stdout)

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
+from pathlib import Path
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -142,10 +143,38 @@ def check_controller(controller) -> None:
     """InputError unless ``controller`` has the contract's members (a name, callable reset and compute)."""
     missing = [m for m in ("reset", "compute") if not callable(getattr(controller, m, None))]
     name = getattr(controller, "name", None)
+    kind = type(controller).__name__
     if missing or not isinstance(name, str) or not name:
         what = ", ".join(missing + ([] if isinstance(name, str) and name else ["name (a non-empty str)"]))
-        raise InputError(f"{type(controller).__name__} is not a controller: it lacks {what} (see "
+        raise InputError(f"{kind} is not a controller: it lacks {what} (see "
                          "mjquad.Controller: name, reset(n_vehicles, *, dt), compute(t, X, ref) -> Command)")
+    if not _accepts(controller.reset, 1, dt=0.002):
+        raise InputError(f"controller {name!r}: reset must accept reset(n_vehicles, *, dt), got "
+                         f"reset{_signature(controller.reset)}")
+    if not _accepts(controller.compute, 3):
+        raise InputError(f"controller {name!r}: compute must accept compute(t, X, ref), got "
+                         f"compute{_signature(controller.compute)}")
+
+
+def _signature(fn) -> str:
+    try:
+        return str(inspect.signature(fn))
+    except (TypeError, ValueError):
+        return "(?)"
+
+
+def _accepts(fn, n: int, **keywords) -> bool:
+    """Whether fn (a bound method) can be called with n positional arguments and the keywords (an
+    unreadable signature, e.g. of a compiled callable: yes)."""
+    try:
+        sig = inspect.signature(fn)
+    except (TypeError, ValueError):
+        return True
+    try:
+        sig.bind(*range(n), **keywords)
+    except TypeError:
+        return False
+    return True
 
 
 def takes_keyword(fn, keyword: str) -> bool:
@@ -156,6 +185,19 @@ def takes_keyword(fn, keyword: str) -> bool:
         return False
     return any(p.kind is p.VAR_KEYWORD or (p.name == keyword and p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD))
                for p in params)
+
+
+class ControllerError(InputError):
+    """A user's controller raised an exception (its type, message and where are in the text; the original
+    exception is the __cause__)."""
+
+
+def raised(name: str, method: str, exc: Exception) -> ControllerError:
+    """The ControllerError for an exception raised inside controller ``name``'s ``method``."""
+    import traceback
+    tb = traceback.extract_tb(exc.__traceback__)
+    where = f" at {Path(tb[-1].filename).name}:{tb[-1].lineno}" if tb else ""
+    return ControllerError(f"controller {name!r}: {method}() raised {type(exc).__name__}: {exc}{where}")
 
 
 def as_command(obj, n_vehicles: int, name: str) -> Command:

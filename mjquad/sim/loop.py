@@ -24,7 +24,7 @@ from collections.abc import Callable, Sequence
 import numpy as np
 
 from mjquad.controllers import kernel as K
-from mjquad.controllers.contract import Applied, Command, as_command, check_controller, takes_keyword
+from mjquad.controllers.contract import Applied, Command, as_command, check_controller, raised, takes_keyword
 from mjquad.errors import InputError
 from mjquad.plant import hover_state
 from mjquad.plant.perturbations import Disturbance
@@ -89,6 +89,8 @@ class _ContractStep:
             msg = str(exc)
             raise InputError(msg if msg.startswith(f"controller {self.name!r}") else
                              f"controller {self.name!r}: {msg}") from None
+        except Exception as exc:       # a bug in the controller: one line naming it, the cause chained
+            raise raised(self.name, "compute", exc) from exc
         mixer, W = self.mixer, self.W
         if cmd.wrench is not None:
             W[:] = cmd.wrench
@@ -137,8 +139,13 @@ class _ContractStep:
                                  f"{gains.shape[-1]}) over a flight, got {G} after {self.n_gains[0]}")
             gains[:, :G] = cmd.gains
         if self.observe is not None:
-            self.observe(Applied(t, out[:, K.OUT_OMEGA:K.OUT_OMEGA + 4].copy(),
-                                 out[:, K.OUT_UA:K.OUT_UA + 4].copy(), out[:, K.OUT_SAT] > 0.5))
+            try:
+                self.observe(Applied(t, out[:, K.OUT_OMEGA:K.OUT_OMEGA + 4].copy(),
+                                     out[:, K.OUT_UA:K.OUT_UA + 4].copy(), out[:, K.OUT_SAT] > 0.5))
+            except InputError:
+                raise
+            except Exception as exc:
+                raise raised(self.name, "observe", exc) from exc
 
 
 #: Widest gain vector a contract controller may report (the built-ins report 8).
@@ -250,7 +257,12 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
         gains_log = np.full((N, rows, MAX_GAINS), np.nan)
         n_gains: list = []
         step = _ContractStep(controller, mixer, N, loop_flags, n_gains)
-    controller.reset(N, dt=dt_c, **reset_kw)
+    try:
+        controller.reset(N, dt=dt_c, **reset_kw)
+    except InputError:
+        raise
+    except Exception as exc:
+        raise raised(controller.name, "reset", exc) from exc
     if fast is not None:
         fast = fast(mixer)            # bound to this reset's arrays
     codes = np.zeros(N, dtype=np.int64)
