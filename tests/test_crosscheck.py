@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from mjquad import DEFAULT_MODEL
+from mjquad.errors import ModelError
 from mjquad.vehicle.params import QuadParams
 from mjquad.verify import crosscheck
 
@@ -166,14 +167,11 @@ def test_closed_forms_reproduce_section_8(name, lin, ang, digits):
 
 
 # --- the cases catch a wrong vehicle ---------------------------------------------------------------------
-def test_a_tilted_rotor_thrust_fails_the_hover_and_wrench_cases(tmp_path):
-    # params only checks hub positions, so a site rotated by 0.01 rad compiles; its thrust has an x part
+def test_a_tilted_rotor_thrust_is_refused_before_any_case_runs(tmp_path):
+    # a site rotated by 0.01 rad gives its thrust an x part: the vehicle reader refuses it (issue 12)
     path = _variant(tmp_path, '<site name="hub1" pos="-0.23 0 0"', '<site name="hub1" pos="-0.23 0 0" euler="0.01 0 0"')
-    res = {r.name: r for r in crosscheck.run_all(path, names=["hover_level_linear", "wrench_force",
-                                                               "wrench_torque", "roll_diff_angular"])}
-    assert not res["hover_level_linear"].passed
-    assert not res["wrench_force"].passed and not res["wrench_torque"].passed
-    assert not res["roll_diff_angular"].passed
+    with pytest.raises(ModelError, match="rotor1.*z axis"):
+        crosscheck.run_all(path, names=["hover_level_linear", "wrench_force"])
 
 
 def test_a_small_rotor_armature_fails_the_armature_budget(tmp_path):

@@ -10,6 +10,7 @@ import math
 import re
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from mjquad import DEFAULT_MODEL
@@ -105,8 +106,17 @@ def test_hover_speed_and_limits_section_3(params):
     assert params.motor_tau == pytest.approx(0.02, rel=1e-12)
 
 
-def test_spin_signs_choice_c2():
+def test_spin_signs_choice_c2(params):
     assert SPIN_SIGNS == (-1.0, 1.0, -1.0, 1.0)   # rotors 1, 3 clockwise seen from above
+    assert params.spin_signs == SPIN_SIGNS        # read from the signs of the gears' drag moments
+
+
+@pytest.mark.parametrize("old,new", [("quad", "airframe"), ("spin1", "axle1"), ("hub2", "hubB"),
+                                     ("rotor3", "prop_c")])
+def test_renamed_elements_give_the_same_vehicle(tmp_path, params, old, new):
+    """The vehicle is found by structure: names are free (issue 12)."""
+    got = QuadParams.from_mjcf(write_variant(tmp_path, _rename_everywhere(BASE_XML, old, new)))
+    assert got == params
 
 
 def test_params_are_frozen_and_replace_returns_a_new_value(params):
@@ -194,18 +204,23 @@ BROKEN = {
     "truncated": (lambda t: t[: len(t) // 2], ()),
     "not_xml": (lambda t: "this is not xml at all {", ()),
     "wrong_root": (lambda t: "<robot name='x'/>", ()),
-    "no_actuator_rotor3": (lambda t: _remove_actuator(t, 3), ("rotor3",)),
-    "no_site_hub2": (lambda t: _rename_everywhere(t, "hub2", "hubB"), ("hub2",)),
-    "no_joint_spin1": (lambda t: _rename_everywhere(t, "spin1", "axle1"), ("spin1",)),
-    "no_body_quad": (lambda t: _rename_everywhere(t, "quad", "frame"), ("quad",)),
+    "no_actuator_rotor3": (lambda t: _remove_actuator(t, 3), ("3 thrust actuators", "exactly 4")),
+    "no_free_body": (lambda t: sub_once(r'<freejoint name="root"/>', "", sub_once(r"<keyframe>.*</keyframe>", "", t,
+                                                                                   flags=re.DOTALL)),
+                     ("free-floating body",)),
     "no_ctrlrange": (lambda t: sub_once(r'(name="rotor1"[^>]*?) ctrlrange="[^"]*"', r"\1", t), ("rotor1", "ctrlrange")),
     "zero_kd": (lambda t: sub_once(r'(name="rotor2"[^>]*?)gear="0 0 3\.13e-5 0 0 -7\.5e-7"', r'\1gear="0 0 3.13e-5 0 0 0"', t),
                 ("rotor2", "gear")),
-    "wrong_drag_sign": (lambda t: sub_once(r'(name="rotor1"[^>]*?)gear="0 0 3\.13e-5 0 0 7\.5e-7"',
-                                           r'\1gear="0 0 3.13e-5 0 0 -7.5e-7"', t), ("rotor1", "gear")),
-    "unequal_kp": (lambda t: sub_once(r'(name="rotor4"[^>]*?)gear="0 0 3\.13e-5', r'\1gear="0 0 3.2e-5', t), ("kp",)),
-    "hub_off_layout": (lambda t: sub_once(r'<site name="hub3" pos="0\.23 0 0"', '<site name="hub3" pos="0.23 0.05 0"', t),
-                       ("hub3",)),
+    # rotors 1, 2 (adjacent) spin alike, and so do 3, 4: yaw is tied to roll and pitch
+    "adjacent_alike": (lambda t: sub_once(r'(name="rotor3"[^>]*?)gear="0 0 3\.13e-5 0 0 7\.5e-7"',
+                                          r'\1gear="0 0 3.13e-5 0 0 -7.5e-7"',
+                                          sub_once(r'(name="rotor2"[^>]*?)gear="0 0 3\.13e-5 0 0 -7\.5e-7"',
+                                                   r'\1gear="0 0 3.13e-5 0 0 7.5e-7"', t)),
+                       ("rank-deficient", "yaw torque", "roll torque", "pitch torque", "independently")),
+    "tilted_thrust": (lambda t: sub_once(r'<site name="hub1" pos="-0\.23 0 0"', '<site name="hub1" pos="-0.23 0 0" '
+                                         'euler="0.01 0 0"', t), ("rotor1", "z axis")),
+    "actuator_off_vehicle": (lambda t: sub_once('site="hub4"', 'site="ground"', sub_once(
+        r'(<camera name="overview")', r'<site name="ground"/>\1', t)), ("rotor4", "do not act on a site of the vehicle")),
     "gravity_up": (lambda t: sub_once(r'gravity="0 0 -9\.81"', 'gravity="0 0 9.81"', t), ("gravity",)),
 }
 
@@ -252,9 +267,13 @@ def test_from_model_with_prefix_reads_a_named_vehicle():
     """Composed scenes name their vehicles 'v0/...': from_model(prefix=) finds each, a wrong prefix fails."""
     model = compose(DEFAULT_MODEL, 2)
     base = QuadParams.from_mjcf()
+    scalars = [f.name for f in dataclasses.fields(QuadParams) if isinstance(getattr(base, f.name), float)]
     for prefix in ("v0/", "v1/"):   # v1 sits 1 m away: the composite is about its own centre of mass
-        got = dataclasses.asdict(QuadParams.from_model(model, prefix=prefix))
-        assert got == pytest.approx(dataclasses.asdict(base), rel=1e-12)
+        got = QuadParams.from_model(model, prefix=prefix)
+        assert {k: getattr(got, k) for k in scalars} == pytest.approx({k: getattr(base, k) for k in scalars},
+                                                                      rel=1e-12)
+        assert got.rotor_pos is None and got.actuator == "speed"   # the + layout of choice C2, recognised
+        np.testing.assert_allclose(got.allocation, base.allocation, rtol=1e-12)
     with pytest.raises(ModelError) as info:
         QuadParams.from_model(model, prefix="v2/", source="scene.xml")
-    assert "scene.xml" in str(info.value) and "v2/quad" in str(info.value)
+    assert "scene.xml" in str(info.value) and "v2/" in str(info.value)

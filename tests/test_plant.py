@@ -436,12 +436,14 @@ def test_a_free_joint_with_another_name_is_found_by_type(tmp_path):
 
 
 def test_a_foreign_mjcf_is_an_input_error_with_exit_2(tmp_path):
-    """A vehicle without mjquad's rotor hinges: one line, exit 2 (not a KeyError traceback)."""
+    """A model without a free-floating vehicle: one line, exit 2 (not a KeyError traceback)."""
+    import re
     import subprocess
     import sys
     text = DEFAULT_MODEL.read_text()
     path = tmp_path / "foreign.xml"
-    path.write_text(text.replace('name="spin1"', 'name="propeller_a"'))
+    path.write_text(re.sub(r"<keyframe>.*</keyframe>", "", text.replace('<freejoint name="root"/>', ""),
+                           flags=re.DOTALL))
     with pytest.raises(InputError):
         MujocoPlant(path)
     proc = subprocess.run([sys.executable, str(DEFAULT_MODEL.parent.parent / "scripts" / "fly.py"), "--model",

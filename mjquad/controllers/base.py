@@ -20,7 +20,7 @@ from mjquad.controllers.gains import DEFAULT_POSITION, check_gains
 from mjquad.controllers.position import command_filter
 from mjquad.errors import InputError
 from mjquad.vehicle.mixer import Mixer
-from mjquad.vehicle.params import SPIN_SIGNS, QuadParams
+from mjquad.vehicle.params import QuadParams
 
 _NO_TABLE = np.zeros((2, 2))
 
@@ -57,7 +57,7 @@ class CompiledController:
         self.filter_omega = filter_omega
         self.filter_zeta = float(filter_zeta)
         p = params
-        self._pv = np.array([p.mass, p.g, p.a1, p.a2, p.a3, p.a4, p.a5, p.b1, p.b2, p.b3, *SPIN_SIGNS, p.arm])
+        self._pv = np.array([p.mass, p.g, p.a1, p.a2, p.a3, p.a4, p.a5, p.b1, p.b2, p.b3, *p.spin_signs, p.arm])
         self._min_cos = float(min_cos)
         rows = [a.shape[0] for a in (self.gains, self.position_gains) if a.ndim == 2]
         self.reset(rows[0] if rows else 1)

@@ -58,14 +58,14 @@ class AnalyticPlant(_PlantBase):
 
     def park(self, mask: np.ndarray) -> None:
         self._X[mask] = _parked(self._X[mask])
-        self._w[mask] = self.params.hover_speed ** 2
+        self._w[mask] = self.params.hover_commands
 
     def reset(self, X: np.ndarray | None = None, omegas: np.ndarray | None = None) -> None:
         """Set the state (default: hover at 1 m) and the rotor speeds (default: hover speed), time 0; no
         external force."""
         self._force = np.zeros((self.n_vehicles, 3))
         self._X = self._batch(X, S.SIZE, hover_state(), "X").copy()
-        self._w = self._w_cmd(self._batch(omegas, 4, np.full(4, self.params.hover_speed), "omegas")).copy()
+        self._w = self._w_cmd(self._batch(omegas, 4, self.params.hover_speeds, "omegas")).copy()
         self._steps = 0
 
     def apply_force(self, force: np.ndarray) -> None:

@@ -13,7 +13,7 @@ from mjquad.plant.base import _parked, _PlantBase, hover_state
 from mjquad.plant.perturbations import Perturbation
 from mjquad.vehicle import state as S
 from mjquad.vehicle.model import compose
-from mjquad.vehicle.params import ROTORS, SPIN_SIGNS, QuadParams, load_model
+from mjquad.vehicle.params import QuadParams, find_vehicle, load_model
 
 
 @numba.njit(cache=True)
@@ -30,6 +30,17 @@ def _prepare(omegas, ctrl, act, spin, signs, w_max, ideal, gyro):
                 if ideal:
                     act[n, i] = ctrl[n, i]
             spin[n, i] = signs[i] * np.sqrt(act[n, i]) if gyro else 0.0
+
+def _com_shift(qpos: np.ndarray, qvel: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(R c, R (omega x c)) (N, 3) each, world frame: centre of mass minus body origin and its velocity, for
+    free-joint qpos (N, 7), qvel (N, 6) (omega in the body frame) and the body-frame offset c (3,), m."""
+    w, x, y, z = (qpos[:, i] for i in range(3, 7))
+    R = np.empty((qpos.shape[0], 3, 3))
+    R[:, 0] = np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], axis=-1)
+    R[:, 1] = np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], axis=-1)
+    R[:, 2] = np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], axis=-1)
+    return R @ c, np.einsum("nij,nj->ni", R, np.cross(qvel[:, 3:6], c))
+
 
 class MujocoPlant(_PlantBase):
     """The vehicle of an MJCF file simulated by MuJoCo.
@@ -74,47 +85,47 @@ class MujocoPlant(_PlantBase):
         self.reset()
 
     def _layout(self, prefixes: list[str]) -> None:
-        """Find each vehicle's coordinates by name and check they form regular blocks, then keep views."""
+        """Find each vehicle by structure (:func:`find_vehicle`) and check the vehicles form regular blocks of
+        qpos, qvel, ctrl and act, then keep views."""
         m = self.model
         qadr, vadr, sadr, cadr, aadr = [], [], [], [], []
         for p in prefixes:
-            body = m.body(p + "quad").id
-            free = [j for j in range(m.njnt) if m.jnt_bodyid[j] == body and m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE]
-            if len(free) != 1:
-                raise ModelError(f"{self.model_path}: body '{p}quad' needs exactly one free joint, found {len(free)}")
-            qadr.append(m.jnt_qposadr[free[0]])
-            vadr.append(m.jnt_dofadr[free[0]])
-            try:
-                sadr.append([m.jnt_dofadr[m.joint(f"{p}spin{i}").id] for i in ROTORS])
-                ids = [m.actuator(f"{p}rotor{i}").id for i in ROTORS]
-            except KeyError as exc:
-                raise ModelError(f"{self.model_path}: {exc.args[0] if exc.args else exc} (mjquad needs the rotor "
-                                 "hinges spin1..4 and actuators rotor1..4 of assets/quadrotor.xml)") from None
-            cadr.append(ids)
-            aadr.append([m.actuator_actadr[a] for a in ids])
+            v = find_vehicle(m, prefix=p, source=str(self.model_path))
+            qadr.append(m.jnt_qposadr[v.joint])
+            vadr.append(m.jnt_dofadr[v.joint])
+            sadr.append([m.jnt_dofadr[j] for j in v.rotor_joints])
+            cadr.append(list(v.actuators))
+            aadr.append([m.actuator_actadr[a] for a in v.actuators])
         N = self.n_vehicles
         qs, vs = m.nq // N, m.nv // N
         expect_q = [i * qs for i in range(N)]
         expect_v = [i * vs for i in range(N)]
-        sp = np.array(sadr) - np.array(expect_v)[:, None]
-        ok = (qadr == expect_q and vadr == expect_v and np.all(sp == sp[0]) and m.nu == 4 * N
+        rotors = bool(sadr[0])
+        sp = np.array(sadr) - np.array(expect_v)[:, None] if rotors else np.zeros((N, 0), dtype=int)
+        ok = (qadr == expect_q and vadr == expect_v and m.nu == 4 * N
               and np.all(np.array(cadr) == np.arange(4 * N).reshape(N, 4))
-              and list(sp[0]) == list(range(sp[0][0], sp[0][0] + 4)))
+              and (not rotors or (np.all(sp == sp[0]) and list(sp[0]) == list(range(sp[0][0], sp[0][0] + 4)))))
         self._lagged = bool(m.na == 4 * N and np.all(np.array(aadr) == np.arange(4 * N).reshape(N, 4)))
         if not ok or (m.na not in (0, 4 * N)):
             raise ModelError(f"{self.model_path}: the vehicle must be the only free body, with its free joint "
-                             "first, then the hinges spin1..4, and actuators rotor1..4 (the layout of "
-                             "assets/quadrotor.xml)")
+                             "first, then its rotor hinges (if any) in the order of its four thrust actuators, "
+                             "and no other actuators or joints")
         d = self.data
         self._qpos = d.qpos.reshape(N, qs)[:, :7]
         self._qvel = d.qvel.reshape(N, vs)[:, :6]
-        s0 = sp[0][0]
-        self._spin = d.qvel.reshape(N, vs)[:, s0:s0 + 4]
+        if rotors:
+            s0 = sp[0][0]
+            self._spin = d.qvel.reshape(N, vs)[:, s0:s0 + 4]
+        else:   # no rotor bodies: nothing spins (Jr = 0), the hinge speeds are kept in a scratch array
+            self._spin = np.zeros((N, 4))
+        self.rotor_bodies = rotors
         self._ctrl = d.ctrl.reshape(N, 4)
         self._act = d.act.reshape(N, 4) if self._lagged else self._ctrl
-        self._signs = np.array(SPIN_SIGNS)
-        self._xfrc_ids = np.array([m.body(p + "quad").id for p in prefixes])   # found above
+        self._signs = np.array(self.params.spin_signs)
+        self._xfrc_ids = np.array([find_vehicle(m, prefix=p).body for p in prefixes])
         self._w_max = self.params.omega_max ** 2
+        self._com = np.array(self.params.com_offset)
+        self._shifted = bool(np.any(self._com != 0.0))
 
     # --- interface ----------------------------------------------------------------------------------
     @property
@@ -123,12 +134,17 @@ class MujocoPlant(_PlantBase):
 
     @property
     def state(self) -> np.ndarray:
+        """The paper state (12,) or (N, 12): the position and velocity are those of the centre of mass."""
         X = np.empty((self.n_vehicles, S.SIZE))
-        S._from_mujoco(self._qpos, self._qvel, X)
+        self.read_state(X)
         return self._shape_out(X)
 
     def read_state(self, out: np.ndarray) -> None:
         S._from_mujoco(self._qpos, self._qvel, out)
+        if self._shifted:   # the free joint holds the body origin; the state holds the centre of mass
+            dp, dv = _com_shift(self._qpos, self._qvel, self._com)
+            out[:, [S.X, S.Y, S.Z]] += dp
+            out[:, [S.DX, S.DY, S.DZ]] += dv
 
     def read_rotor_speeds(self, out: np.ndarray) -> None:
         np.sqrt(self._act, out=out)
@@ -140,16 +156,22 @@ class MujocoPlant(_PlantBase):
 
     def park(self, mask: np.ndarray) -> None:
         qpos, qvel = S.to_mujoco(_parked(self.state.reshape(-1, S.SIZE)[mask]))
+        if self._shifted:
+            qpos[:, :3] -= _com_shift(qpos, qvel, self._com)[0]
         self._qpos[mask] = qpos
         self._qvel[mask] = qvel
-        self._act[mask] = self.params.hover_speed ** 2
+        self._act[mask] = self.params.hover_commands
 
     def reset(self, X: np.ndarray | None = None, omegas: np.ndarray | None = None) -> None:
         """Set the state (default: hover at 1 m) and the actual rotor speeds (default: hover speed), time 0."""
         X = self._batch(X, S.SIZE, hover_state(), "X")
-        om = self._batch(omegas, 4, np.full(4, self.params.hover_speed), "omegas")
+        om = self._batch(omegas, 4, self.params.hover_speeds, "omegas")
         mujoco.mj_resetData(self.model, self.data)
         qpos, qvel = S.to_mujoco(X)
+        if self._shifted:
+            dp, dv = _com_shift(qpos, qvel, self._com)
+            qpos[:, :3] -= dp
+            qvel[:, :3] -= dv
         self._qpos[:] = qpos
         self._qvel[:] = qvel
         w = self._w_cmd(om)

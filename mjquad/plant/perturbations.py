@@ -13,7 +13,7 @@ import mujoco
 import numpy as np
 
 from mjquad.errors import InputError
-from mjquad.vehicle.params import ROTORS
+from mjquad.vehicle.params import _in_subtree, find_vehicle
 
 
 @dataclasses.dataclass(frozen=True)
@@ -33,12 +33,13 @@ class Perturbation:
         if self.mass_scale <= 0 or self.inertia_scale <= 0 or min(self.thrust_scale) < 0:
             raise InputError(f"perturbation scales must be positive, got {self}")
         for p in prefixes:
-            for name in ["quad"] + [f"rotor{i}" for i in ROTORS]:
-                b = model.body(p + name).id
-                model.body_mass[b] *= self.mass_scale
-                model.body_inertia[b] *= self.inertia_scale
-            for i, s in zip(ROTORS, self.thrust_scale):
-                model.actuator_gear[model.actuator(f"{p}rotor{i}").id, [2, 5]] *= s
+            v = find_vehicle(model, prefix=p)
+            for b in range(model.nbody):      # the vehicle body and its subtree (rotor bodies)
+                if _in_subtree(model, b, v.body):
+                    model.body_mass[b] *= self.mass_scale
+                    model.body_inertia[b] *= self.inertia_scale
+            for a, s in zip(v.actuators, self.thrust_scale):
+                model.actuator_gear[a, [2, 5]] *= s
         mujoco.mj_setConst(model, mujoco.MjData(model))
 
 

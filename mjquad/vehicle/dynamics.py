@@ -4,8 +4,10 @@ Both take the paper state X (..., 12) (layout in mjquad.vehicle.state) and rotor
 and return dX/dt (..., 12). Thrust and moments come from the one mixer matrix (mjquad.vehicle.mixer).
 
 - exact_derivative: the rigid body MuJoCo integrates: m r'' = -m g e3 + R [0, 0, U1],
-  J w' = tau - w x J w - w x (Jr Omega_r e3), eta'' = W^-1 (w' - W' eta').
-- paper_derivative: the corrected small-angle Euler-rate form of the paper (§2.4, ENU).
+  J w' = tau - w x J w - w x (Jr Omega_r e3), eta'' = W^-1 (w' - W' eta'), with the full inertia tensor J
+  (products of inertia included) and r the centre of mass.
+- paper_derivative: the corrected small-angle Euler-rate form of the paper (§2.4, ENU); it keeps the
+  diagonal of J only (what the controllers cancel): the products of inertia are neglected.
 """
 from __future__ import annotations
 
@@ -13,16 +15,16 @@ from collections.abc import Callable
 
 import numpy as np
 
-from mjquad.vehicle.mixer import mixer_matrix
-from mjquad.vehicle.params import SPIN_SIGNS, QuadParams
+from mjquad.vehicle.mixer import matrices
+from mjquad.vehicle.params import QuadParams
 
 Derivative = Callable[[np.ndarray, np.ndarray, QuadParams], np.ndarray]
 
 
 def _inputs(omegas: np.ndarray, params: QuadParams) -> tuple[np.ndarray, np.ndarray]:
     omegas = np.asarray(omegas, dtype=float)
-    U = np.square(omegas) @ mixer_matrix(params.kp, params.kd).T
-    return U, omegas @ np.array(SPIN_SIGNS)
+    U = np.square(omegas) @ matrices(params)[2].T
+    return U, omegas @ np.array(params.spin_signs)
 
 
 def _translation(X, U1, params, out):
@@ -56,7 +58,8 @@ def paper_derivative(X: np.ndarray, omegas: np.ndarray, params: QuadParams, *, g
 
 
 def exact_derivative(X: np.ndarray, omegas: np.ndarray, params: QuadParams, *, gyro: bool = True) -> np.ndarray:
-    """Exact rigid-body model (§2.3), the equations MuJoCo integrates for the vehicle of assets/quadrotor.xml."""
+    """Exact rigid-body model (§2.3), the equations MuJoCo integrates for the vehicle of an MJCF (the state's
+    position is the centre of mass)."""
     X = np.asarray(X, dtype=float)
     U, Wr = _inputs(omegas, params)
     if not gyro:
@@ -70,10 +73,19 @@ def exact_derivative(X: np.ndarray, omegas: np.ndarray, params: QuadParams, *, g
     r = -sf * dth + cf * ct * dpsi
     Ixx, Iyy, Izz, Jr = params.Ixx, params.Iyy, params.Izz, params.Jr
     tx, ty, tz = params.arm * U[..., 1], params.arm * U[..., 2], U[..., 3]
-    # J w' = tau - w x (J w) - w x (Jr Omega_r e3)
-    dp = (tx - (q * r * Izz - r * q * Iyy) - q * Jr * Wr) / Ixx
-    dq = (ty - (r * p * Ixx - p * r * Izz) + p * Jr * Wr) / Iyy
-    dr = (tz - (p * q * Iyy - q * p * Ixx)) / Izz
+    if any(params.products):   # the full tensor: w' = J^-1 (tau - w x (J w) - w x (Jr Omega_r e3))
+        w = np.stack(np.broadcast_arrays(p, q, r), axis=-1)
+        J = params.inertia
+        tau = np.stack(np.broadcast_arrays(tx, ty, tz), axis=-1)
+        h = w @ J.T
+        h[..., 2] = h[..., 2] + Jr * Wr
+        dw = (tau - np.cross(w, h)) @ np.linalg.inv(J).T
+        dp, dq, dr = dw[..., 0], dw[..., 1], dw[..., 2]
+    else:
+        # J w' = tau - w x (J w) - w x (Jr Omega_r e3)
+        dp = (tx - (q * r * Izz - r * q * Iyy) - q * Jr * Wr) / Ixx
+        dq = (ty - (r * p * Ixx - p * r * Izz) + p * Jr * Wr) / Iyy
+        dr = (tz - (p * q * Iyy - q * p * Ixx)) / Izz
     # W' eta_dot, then eta'' = W^-1 (w' - W' eta_dot)
     c1 = dp + ct * dth * dpsi
     c2 = dq - (-sf * dphi * dth + (cf * dphi * ct - sf * st * dth) * dpsi)

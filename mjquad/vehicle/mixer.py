@@ -20,11 +20,12 @@ import numba
 import numpy as np
 
 from mjquad.errors import InputError
-from mjquad.vehicle.params import SPIN_SIGNS, QuadParams
+from mjquad.vehicle.params import QuadParams
 
 
 def mixer_matrix(kp: float, kd: float) -> np.ndarray:
-    """M (4, 4) of §3 for the layout of choice C2."""
+    """M (4, 4) of §3 in closed form for the + layout of choice C2 (assets/quadrotor.xml); other airframes:
+    :func:`matrices`."""
     return np.array([
         [kp, kp, kp, kp],
         [0.0, -kp, 0.0, kp],
@@ -58,6 +59,20 @@ def mixer_inverse(kp: float, kd: float) -> np.ndarray:
         [a, 0.0, -b, c],
         [a, b, 0.0, -c],
     ])
+
+
+def matrices(params: QuadParams) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(A, A^-1, M, M^-1) of a vehicle: the wrench-form allocation derived from its geometry
+    (:attr:`QuadParams.allocation`) and the paper form M = diag(1, 1/l, 1/l, 1) A. The + layout of choice C2
+    uses the closed forms of §3 (exact zeros)."""
+    if params.rotor_pos is None and params.thrust_scale == (1.0,) * 4 and params.yaw_scale == (1.0, -1.0, 1.0, -1.0):
+        return (allocation_matrix(params.kp, params.kd, params.arm),
+                allocation_inverse(params.kp, params.kd, params.arm),
+                mixer_matrix(params.kp, params.kd), mixer_inverse(params.kp, params.kd))
+    A = params.allocation
+    Ainv = np.linalg.inv(A)
+    s = np.array([1.0, params.arm, params.arm, 1.0])
+    return A, Ainv, A / s[:, None], Ainv * s[None, :]
 
 
 @numba.njit(cache=True)
@@ -137,16 +152,13 @@ class Mixer:
 
     def __init__(self, params: QuadParams, *, omega_min: float = 0.0, priority: bool = False):
         self.params = params
-        self.matrix = mixer_matrix(params.kp, params.kd)
-        self.inverse = mixer_inverse(params.kp, params.kd)
-        self.allocation = allocation_matrix(params.kp, params.kd, params.arm)
-        self.allocation_inverse = allocation_inverse(params.kp, params.kd, params.arm)
+        self.allocation, self.allocation_inverse, self.matrix, self.inverse = matrices(params)
         self._to_wrench = np.array([1.0, params.arm, params.arm, 1.0])
         self.w_lo = float(omega_min) ** 2
         self.w_hi = float(params.omega_max) ** 2
         self.wlim = np.array([self.w_lo, self.w_hi])
         self.priority = bool(priority)
-        self.spin_signs = np.array(SPIN_SIGNS)
+        self.spin_signs = np.array(params.spin_signs)
 
     def inputs(self, omegas: np.ndarray) -> np.ndarray:
         """U (..., 4) produced by rotor speeds omegas (..., 4) rad/s."""
@@ -200,7 +212,8 @@ class Mixer:
         return np.asarray(wrench, dtype=float) / self._to_wrench
 
     def omega_r(self, omegas: np.ndarray) -> np.ndarray:
-        """Net rotor speed along z_b, Omega_r = -O1 + O2 - O3 + O4 (erratum E10), rad/s, shape (...)."""
+        """Net rotor speed along z_b, Omega_r = sum s_i Omega_i (erratum E10; -O1 + O2 - O3 + O4 for the default
+        vehicle), rad/s, shape (...)."""
         return np.asarray(omegas, dtype=float) @ self.spin_signs
 
     def body_wrench(self, omegas: np.ndarray) -> np.ndarray:

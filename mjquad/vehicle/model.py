@@ -9,10 +9,19 @@ from mjquad.errors import ModelError
 
 
 def compose(model_path: str | Path, n: int, *, spacing: float = 1.0) -> mujoco.MjModel:
-    """One model holding n copies of the vehicle (prefixes "v0/".."v{n-1}/"), with the file's scene."""
+    """One model holding n copies of the vehicle (prefixes "v0/".."v{n-1}/"), with the file's scene.
+
+    The vehicle is the file's free body carrying the thrust actuators (:func:`find_vehicle`); it must be named.
+    """
+    from mjquad.vehicle.params import find_vehicle, load_model
+
+    name = find_vehicle(load_model(model_path), source=str(model_path)).name
+    if name.startswith("#"):
+        raise ModelError(f"{model_path}: give the vehicle's free body a name (<body name=\"...\">) to fly "
+                         "several copies in one scene")
     try:
         parent = mujoco.MjSpec.from_file(str(model_path))
-        parent.delete(parent.body("quad"))
+        parent.delete(parent.body(name))
         for k in list(parent.keys):
             parent.delete(k)
         for i in range(n):
@@ -22,7 +31,7 @@ def compose(model_path: str | Path, n: int, *, spacing: float = 1.0) -> mujoco.M
             for s in list(child.sensors):
                 child.delete(s)
             frame = parent.worldbody.add_frame(pos=[spacing * i, 0.0, 0.0])
-            frame.attach_body(child.body("quad"), f"v{i}/", "")
+            frame.attach_body(child.body(name), f"v{i}/", "")
         return parent.compile()
     except Exception as exc:
         raise ModelError(f"{model_path}: cannot compose {n} vehicles: {exc}") from None
