@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import math
 from pathlib import Path
 
 from mjquad import DEFAULT_MODEL
@@ -100,10 +101,12 @@ def make_plant(spec: PlantSpec | str = "mujoco", *, n_vehicles: int = 1, perturb
 
 
 def default_control_rate(plant, ideal: bool, requested: float | None = None) -> float:
-    """The control rate, Hz: the requested one, else the physics rate for the ideal plant, else 500 Hz."""
+    """The control rate, Hz: the requested one, else the physics rate for the ideal plant, else the largest
+    rate <= 500 Hz that divides the model's physics rate (500 Hz at mjquad's 1 ms step)."""
     if requested is not None:
         return float(requested)
-    return 1.0 / plant.timestep if ideal else 500.0
+    rate = 1.0 / plant.timestep
+    return rate if ideal else rate / math.ceil(rate / 500.0 - 1e-9)
 
 
 def load_object(path: str):

@@ -105,6 +105,10 @@ class _ContractStep:
                            mixer.priority, out[:, K.OUT_OMEGA:K.OUT_OMEGA + 4], out[:, K.OUT_UA:K.OUT_UA + 4])
             out[:, K.OUT_SAT] = sat
         else:
+            if mixer.params.actuator != "speed":
+                raise InputError(f"controller {self.name!r}: a Command(rotor_speeds=...) needs rotor-speed actuators "
+                                 f"(ctrl = Omega^2); this vehicle's actuators take thrust in N "
+                                 f"({mixer.params.actuator!r} motors), so command a body wrench instead")
             om = cmd.rotor_speeds
             finite = np.isfinite(om).all(axis=1)
             if not finite.all():
@@ -232,7 +236,7 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
 
     noise, wind = disturbance.draw(t, N) if disturbance is not None else (None, None)
     delay = disturbance.delay_steps if disturbance is not None else 0
-    pending = [np.full((N, 4), plant.params.hover_speed) for _ in range(delay)]
+    pending = [np.tile(plant.params.hover_speeds, (N, 1)) for _ in range(delay)]
     measured = np.empty((N, 12)) if noise is not None else None
     fast = _fast_path(controller)
     reset_kw = {"position_loop": position_loop} if (fast is not None or takes_keyword(controller.reset,
@@ -326,7 +330,7 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
             if (codes != 0).all():
                 j_end = k // every + 1
                 break
-            out[codes != 0, K.OUT_OMEGA:K.OUT_OMEGA + 4] = plant.params.hover_speed
+            out[codes != 0, K.OUT_OMEGA:K.OUT_OMEGA + 4] = plant.params.hover_speeds
         if k == T - 1:
             break
         command = out[:, K.OUT_OMEGA:K.OUT_OMEGA + 4]
@@ -366,6 +370,7 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
         wall_time_s=wall,
         meta={"n_valid": n_valid, "controller": controller.name, "control_rate_hz": 1.0 / dt_c,
               "hover_speed": plant.params.hover_speed, "n_substeps": n_sub,
+              "omega_unit": plant.params.omega_unit, "actuator": plant.params.actuator,
               "path": "compiled" if fast is not None else "contract", "log_every": every,
               "control_steps": int(k_fail.max() + 1 if single and codes[0] else min(T, k + 1))})
     return log.vehicle(0) if single else log
