@@ -14,3 +14,15 @@ class InputError(MjquadError, ValueError):
 
 class ModelError(InputError):
     """An MJCF file that is missing, unreadable, invalid or lacks an element mjquad needs."""
+
+
+#: Seeds are integers in [0, SEED_LIMIT): what numpy's bit generators take, the same rule in every command.
+SEED_LIMIT = 2 ** 32
+
+
+def check_seed(seed, what: str = "seed") -> int:
+    """The seed as an int, checked: an integer (not a bool) with 0 <= seed < 2**32. InputError otherwise."""
+    import numbers
+    if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or not 0 <= seed < SEED_LIMIT:
+        raise InputError(f"{what} must be an integer in [0, 2^32), got {seed!r}")
+    return int(seed)

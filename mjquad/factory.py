@@ -70,16 +70,8 @@ PLANT_PRESETS = {
 
 def check_model_path(model) -> Path:
     """The MJCF path, checked: an existing regular file (InputError naming what it is otherwise)."""
-    if not isinstance(model, (str, Path)) or str(model) == "":
-        raise InputError(f"--model must be the path of an MJCF .xml file, got {model!r}")
-    p = Path(model)
-    if p.is_dir():
-        raise InputError(f"--model '{p}' is a directory; expected an MJCF .xml file")
-    if not p.exists():
-        raise InputError(f"--model '{p}' does not exist (expected an MJCF .xml file)")
-    if not p.is_file():
-        raise InputError(f"--model '{p}' is not a regular file (expected an MJCF .xml file)")
-    return p
+    from mjquad.io import check_input_file
+    return check_input_file(model, "--model", "an MJCF .xml file")
 
 
 def make_plant(spec: PlantSpec | str = "mujoco", *, n_vehicles: int = 1, perturbation=None, **fields):

@@ -1,11 +1,17 @@
-"""Output files: atomic writes, writable-folder checks, and the provenance every result carries.
+"""Files: atomic writes, output sets, input and output path checks, and the provenance every result carries.
 
 - :func:`write_atomic` writes through a temporary file in the target's folder and renames it over the
   target, so a reader never sees half a file; on any failure the temporary file is removed and the target
   is untouched. The file gets the mode a plain ``open(path, "w")`` would give (0666 minus the umask), not
   the 0600 of temporary files.
+- :class:`OutputSet` writes a run's several files as one set: each is staged beside its target, and
+  ``commit`` renames them all into place together (with SIGINT and SIGTERM held off) and removes the files
+  of an earlier run that the new set does not rewrite; on any failure or interruption before ``commit``
+  the staged files are removed and the earlier run's files are untouched.
 - :func:`check_writable_folder` checks, before any work, that a folder exists and is writable or can be
-  made under a writable one (InputError naming the folder otherwise).
+  made under a writable one; :func:`check_writable_file` the same for one output file, and
+  :func:`check_input_file` that an input is an existing regular file (InputError naming the path and what
+  it is otherwise: missing, a directory, a special file).
 - :func:`provenance` is the block recorded in summary.json, the GA result and the study's results.json.
 """
 from __future__ import annotations
@@ -34,12 +40,10 @@ def _umask_mode() -> int:
     return 0o666 & ~mask
 
 
-def write_atomic(path: str | Path, writer: Callable[[str], None]) -> Path:
-    """Write ``path`` with ``writer(tmp_path)`` through a temporary file in the same folder, atomically.
-
-    Raises OutputError (with the path and the reason) when the write fails; the target is then unchanged.
-    """
-    path = Path(path)
+def _stage(path: Path, writer: Callable[[str], None]) -> str:
+    """Run ``writer(tmp)`` on a temporary file beside path (same folder, same suffix) with the umask's mode;
+    the temporary file's name. On any failure (or interruption) the temporary file is removed; OSError
+    becomes OutputError naming path."""
     try:
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp" + path.suffix)
     except OSError as exc:
@@ -48,42 +52,199 @@ def write_atomic(path: str | Path, writer: Callable[[str], None]) -> Path:
     try:
         writer(tmp)
         os.chmod(tmp, _umask_mode())
+    except BaseException as exc:
+        _unlink(tmp)
+        if isinstance(exc, OSError) and not isinstance(exc, MjquadError):
+            raise OutputError(f"cannot write '{path}': {exc.strerror or exc}") from None
+        raise
+    return tmp
+
+
+def _unlink(path) -> None:
+    try:
+        os.unlink(path)
+    except FileNotFoundError:
+        pass
+
+
+def write_atomic(path: str | Path, writer: Callable[[str], None]) -> Path:
+    """Write ``path`` with ``writer(tmp_path)`` through a temporary file in the same folder, atomically.
+
+    Raises OutputError (with the path and the reason) when the write fails; the target is then unchanged.
+    """
+    path = Path(path)
+    tmp = _stage(path, writer)
+    try:
         os.replace(tmp, path)
     except OSError as exc:
         raise OutputError(f"cannot write '{path}': {exc.strerror or exc}") from None
     finally:
         if os.path.exists(tmp):
-            os.unlink(tmp)
+            _unlink(tmp)
     return path
+
+
+class OutputSet:
+    """A run's output files written as one consistent set.
+
+        with OutputSet() as outputs:              # on any exception: the staged files are removed
+            outputs.folder(out)                    # made if missing (and removed again if left empty)
+            outputs.stage(out / "flight.npz", writer)
+            outputs.stage(out / "summary.json", writer, index=True)
+            outputs.commit(remove=[out / "flight.mp4"])
+
+    ``commit`` first removes the earlier index (so a set cut short by a crash never looks complete), then
+    the ``remove`` files the new set does not rewrite (an earlier run's), renames the data files into place
+    and the index files last. SIGINT and SIGTERM are held off during the commit (a few renames).
+    """
+
+    def __init__(self):
+        self._staged: dict[Path, str] = {}
+        self._index: list[Path] = []
+        self._made: list[Path] = []
+
+    def folder(self, folder: str | Path) -> Path:
+        folder = Path(folder)
+        missing = []
+        probe = folder
+        while not probe.exists() and probe != probe.parent:
+            missing.append(probe)
+            probe = probe.parent
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise OutputError(f"cannot make folder '{folder}': {exc.strerror or exc}") from None
+        self._made.extend(missing)        # deepest first
+        return folder
+
+    def stage(self, path: str | Path, writer: Callable[[str], None], *, index: bool = False) -> Path:
+        """Write path's content to a staged temporary file now (writer(tmp) as for write_atomic)."""
+        path = Path(path)
+        if path in self._staged:
+            _unlink(self._staged.pop(path))
+        self._staged[path] = _stage(path, writer)
+        if index:
+            self._index.append(path)
+        return path
+
+    @property
+    def staged(self) -> list[Path]:
+        return list(self._staged)
+
+    def commit(self, *, remove=()) -> list[Path]:
+        """Put the staged files in place; remove the files of ``remove`` that were not staged. Returns the
+        files written. OutputError if a rename fails (the index is then not written)."""
+        import signal
+        held = {signal.SIGINT, signal.SIGTERM}
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+        try:
+            for p in self._index:
+                _unlink(p)
+            for p in remove:
+                if Path(p) not in self._staged and os.path.lexists(p):
+                    _unlink(p)
+            order = [p for p in self._staged if p not in self._index] + self._index
+            for p in order:
+                try:
+                    os.replace(self._staged[p], p)
+                except OSError as exc:
+                    raise OutputError(f"cannot write '{p}': {exc.strerror or exc}") from None
+                del self._staged[p]
+            self._made.clear()
+            return order
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+
+    def discard(self) -> None:
+        """Remove what was staged (and the folders made for it, when empty)."""
+        for tmp in self._staged.values():
+            _unlink(tmp)
+        self._staged.clear()
+        for d in self._made:
+            try:
+                d.rmdir()
+            except OSError:
+                break
+        self._made.clear()
+
+    def __enter__(self) -> OutputSet:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.discard()
 
 
 def write_text_atomic(path: str | Path, text: str) -> Path:
     return write_atomic(path, lambda p: Path(p).write_text(text))
 
 
+def json_text(obj, *, allow_nan: bool = True) -> str:
+    """The JSON text of every result file: indent 2, a final newline (allow_nan=False: ValueError on NaN)."""
+    return json.dumps(obj, indent=2, allow_nan=allow_nan) + "\n"
+
+
 def write_json_atomic(path: str | Path, obj, *, allow_nan: bool = True) -> Path:
-    """JSON (indent 2, a final newline) written atomically (allow_nan=False: ValueError on NaN/inf)."""
-    return write_text_atomic(path, json.dumps(obj, indent=2, allow_nan=allow_nan) + "\n")
+    """JSON (json_text) written atomically."""
+    return write_text_atomic(path, json_text(obj, allow_nan=allow_nan))
 
 
-def check_writable_folder(folder: str | Path, what: str = "output folder") -> Path:
+def check_writable_folder(folder: str | Path, what: str = "output folder", *, target: str | Path | None = None
+                          ) -> Path:
     """The folder, checked before any work: it exists as a writable folder, or can be made under the nearest
-    existing ancestor, which must be a writable folder. InputError otherwise."""
+    existing ancestor, which must be a writable folder. InputError otherwise (target: the file meant to be
+    written there, named in the message instead of the folder)."""
     if str(folder) == "":
-        raise InputError(f"the {what} must not be empty")
+        raise InputError(f"{what} must not be empty")
     folder = Path(folder)
+    head = f"cannot write {what} '{target}'" if target is not None else f"cannot write to {what} '{folder}'"
     if folder.exists() and not folder.is_dir():
-        raise InputError(f"cannot write to {what} '{folder}': it is a file, not a folder")
+        raise InputError(f"{head}: '{folder}' is a file, not a folder")
     probe = folder
     while not probe.exists():
         if probe == probe.parent:
             break
         probe = probe.parent
     if not probe.is_dir():
-        raise InputError(f"cannot write to {what} '{folder}': '{probe}' is a file, not a folder")
-    if not os.access(probe, os.W_OK | os.X_OK):
-        raise InputError(f"cannot write to {what} '{folder}': '{probe}' is not writable")
+        raise InputError(f"{head}: '{probe}' is a file, not a folder")
+    try:   # a real probe: permissions, read-only mounts, root on a read-only file system
+        fd, tmp = tempfile.mkstemp(dir=probe, prefix=".mjquad-probe-")
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as exc:
+        raise InputError(f"{head}: folder '{probe}' is not writable ({exc.strerror or exc})") from None
     return folder
+
+
+def check_writable_file(path: str | Path, what: str = "output file", *, suffix: str | None = None) -> Path:
+    """One output file, checked before any work: not empty, not a folder, with the suffix (when given), in
+    a folder that exists writable or can be made (check_writable_folder). InputError otherwise."""
+    if str(path) == "":
+        raise InputError(f"{what} must not be empty")
+    p = Path(path)
+    if suffix is not None and p.suffix.lower() != suffix:
+        raise InputError(f"{what} must be a {suffix} file, got '{p}'")
+    if p.is_dir():
+        raise InputError(f"{what} '{p}' is a directory; expected a file name")
+    check_writable_folder(p.parent, what, target=p)
+    return p
+
+
+def check_input_file(path, what: str, expected: str) -> Path:
+    """An input file, checked: an existing regular file. InputError naming what it is otherwise.
+
+    what: how the user named it (e.g. "--model", "gains file");  expected: e.g. "an MJCF .xml file"."""
+    if not isinstance(path, (str, Path)) or str(path) == "":
+        raise InputError(f"{what} must be the path of {expected}, got {path!r}")
+    p = Path(path)
+    if p.is_dir():
+        raise InputError(f"{what} '{p}' is a directory; expected {expected}")
+    if not p.exists():
+        raise InputError(f"{what} '{p}' does not exist (expected {expected})")
+    if not p.is_file():
+        raise InputError(f"{what} '{p}' is not a regular file (expected {expected})")
+    if not os.access(p, os.R_OK):
+        raise InputError(f"{what} '{p}' is not readable (expected {expected})")
+    return p
 
 
 def sha256(path: str | Path | None) -> str | None:

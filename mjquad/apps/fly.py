@@ -2,6 +2,14 @@
 
 Everything here is importable and tested; the script only calls :func:`main`. Bad input raises InputError
 before anything is written (exit 2); a failed flight still writes its summary and log (exit 1).
+
+**The outputs are one set.** summary.json, flight.npz, tracking.png and the video are staged beside their
+targets and put in place together at the end (mjquad.io.OutputSet); summary.json goes in last and lists
+the set under "outputs". Interrupted (SIGINT 130, SIGTERM 143) or failing before that, the run leaves
+nothing behind and the earlier run's files are untouched. A video that cannot be rendered (no OpenGL, the
+encoder failing) does not cost the flight: the set is written without it, summary.json says why under
+"outputs", an earlier flight.mp4 in --out is removed, and the exit code is 3. A flight.mp4 in --out from
+an earlier run is also removed when the video goes elsewhere (--video) or is skipped (--no-video).
 """
 from __future__ import annotations
 
@@ -15,13 +23,13 @@ from pathlib import Path
 import numpy as np
 
 from mjquad import __version__
-from mjquad.apps.cli import ArgumentParser
+from mjquad.apps.cli import ArgumentParser, path_arg, run_command
 from mjquad.controllers import CONTROLLERS
 from mjquad.controllers.gains import (
     DEFAULT_POSITION,
     iofl_from_backstepping,
 )
-from mjquad.errors import InputError
+from mjquad.errors import InputError, check_seed
 from mjquad.factory import (
     PlantSpec,
     controller_names,
@@ -30,7 +38,7 @@ from mjquad.factory import (
     make_controller,
     make_plant,
 )
-from mjquad.io import check_writable_folder, command_line, provenance, write_atomic, write_json_atomic
+from mjquad.io import OutputError, OutputSet, check_writable_folder, command_line, json_text, provenance
 from mjquad.plant import MujocoPlant
 from mjquad.references import DEFAULT_SCENARIO, get_scenario, scenario_names
 from mjquad.sim import FlightLog, simulate
@@ -74,13 +82,13 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--model", help="MJCF vehicle file (default assets/quadrotor.xml)")
     p.add_argument("--ideal", action="store_true", help="the paper's plant: no motor lag, control at every "
                    "physics step")
-    p.add_argument("--control-rate", type=float, help="control rate, Hz (default 500, or the physics rate "
-                   "with --ideal); must divide the physics rate")
-    p.add_argument("--seed", type=int, default=0, help="seed of every random draw, recorded in the summary "
-                   "(the built-in scenarios draw nothing: same command, same flight)")
-    p.add_argument("--out", default="runs/latest", help="output folder (default runs/latest)")
+    p.add_argument("--control-rate", type=float, help="control rate, Hz (default 500; with --ideal only the "
+                   "physics rate, its default); must divide the physics rate")
+    p.add_seed(0, "seed of every random draw, recorded in the summary (the built-in scenarios draw nothing: "
+               "same command, same flight)")
+    p.add_argument("--out", type=path_arg, default="runs/latest", help="output folder (default runs/latest)")
     v = p.add_mutually_exclusive_group()
-    v.add_argument("--video", help="MP4 path (default OUT/flight.mp4)")
+    v.add_argument("--video", type=path_arg, help="MP4 path (default OUT/flight.mp4)")
     v.add_argument("--no-video", action="store_true", help="skip the video")
     p.add_argument("--width", type=int, default=640, help="video width, px")
     p.add_argument("--height", type=int, default=480, help="video height, px")
@@ -119,10 +127,13 @@ def build(cfg: FlightConfig) -> Built:
     if cfg.duration is not None and cfg.duration > MAX_DURATION:
         raise InputError(f"--duration must be at most {MAX_DURATION:g} s (the log is kept in memory), "
                          f"got {cfg.duration:g}")
+    check_seed(cfg.seed, "--seed")
     check_writable_folder(cfg.out, "--out")
     if not cfg.no_video:
         from mjquad.viz.render import check_options, check_output
         check_options(cfg.width, cfg.height, cfg.fps, "fast", "follow")
+        if cfg.video is not None:
+            check_writable_folder(Path(cfg.video).parent, "--video", target=cfg.video)
         try:
             check_output(cfg.video or Path(cfg.out) / "flight.mp4", missing_dir_ok=True)
         except InputError as exc:
@@ -138,6 +149,10 @@ def build(cfg: FlightConfig) -> Built:
     plant = make_plant(spec)
     params = plant.params
     rate = default_control_rate(plant, cfg.ideal, cfg.control_rate)
+    if cfg.ideal and abs(rate * plant.timestep - 1.0) > 1e-9:
+        raise InputError(f"--ideal is the paper's plant, controlled at every physics step "
+                         f"({1.0 / plant.timestep:g} Hz for this model), got --control-rate {rate:g}; drop "
+                         "--control-rate, or drop --ideal")
     if not builtin:
         controller = make_controller(cfg.controller, params)
         return Built(plant, controller, scenario, float(cfg.duration or scenario.duration), float(rate),
@@ -209,16 +224,33 @@ def table(summary: dict) -> str:
     return "\n".join(lines)
 
 
-def write_outputs(out: Path, summary: dict, log: FlightLog, *, omega_max: float, title: str) -> None:
+def stage_outputs(outputs: OutputSet, out: Path, summary: dict, log: FlightLog, *, omega_max: float,
+                  title: str) -> None:
+    """Stage flight.npz and tracking.png in out (summary.json comes last, see run)."""
     from mjquad.viz import plots
-    out.mkdir(parents=True, exist_ok=True)
-    write_json_atomic(out / "summary.json", summary)
 
     def save_npz(p):
         with open(p, "wb") as f:
             np.savez_compressed(f, **log.to_arrays())
-    write_atomic(out / "flight.npz", save_npz)
-    plots.save(plots.tracking_figure(log, title=title, omega_max=omega_max), out / "tracking.png")
+    outputs.stage(out / "flight.npz", save_npz)
+    outputs.stage(out / "tracking.png",
+                  lambda p: plots.save(plots.tracking_figure(log, title=title, omega_max=omega_max), p))
+
+
+def _stage_video(outputs: OutputSet, video: Path, log: FlightLog, cfg: FlightConfig, title: str) -> dict:
+    """Render the video into the set; {"video": path, "frames", ...} or {"video": None, "video_error"}."""
+    from mjquad.viz.render import RenderError, render_flight
+    info = {}
+
+    def render(tmp):
+        info.update(render_flight(log, tmp, model_path=cfg.model, width=cfg.width, height=cfg.height,
+                                  fps=cfg.fps, label=title))
+    try:
+        outputs.folder(video.parent)
+        outputs.stage(video, render)
+    except (RenderError, OutputError) as exc:
+        return {"video": None, "video_error": str(exc)}
+    return {"video": str(video), "frames": info["frames"], "seconds": info["seconds"], "bytes": info["bytes"]}
 
 
 def run(cfg: FlightConfig, *, stdout=None) -> int:
@@ -226,34 +258,32 @@ def run(cfg: FlightConfig, *, stdout=None) -> int:
     b = build(cfg)
     out = Path(cfg.out)
     video = None if cfg.no_video else Path(cfg.video) if cfg.video else out / "flight.mp4"
-    check_writable_folder(out, "--out")
-    if video is not None:
-        check_writable_folder(video.parent, "the video's folder")
     t0 = time.perf_counter()
     log = simulate(b.plant, b.controller, b.scenario, duration=b.duration, control_rate=b.control_rate)
     title = f"{cfg.controller} · {cfg.tuner} gains · {cfg.scenario}" + (" · ideal plant" if cfg.ideal else "")
     log.meta.update(controller=cfg.controller, tuner=cfg.tuner, scenario=cfg.scenario, label=title)
     summary = summarize(cfg, b, log)
-    write_outputs(out, summary, log, omega_max=b.plant.params.omega_max, title=title)
     print(table(summary), file=stdout)
-    stale = out / "flight.mp4"
-    if stale.is_file() and video != stale:   # the folder describes one flight: no video of an older one
-        stale.unlink()
-    if video is not None:
-        from mjquad.viz.render import render_flight
-        video.parent.mkdir(parents=True, exist_ok=True)
-        info = render_flight(log, video, model_path=cfg.model, width=cfg.width, height=cfg.height, fps=cfg.fps,
-                             label=title)
-        print(f"video: {video} ({info['frames']} frames, {info['seconds']:.1f} s, "
-              f"{info['bytes'] / 1e6:.2f} MB)", file=stdout)
+    with OutputSet() as outputs:        # nothing of this run stays behind unless commit() is reached
+        outputs.folder(out)
+        stage_outputs(outputs, out, summary, log, omega_max=b.plant.params.omega_max, title=title)
+        shot = {"video": None, "video_skipped": "--no-video"} if video is None else _stage_video(
+            outputs, video, log, cfg, title)
+        summary["outputs"] = {"summary": "summary.json", "log": "flight.npz", "plot": "tracking.png", **shot}
+        outputs.stage(out / "summary.json", lambda p: Path(p).write_text(json_text(summary)),
+                      index=True)
+        outputs.commit(remove=[out / "flight.mp4"])    # an earlier run's video, when this set has none there
+    if shot.get("video"):
+        print(f"video: {video} ({shot['frames']} frames, {shot['seconds']:.1f} s, "
+              f"{shot['bytes'] / 1e6:.2f} MB)", file=stdout)
     print(f"wrote {out}/summary.json, flight.npz, tracking.png in {time.perf_counter() - t0:.1f} s", file=stdout)
+    if shot.get("video_error"):
+        raise OutputError(f"the video was not written ({shot['video_error']}); summary.json, flight.npz and "
+                          f"tracking.png in {out} are this flight's (status {log.status}); rerun with "
+                          "--no-video or fix the OpenGL setup (MUJOCO_GL=egl)")
     return 0 if log.ok else 1
 
 
 def main(argv=None) -> int:
-    try:
-        cfg = config_from_args(argv)
-        return run(cfg)
-    except InputError as exc:
-        print(f"fly.py: error: {exc}", file=sys.stderr)
-        return 2
+    """fly.py: exit 0 flown, 1 the flight failed, 2 bad input, 3 outputs not (all) written, 130/143 signals."""
+    return run_command("fly.py", lambda: run(config_from_args(argv)))

@@ -4,8 +4,12 @@
                            [--scheduler ADDRESS] [--plant mujoco|analytic] [--out FILE.json] [--resume]
 
 Writes FILE.json ({"k", "cost", "history", "per_channel_ise", "interior", "meta", ...}), a checkpoint
-FILE.ckpt.json after every generation and the convergence plot FILE.convergence.png. Exit 0 on success,
-2 on bad input, 130 when interrupted (the checkpoint is kept; rerun with --resume).
+FILE.ckpt.json after every generation and the convergence plot FILE.convergence.png. FILE.json and its
+plot are written together at the end (mjquad.io.OutputSet); the checkpoint is replaced atomically after
+every generation, so it is valid whenever the run stops. An earlier run's checkpoint is never replaced
+silently: --resume continues it, --overwrite starts over. Exit 0 on success, 2 on bad input (checked
+before the GA starts: arguments, --out writable, the checkpoint), 3 when the result cannot be written,
+130 on SIGINT and 143 on SIGTERM (the workers stop with the run; rerun with --resume).
 """
 import argparse
 import os
@@ -13,9 +17,11 @@ import shlex
 import sys
 from pathlib import Path
 
-from mjquad.apps.cli import ArgumentParser
+from mjquad.apps import cli
+from mjquad.apps.cli import ArgumentParser, Interrupted, path_arg, run_command
 from mjquad.errors import InputError
 from mjquad.factory import check_model_path
+from mjquad.io import OutputSet, check_writable_file
 from mjquad.tuning.cost import PLANTS, TuningProblem
 from mjquad.tuning.ga import GAConfig, TuningInterrupted, checkpoint_path, convergence_path, tune
 
@@ -30,8 +36,7 @@ def parser() -> argparse.ArgumentParser:
                    help=f"candidates per generation (default {DEFAULTS.population})")
     p.add_argument("--generations", type=int, default=DEFAULTS.generations,
                    help=f"generations after the initial population (default {DEFAULTS.generations})")
-    p.add_argument("--seed", type=int, default=DEFAULTS.seed, help="seed of the GA's one random stream "
-                   f"(default {DEFAULTS.seed})")
+    p.add_seed(DEFAULTS.seed, "seed of the GA's one random stream")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                    help="local worker processes (default: the number of CPUs; 1: evaluate in this process)")
     p.add_argument("--scheduler", help="address of a Dask distributed scheduler to evaluate on "
@@ -49,57 +54,80 @@ def parser() -> argparse.ArgumentParser:
                    "--horizon, e.g. 5)")
     p.add_argument("--chunk", type=int, help="candidates per batch of vehicles (default 5 for mujoco, "
                    "20 for analytic); does not change the result")
-    p.add_argument("--out", default="runs/tune/ga.json", help="result JSON (default runs/tune/ga.json)")
-    p.add_argument("--resume", action="store_true", help="continue from the checkpoint next to --out up to "
-                   "--generations")
+    p.add_argument("--out", type=path_arg, default="runs/tune/ga.json",
+                   help="result JSON (default runs/tune/ga.json)")
+    again = p.add_mutually_exclusive_group()
+    again.add_argument("--resume", action="store_true", help="continue from the checkpoint next to --out up "
+                       "to --generations")
+    again.add_argument("--overwrite", action="store_true", help="start a new run over an earlier run's "
+                       "checkpoint next to --out (without it, an existing checkpoint is refused)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
 
 def main(argv=None) -> int:
+    """tune.py: exit 0 tuned, 2 bad input, 3 the result not written, 130 SIGINT, 143 SIGTERM."""
     argv = sys.argv[1:] if argv is None else list(argv)
+    return run_command("tune.py", lambda: _run(argv))
+
+
+def _interrupted(ckpt: Path, command: str, resume: bool, generations: int) -> Interrupted:
+    """The one line of an interrupted run: the checkpoint's generation and how to resume."""
+    from mjquad.tuning.ga import load_checkpoint
+    try:
+        generation = load_checkpoint(ckpt)[0].generation
+    except InputError:
+        return Interrupted("interrupted before the first generation was scored; nothing to resume")
+    again = command if resume else command + " --resume"
+    return Interrupted(f"interrupted after generation {generation}/{generations}; checkpoint saved to {ckpt} "
+                       f"(valid); resume with: {again}")
+
+
+def _run(argv: list) -> int:
     a = parser().parse_args(argv)
     command = "python scripts/tune.py " + " ".join(shlex.quote(x) for x in argv)
+    config = GAConfig(population=a.population, generations=a.generations, seed=a.seed)
+    model = None if a.model is None else str(check_model_path(a.model))
+    problem = TuningProblem(plant=a.plant, ideal=a.ideal, horizon=a.horizon, tail=not a.no_tail,
+                            sat_scale=None if a.no_tail else DEFAULT_PROBLEM.sat_scale, model=model)
+    if a.workers < 1:
+        raise InputError(f"--workers must be >= 1, got {a.workers}")
+    out = check_writable_file(a.out, "--out", suffix=".json")
+    ckpt = checkpoint_path(out)
+    if ckpt.exists() or a.resume:     # its folder, for the checkpoint and the plot beside the result
+        check_writable_file(ckpt, "the checkpoint")
     bar = None
     try:
-        config = GAConfig(population=a.population, generations=a.generations, seed=a.seed)
-        model = None if a.model is None else str(check_model_path(a.model))
-        problem = TuningProblem(plant=a.plant, ideal=a.ideal, horizon=a.horizon, tail=not a.no_tail,
-                                sat_scale=None if a.no_tail else DEFAULT_PROBLEM.sat_scale, model=model)
-        if a.workers < 1:
-            raise InputError(f"--workers must be >= 1, got {a.workers}")
-        out = Path(a.out)
-        if out.suffix != ".json":
-            raise InputError(f"--out must be a .json file, got '{out}'")
-        out.parent.mkdir(parents=True, exist_ok=True)
-        progress = None
-        if not a.no_progress:
-            from tqdm import tqdm
-            bar = tqdm(total=config.generations, desc="GA", unit="gen", dynamic_ncols=True)
+        with OutputSet() as outputs:
+            outputs.folder(out.parent)
+            progress = None
+            if not a.no_progress:
+                from tqdm import tqdm
+                bar = tqdm(total=config.generations, desc="GA", unit="gen", dynamic_ncols=True)
 
-            def progress(state):
-                bar.n = state.generation
-                bar.set_postfix_str(f"best cost {state.best_cost:.5g}")
-        result = tune(problem, config, out=out, workers=a.workers, scheduler=a.scheduler, chunk=a.chunk,
-                      resume=a.resume, progress=progress, command=command)
-    except InputError as exc:
-        print(f"tune.py: error: {exc}", file=sys.stderr)
-        return 2
-    except TuningInterrupted as exc:
-        again = command if a.resume else command + " --resume"
-        print(f"\ntune.py: interrupted after generation {exc.generation}/{a.generations}; checkpoint saved to "
-              f"{exc.checkpoint}.\nResume with: {again}", file=sys.stderr)
-        return 130
-    except KeyboardInterrupt:
-        print("\ntune.py: interrupted before the first generation was scored; nothing to resume",
-              file=sys.stderr)
-        return 130
+                def progress(state):
+                    bar.n = state.generation
+                    bar.set_postfix_str(f"best cost {state.best_cost:.5g}")
+            result = tune(problem, config, out=out, workers=a.workers, scheduler=a.scheduler, chunk=a.chunk,
+                          resume=a.resume, overwrite=a.overwrite, progress=progress, command=command,
+                          outputs=outputs)
+            if bar is not None:
+                bar.close()
+                bar = None
+            from mjquad.viz.plots import save_convergence
+            title = f"GA on the {problem.plant} plant, population {config.population}, seed {config.seed}"
+            outputs.stage(convergence_path(out), lambda p: save_convergence(
+                result["history"], p, reference=result["reference"]["cost"], title=title))
+            outputs.commit()
+    except (TuningInterrupted, KeyboardInterrupt):
+        raise _interrupted(ckpt, command, a.resume, a.generations) from None
+    except BaseException:
+        if cli.signal_received():    # e.g. the workers died of the same SIGTERM first
+            raise _interrupted(ckpt, command, a.resume, a.generations) from None
+        raise
     finally:
         if bar is not None:
             bar.close()
-    from mjquad.viz.plots import save_convergence
-    save_convergence(result["history"], convergence_path(out), reference=result["reference"]["cost"],
-                     title=f"GA on the {problem.plant} plant, population {config.population}, seed {config.seed}")
     from mjquad.controllers.gains import GAIN_NAMES as names
     ref = result["reference"]
     print(f"best cost J = {result['cost']:.5f} (hand-tuned defaults: {ref['cost']:.5f}), "
@@ -110,5 +138,3 @@ def main(argv=None) -> int:
                                              for c, v in result["per_channel_ise"].items()))
     print(f"wrote {out}, {convergence_path(out)}; checkpoint {checkpoint_path(out)}")
     return 0
-
-

@@ -47,7 +47,11 @@ def critically_damped_iofl(k) -> np.ndarray:
 
 
 def check_gains(values, n: int, what: str) -> np.ndarray:
-    """Validate a gain vector (or a batch (N, n)): finite, positive, n entries. Raises InputError."""
+    """Validate a gain vector (or a batch (N, n)): numbers (not booleans or strings: JSON true is not a
+    gain of 1), finite, positive, n entries. Raises InputError."""
+    if not _all_numbers(values):
+        raise InputError(f"{what} must be a list of {n} positive numbers (not true/false or strings), "
+                         f"got {values!r}")
     try:
         a = np.asarray(values, dtype=float)
     except (TypeError, ValueError):
@@ -61,12 +65,21 @@ def check_gains(values, n: int, what: str) -> np.ndarray:
     return a
 
 
+def _all_numbers(values) -> bool:
+    """True if values is a number, a numeric (not boolean) array, or nested lists/tuples of those."""
+    import numbers
+    if isinstance(values, np.ndarray):
+        return values.dtype.kind in "iuf" or (values.dtype.kind == "O" and all(_all_numbers(v) for v in values.flat))
+    if isinstance(values, (list, tuple)):
+        return all(_all_numbers(v) for v in values)
+    return isinstance(values, numbers.Real) and not isinstance(values, (bool, np.bool_))
+
+
 def load_gains_file(path: str | Path) -> dict:
     """Read and validate a gains JSON file. Returns {"k": (8,), "position": (4,) or None, "c": (8,) or None,
     "raw": the parsed JSON}. Raises InputError naming the file and the problem."""
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(f"gains file '{p}' does not exist (expected JSON with \"k\": [k1..k8])")
+    from mjquad.io import check_input_file
+    p = check_input_file(path, "gains file", 'a JSON file with "k": [k1..k8]')
     try:
         raw = json.loads(p.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:

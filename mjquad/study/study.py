@@ -19,7 +19,7 @@ import dataclasses
 import numpy as np
 
 from mjquad.controllers.gains import DEFAULT_BACKSTEPPING, DEFAULT_POSITION
-from mjquad.errors import InputError
+from mjquad.errors import InputError, check_seed
 from mjquad.study import robust
 from mjquad.study.jobs import INNER, FlightJob, Vehicle, run_jobs
 
@@ -57,6 +57,7 @@ class StudyConfig:
             raise InputError("the study needs 8 gains k and 4 position gains")
         if int(self.runs) < 1:
             raise InputError(f"runs must be >= 1, got {self.runs}")
+        object.__setattr__(self, "seed", check_seed(self.seed))
         for c in self.conditions:
             if c not in robust.CONDITION_NAMES:
                 raise InputError(f"unknown condition '{c}'; expected one of "

@@ -10,6 +10,10 @@ MuJoCo model) is built once per worker, not per task; local process workers buil
 Because each candidate's cost does not depend on its chunk, the result is the same, bit for bit, for
 ``executor=None``, any number of local processes, and a Dask cluster.
 
+Interrupted (Ctrl-C, SIGTERM) or failing, :func:`make_executor` terminates its local workers at once instead
+of waiting for their tasks (and on Linux a worker also gets SIGTERM when its parent dies in any way, even
+by SIGKILL); on a Dask cluster it cancels this client's tasks.
+
 ``scheduler`` needs the optional extra ``distributed`` (``pip install mjquad[distributed]``); mjquad must be
 importable on the cluster's workers.
 """
@@ -17,7 +21,9 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing
+import os
 import signal
+import sys
 import threading
 from concurrent.futures import Executor, ProcessPoolExecutor
 
@@ -44,9 +50,26 @@ def _evaluate_chunk(problem: TuningProblem, chunk: int, k: np.ndarray) -> CostBr
     return _evaluator(problem, chunk)(k)
 
 
-def _init_worker(problem: TuningProblem | None, chunk: int) -> None:
+def _die_with_parent() -> None:
+    """Linux: ask the kernel to send this worker SIGTERM when its parent dies, however it dies (even by
+    SIGKILL), so that no worker is left running under PID 1."""
+    import ctypes
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(1, int(signal.SIGTERM), 0, 0, 0)    # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+def _init_worker(problem: TuningProblem | None, chunk: int, parent: int) -> None:
     # Ctrl-C goes to the whole process group: the parent handles it (checkpoint, message), workers ignore it.
+    # SIGTERM ends a worker at once, as it should: the parent's handler (a forked copy) must not run here.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if sys.platform.startswith("linux"):
+        _die_with_parent()
+        if os.getppid() != parent:   # the parent died before prctl took effect
+            os._exit(1)
     if problem is not None:
         _evaluator(problem, chunk)
 
@@ -96,8 +119,13 @@ def make_executor(workers: int = 1, scheduler: str | None = None, *, problem: Tu
             client = Client(scheduler, timeout=connect_timeout)
         except (OSError, TimeoutError, ValueError) as exc:
             raise InputError(f"cannot reach the Dask scheduler at '{scheduler}': {exc}") from None
+        executor = client.get_executor()
         try:
-            yield client.get_executor()
+            yield executor
+        except BaseException:   # interrupted or failed: the cluster stops working for us
+            with contextlib.suppress(Exception):
+                executor.shutdown(wait=False)    # cancels its futures
+            raise
         finally:
             client.close()
         return
@@ -108,8 +136,22 @@ def make_executor(workers: int = 1, scheduler: str | None = None, *, problem: Tu
         return
     c = chunk_size(problem, chunk) if problem is not None else 0
     ex = ProcessPoolExecutor(max_workers=int(workers), mp_context=_context(), initializer=_init_worker,
-                             initargs=(problem, c))
+                             initargs=(problem, c, os.getpid()))
     try:
         yield ex
-    finally:
-        ex.shutdown(wait=True, cancel_futures=True)
+    except BaseException:   # Ctrl-C, SIGTERM or a failure: stop the workers now, not after their tasks
+        _stop(ex)
+        raise
+    ex.shutdown(wait=True, cancel_futures=True)
+
+
+def _stop(ex: ProcessPoolExecutor, timeout: float = 5.0) -> None:
+    """Cancel what is queued and terminate the worker processes (then wait for them, at most timeout s)."""
+    procs = list((getattr(ex, "_processes", None) or {}).values())
+    ex.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.terminate()
+    for p in procs:
+        with contextlib.suppress(Exception):
+            p.join(timeout)

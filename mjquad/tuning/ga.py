@@ -44,8 +44,8 @@ from pathlib import Path
 import numpy as np
 import pygad
 
-from mjquad.errors import InputError
-from mjquad.io import provenance, write_json_atomic
+from mjquad.errors import InputError, check_seed
+from mjquad.io import json_text, provenance, write_json_atomic
 
 #: log10 of the gain bounds [0.1, 100].
 LOG_BOUNDS = (-1.0, 2.0)
@@ -73,8 +73,7 @@ class GAConfig:
             v = getattr(self, name)
             if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < lo:
                 raise InputError(f"{name} must be an integer >= {lo}, got {v!r}")
-        if not isinstance(self.seed, (int, np.integer)) or not 0 <= self.seed < 2 ** 32:
-            raise InputError(f"seed must be an integer in [0, 2^32), got {self.seed!r}")
+        object.__setattr__(self, "seed", check_seed(self.seed))
         lo, hi = self.bounds
         if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
             raise InputError(f"bounds must be finite with low < high, got {self.bounds}")
@@ -260,8 +259,12 @@ def state_to_json(state: GAState, config: GAConfig, extra: dict | None = None) -
 def load_checkpoint(path: str | Path) -> tuple[GAState, GAConfig, dict]:
     """Read a checkpoint -> (state, config it was made with, the whole JSON). InputError if unreadable."""
     p = Path(path)
+    if p.is_dir():
+        raise InputError(f"checkpoint '{p}' is a directory; expected the JSON file a run without --resume wrote")
     try:
         d = json.loads(p.read_text())
+        if not isinstance(d, dict):
+            raise ValueError(f"a JSON {type(d).__name__}, expected an object")
         if d.get("version") != CHECKPOINT_VERSION:
             raise ValueError(f"version {d.get('version')!r}, expected {CHECKPOINT_VERSION}")
         c = dict(d["config"])
@@ -271,12 +274,20 @@ def load_checkpoint(path: str | Path) -> tuple[GAState, GAConfig, dict]:
                         np.array(d["cost"], dtype=float), [float(h) for h in d["history"]], d["rng_state"],
                         float(d.get("elapsed_s", 0.0)))
         if state.population.shape != (config.population, config.n_genes) or state.cost.shape != (
-                config.population,) or len(state.history) != state.generation + 1:
+                config.population,) or len(state.history) != state.generation + 1 or state.generation < 0:
             raise ValueError("population, cost and history do not fit together")
+        lo, hi = config.bounds
+        if not (np.all(np.isfinite(state.population)) and np.all((state.population >= lo)
+                                                                   & (state.population <= hi))):
+            raise ValueError(f"genes must be finite log10 gains in [{lo:g}, {hi:g}]")
+        if not (np.all(np.isfinite(state.cost)) and np.all(np.isfinite(state.history))):
+            raise ValueError("costs must be finite")
+        if not isinstance(state.rng_state, dict):
+            raise ValueError("rng_state must be an object")
         np.random.RandomState(np.random.PCG64(0)).set_state(state.rng_state)
     except FileNotFoundError:
         raise InputError(f"checkpoint '{p}' does not exist; run without --resume first") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, ValueError,
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, KeyError, TypeError, ValueError, AttributeError,
             InputError) as exc:
         raise InputError(f"checkpoint '{p}' is unreadable ({exc}); delete it or run without --resume") from None
     return state, config, d
@@ -337,13 +348,17 @@ def _summary(b, scenarios) -> dict:
 
 
 def tune(problem, config: GAConfig, *, out: str | Path, workers: int = 1, scheduler: str | None = None,
-         chunk: int | None = None, resume: bool = False, progress: Callable[[GAState], None] | None = None,
-         command: str | None = None) -> dict:
+         chunk: int | None = None, resume: bool = False, overwrite: bool = False,
+         progress: Callable[[GAState], None] | None = None, command: str | None = None, outputs=None) -> dict:
     """Run (or resume) the GA on a TuningProblem and write the result JSON to ``out`` (atomically).
 
     Checkpoint after every generation at checkpoint_path(out); resume=True continues from it to
-    config.generations. progress(state) is called after every generation. Ctrl-C raises TuningInterrupted
-    once the last completed generation is saved. Returns the result dict (also written to out).
+    config.generations. Without resume an existing checkpoint (an earlier run's) is an InputError unless
+    overwrite=True. progress(state) is called after every generation. Ctrl-C (and SIGTERM, see
+    mjquad.apps.cli) raises TuningInterrupted once the last completed generation is saved; the checkpoint
+    is written atomically, so it is valid whenever the run stops. outputs: an mjquad.io.OutputSet to stage
+    the result in (the caller commits it with its other files) instead of writing it at once. Returns the
+    result dict.
     """
     import time
 
@@ -357,6 +372,9 @@ def tune(problem, config: GAConfig, *, out: str | Path, workers: int = 1, schedu
     ckpt = checkpoint_path(out)
     described = problem.describe()
     start = None
+    if not resume and not overwrite and ckpt.exists():
+        raise InputError(f"checkpoint '{ckpt}' of an earlier run is in the way; --resume continues it, "
+                         "--overwrite starts a new run over it, or choose another --out")
     if resume:
         start, saved, raw = load_checkpoint(ckpt)
         if not config.same_run(saved) or raw.get("problem") != described:
@@ -406,5 +424,8 @@ def tune(problem, config: GAConfig, *, out: str | Path, workers: int = 1, schedu
     if best["cost"] != final.best_cost:   # batching is exact: only a heterogeneous cluster can cause this
         result["meta"]["rescored_cost"] = best["cost"]
     result = json.loads(json.dumps(result))   # what the file holds (tuples become lists)
-    write_json_atomic(out, result)
+    if outputs is None:
+        write_json_atomic(out, result)
+    else:
+        outputs.stage(out, lambda p: Path(p).write_text(json_text(result)), index=True)
     return result
