@@ -215,9 +215,10 @@ def check_writable_folder(folder: str | Path, what: str = "output folder", *, ta
     return folder
 
 
-def check_writable_file(path: str | Path, what: str = "output file", *, suffix: str | None = None) -> Path:
+def check_writable_file(path: str | Path, what: str = "output file", *, suffix: str | None = None,
+                        folder_must_exist: bool = False) -> Path:
     """One output file, checked before any work: not empty, not a folder, with the suffix (when given), in
-    a folder that exists writable or can be made (check_writable_folder). InputError otherwise."""
+    a folder that exists writable or (unless folder_must_exist) can be made. InputError otherwise."""
     if str(path) == "":
         raise InputError(f"{what} must not be empty")
     p = Path(path)
@@ -225,6 +226,8 @@ def check_writable_file(path: str | Path, what: str = "output file", *, suffix: 
         raise InputError(f"{what} must be a {suffix} file, got '{p}'")
     if p.is_dir():
         raise InputError(f"{what} '{p}' is a directory; expected a file name")
+    if folder_must_exist and not p.parent.exists():
+        raise InputError(f"cannot write {what} '{p}': folder '{p.parent}' does not exist")
     check_writable_folder(p.parent, what, target=p)
     return p
 

@@ -1,16 +1,24 @@
-"""The bench command (scripts/bench.py): performance figures as ratios measured in one run."""
+"""The bench command (scripts/bench.py): performance figures as ratios measured in one run.
+
+Exit 0 done, 2 bad input (--only, --json checked before measuring), 3 --json not written, 130 on SIGINT,
+143 on SIGTERM."""
 from __future__ import annotations
 
 import sys
 
 from mjquad import bench
-from mjquad.apps.cli import ArgumentParser
-from mjquad.io import write_json_atomic
+from mjquad.apps.cli import ArgumentParser, path_arg, run_command
+from mjquad.io import check_writable_file, write_json_atomic
 
 
 def main(argv=None) -> int:
+    """bench.py: exit 0, 2 bad input, 3 --json not written, 130/143 signals."""
+    return run_command("bench.py", lambda: _main(argv))
+
+
+def _main(argv) -> int:
     p = ArgumentParser(prog="bench.py", description="Performance figures as ratios measured in one run.")
-    p.add_argument("--json", help="write the figures to this JSON file")
+    p.add_argument("--json", type=path_arg, help="write the figures to this JSON file")
     p.add_argument("--quick", action="store_true", help="fewer repeats, shorter runs")
     p.add_argument("--only", help="comma-separated sections (closed_loop,fuzzy,ga,render)")
     a = p.parse_args(argv)
@@ -19,6 +27,8 @@ def main(argv=None) -> int:
     if a.only and len(only) != len(a.only.split(",")):
         print(f"bench.py: error: --only takes sections from {', '.join(sections)}", file=sys.stderr)
         return 2
+    if a.json:
+        check_writable_file(a.json, "--json", folder_must_exist=True)
     result = {"environment": bench.environment()}
     for name, fn in only.items():
         print(f"[{name}] ...", flush=True)

@@ -91,9 +91,30 @@ def check_gl_env() -> None:
                          "osmesa (software) or glfw (a display), or leave it unset")
 
 
+_active: list[str] = []
+
+
+def launch(command: str, argv: list[str] | None = None) -> int:
+    """What scripts/<command>.py runs: the signal handlers first, then the import of mjquad.apps.<command>
+    (about a second: MuJoCo, numba) and its main(argv), so that Ctrl-C during the import is one line too."""
+    import importlib
+    return run_command(f"{command}.py", lambda: importlib.import_module(f"mjquad.apps.{command}").main(argv))
+
+
 def run_command(prog: str, body: Callable[[], int]) -> int:
     """Run a command's body under the exit-code contract (module docstring): InputError -> 2, OutputError
-    and render failures -> 3, SIGINT -> 130, SIGTERM -> 143, each one line on stderr and no traceback."""
+    and render failures -> 3, SIGINT -> 130, SIGTERM -> 143, each one line on stderr and no traceback.
+    Nested calls (launch -> a command's main) run the body under the outer one."""
+    if _active:
+        return body()
+    _active.append(prog)
+    try:
+        return _run_command(prog, body)
+    finally:
+        _active.pop()
+
+
+def _run_command(prog: str, body: Callable[[], int]) -> int:
     from mjquad.io import OutputError
     _received.clear()
     main_thread = signal.getsignal(signal.SIGINT) is not None and _is_main_thread()

@@ -1,5 +1,12 @@
 """The compare command (scripts/compare.py): parse -> validate -> fly the study through an Executor ->
-figures, video -> verdicts -> results.json and report.md. Bad input exits 2 with a one-line message before anything is written."""
+figures, video -> verdicts -> results.json and report.md. Bad input exits 2 with a one-line message before
+anything is written.
+
+The figures, the video, results.json and report.md are one set (mjquad.io.OutputSet): staged beside their
+targets and put in place together at the end, results.json and report.md last; interrupted (130, 143) or
+failing before that, the run leaves nothing and the earlier set is untouched. A video that cannot be
+rendered is recorded in results.json (meta.video.reason) and the rest is written (exit 0, as before: the
+study is the result); an earlier run's video is then removed, as with --no-video."""
 from __future__ import annotations
 
 import argparse
@@ -13,11 +20,11 @@ from pathlib import Path
 import mujoco
 
 from mjquad import DEFAULT_MODEL, __version__
-from mjquad.apps.cli import ArgumentParser
+from mjquad.apps.cli import ArgumentParser, path_arg, run_command
 from mjquad.controllers.gains import DEFAULT_POSITION, load_gains_file
 from mjquad.errors import InputError, MjquadError
 from mjquad.factory import check_model_path
-from mjquad.io import check_writable_folder, command_line, provenance, write_text_atomic
+from mjquad.io import OutputSet, check_writable_folder, command_line, provenance
 from mjquad.study import figures, report
 from mjquad.study.study import StudyConfig, run_study
 from mjquad.study.verdict import verdicts
@@ -40,7 +47,7 @@ def parser() -> argparse.ArgumentParser:
         "Figs. 10-12: GA vs fuzzy gains) on the MuJoCo plant, with a gain sweep and a robustness "
         "Monte-Carlo; "
         "write report.md, its figures and results.json to --out.")
-    p.add_argument("--out", default="runs/compare", help="output folder (default runs/compare)")
+    p.add_argument("--out", type=path_arg, default="runs/compare", help="output folder (default runs/compare)")
     p.add_argument("--quick", action="store_true", help=f"a small study (runs {QUICK['runs']}, steps "
                    f"{QUICK['step_horizon']:g} s, helix {QUICK['helix_horizon']:g} s): under two minutes")
     p.add_argument("--workers", type=int, default=1,
@@ -49,7 +56,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--gains", default=str(GA_GAINS), help="GA gains JSON {\"k\": [k1..k8]} (default "
                    "assets/gains/ga.json)")
     p.add_argument("--runs", type=int, help="Monte-Carlo runs per random condition (default 50, --quick 3)")
-    p.add_argument("--seed", type=int, default=0, help="seed of every random draw (default 0)")
+    p.add_seed(0, "seed of every random draw")
     p.add_argument("--no-video", action="store_true", help="skip the side-by-side video")
     p.add_argument("--model", help="vehicle MJCF (default assets/quadrotor.xml)")
     return p
@@ -62,7 +69,7 @@ def config(ns) -> tuple[StudyConfig, dict]:
     if ns.runs is not None and ns.runs < 1:
         raise InputError(f"--runs must be >= 1, got {ns.runs}")
     path = Path(ns.gains)
-    if not path.is_file():
+    if not path.exists():
         raise InputError(f"gains file '{path}' is missing; run python scripts/tune.py --method ga --out "
                          f"assets/gains/ga.json, or pass --gains FILE")
     g = load_gains_file(path)
@@ -91,7 +98,7 @@ def run(ns, argv) -> dict:
     t0 = time.perf_counter()
     cfg, gains = config(ns)
     out = Path(ns.out)
-    check_writable_folder(out)
+    check_writable_folder(out, "--out")
     from mjquad.tuning.executor import make_executor
     executor_name = (f"Dask scheduler {ns.scheduler}" if ns.scheduler else
                      f"{ns.workers} local processes" if ns.workers > 1 else "1 process (in-process)")
@@ -99,35 +106,38 @@ def run(ns, argv) -> dict:
           file=sys.stderr)
     with make_executor(ns.workers, ns.scheduler) as ex:
         numbers, raw = run_study(cfg, ex, progress=_progress)
-    out.mkdir(parents=True, exist_ok=True)
-    for plant in ("ideal", "default"):
-        figures.bs_vs_iofl(raw, plant, out / f"bs_vs_iofl_{plant}.png")
-        figures.ga_vs_fuzzy(raw, plant, out / f"ga_vs_fuzzy_{plant}.png")
-    figures.sweep(numbers, out / "sweep.png")
-    for sset, unit in (("helix", "m² s"), ("steps", "sum of ISE")):
-        figures.robustness(numbers, sset, out / f"robust_{sset}.png", unit)
-    video = {"reason": "--no-video"}
-    if not ns.no_video:
-        video = _video(raw, out / VIDEO, ns.quick, cfg.model)
-    params = QuadParams.from_mjcf(cfg.model)
-    jobs = numbers.pop("jobs")
-    res = {**numbers,
-           "meta": {"command": "python scripts/compare.py " + shlex.join(argv), "version": __version__,
-                    "mujoco": mujoco.__version__, "quick": bool(ns.quick), "seed": cfg.seed, "runs": cfg.runs,
-                    "step_horizon": cfg.step_horizon, "helix_horizon": cfg.helix_horizon,
-                    "sweep_k": list(cfg.sweep_k), "workers": ns.workers, "executor": executor_name,
-                    "gains": gains, "rates": {"ideal": 1.0 / _physics_dt(cfg.model), "default": 500.0},
-                    "physics_dt": _physics_dt(cfg.model), "motor_tau": params.motor_tau, "jobs": jobs,
-                    "provenance": provenance(model=cfg.model, gains=ns.gains, seed=cfg.seed,
-                                             command=command_line("compare.py", argv)),
-                    "config": {k: v for k, v in dataclasses.asdict(cfg).items()
-                               if k not in ("k", "position", "conditions", "sets")},
-                    "figures": list(FIGURES), "video": video}}
-    res["verdicts"] = verdicts(res)
-    res["meta"]["wall_time_s"] = time.perf_counter() - t0
-    res = json.loads(json.dumps(res))
-    write_text_atomic(out / "results.json", json.dumps(res, indent=1) + "\n")
-    write_text_atomic(out / "report.md", report.render(res))
+    with OutputSet() as outputs:       # nothing of this run stays behind unless commit() is reached
+        outputs.folder(out)
+        for plant in ("ideal", "default"):
+            outputs.stage(out / f"bs_vs_iofl_{plant}.png", lambda p, pl=plant: figures.bs_vs_iofl(raw, pl, p))
+            outputs.stage(out / f"ga_vs_fuzzy_{plant}.png", lambda p, pl=plant: figures.ga_vs_fuzzy(raw, pl, p))
+        outputs.stage(out / "sweep.png", lambda p: figures.sweep(numbers, p))
+        for sset, unit in (("helix", "m² s"), ("steps", "sum of ISE")):
+            outputs.stage(out / f"robust_{sset}.png", lambda p, ss=sset, u=unit: figures.robustness(numbers, ss, p, u))
+        video = {"reason": "--no-video"}
+        if not ns.no_video:
+            video = _video(raw, out / VIDEO, ns.quick, cfg.model, outputs)
+        params = QuadParams.from_mjcf(cfg.model)
+        jobs = numbers.pop("jobs")
+        res = {**numbers,
+               "meta": {"command": "python scripts/compare.py " + shlex.join(argv), "version": __version__,
+                        "mujoco": mujoco.__version__, "quick": bool(ns.quick), "seed": cfg.seed, "runs": cfg.runs,
+                        "step_horizon": cfg.step_horizon, "helix_horizon": cfg.helix_horizon,
+                        "sweep_k": list(cfg.sweep_k), "workers": ns.workers, "executor": executor_name,
+                        "gains": gains, "rates": {"ideal": 1.0 / _physics_dt(cfg.model), "default": 500.0},
+                        "physics_dt": _physics_dt(cfg.model), "motor_tau": params.motor_tau, "jobs": jobs,
+                        "provenance": provenance(model=cfg.model, gains=ns.gains, seed=cfg.seed,
+                                                 command=command_line("compare.py", argv)),
+                        "config": {k: v for k, v in dataclasses.asdict(cfg).items()
+                                   if k not in ("k", "position", "conditions", "sets")},
+                        "figures": list(FIGURES), "video": video}}
+        res["verdicts"] = verdicts(res)
+        res["meta"]["wall_time_s"] = time.perf_counter() - t0
+        res = json.loads(json.dumps(res))
+        outputs.stage(out / "results.json", lambda p: Path(p).write_text(json.dumps(res, indent=1) + "\n"),
+                      index=True)
+        outputs.stage(out / "report.md", lambda p: Path(p).write_text(report.render(res)), index=True)
+        outputs.commit(remove=[out / VIDEO])     # an earlier run's video, when this set has none
     return res
 
 
@@ -136,10 +146,17 @@ def _physics_dt(model=None) -> float:
     return float(load_model(model or DEFAULT_MODEL).opt.timestep)
 
 
-def _video(raw: dict, path: Path, quick: bool, model=None) -> dict:
-    try:
+def _video(raw: dict, path: Path, quick: bool, model=None, outputs: OutputSet | None = None) -> dict:
+    info = {}
+
+    def render(p):
         w, h = VIDEO_SIZE[quick]
-        info = figures.comparison_video(raw, path, width=w, height=h, model_path=model)
+        info.update(figures.comparison_video(raw, p, width=w, height=h, model_path=model))
+    try:
+        if outputs is None:
+            render(path)
+        else:
+            outputs.stage(path, render)
     except ImportError as exc:
         return {"reason": f"rendering is not available ({exc})"}
     except MjquadError as exc:   # e.g. no OpenGL context on this machine: the study is still worth writing
@@ -151,13 +168,14 @@ def _video(raw: dict, path: Path, quick: bool, model=None) -> dict:
 
 
 def main(argv=None) -> int:
+    """compare.py: exit 0 done, 2 bad input, 3 outputs not written, 130 SIGINT, 143 SIGTERM."""
     argv = sys.argv[1:] if argv is None else list(argv)
-    try:
-        ns = parser().parse_args(argv)
-        res = run(ns, argv)
-    except InputError as exc:
-        print(f"compare.py: error: {exc}", file=sys.stderr)
-        return 2
+    return run_command("compare.py", lambda: _main(argv))
+
+
+def _main(argv: list) -> int:
+    ns = parser().parse_args(argv)
+    res = run(ns, argv)
     v = res["verdicts"]
     print(f"claim 1 (back-stepping beats IOFL): {v['claim1']['status']}")
     print(f"claim 2 (fuzzy beats GA gains): {v['claim2']['summary']}")

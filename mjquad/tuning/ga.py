@@ -402,8 +402,13 @@ def tune(problem, config: GAConfig, *, out: str | Path, workers: int = 1, schedu
         except KeyboardInterrupt:
             if not last:
                 raise
-            write_json_atomic(ckpt, state_to_json(last[0], config, {"problem": described}))
-            raise TuningInterrupted(last[0].generation, ckpt) from None
+            # the checkpoint on disk is the last generation written whole (atomically); it is not rewritten
+            # from memory, which may lag it by one when the signal came between the write and the update
+            try:
+                generation = load_checkpoint(ckpt)[0].generation
+            except InputError:
+                generation = last[0].generation
+            raise TuningInterrupted(generation, ckpt) from None
         k_best = 10.0 ** final.best_x
         b = evaluate_population(np.array([k_best, DEFAULT_BACKSTEPPING]), problem, executor=ex, chunk=c)
     best, ref = _summary(b[0:1], problem.scenarios), _summary(b[1:2], problem.scenarios)
