@@ -83,6 +83,13 @@ def signal_received() -> int | None:
     return _received[0] if _received else None
 
 
+def raise_if_signalled() -> None:
+    """Raise the interruption again if a signal came and a library swallowed its exception (e.g. the video
+    encoder, whose ffmpeg died of the same Ctrl-C, reports a broken pipe instead): call before a commit."""
+    if _received:
+        raise Terminated() if _received[0] == signal.SIGTERM else KeyboardInterrupt()
+
+
 def check_gl_env() -> None:
     """MUJOCO_GL, checked as a command starts: InputError for a value MuJoCo does not know."""
     gl = _BAD_GL if _BAD_GL is not None else os.environ.get("MUJOCO_GL")

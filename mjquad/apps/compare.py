@@ -20,7 +20,7 @@ from pathlib import Path
 import mujoco
 
 from mjquad import DEFAULT_MODEL, __version__
-from mjquad.apps.cli import ArgumentParser, path_arg, run_command
+from mjquad.apps.cli import ArgumentParser, path_arg, raise_if_signalled, run_command
 from mjquad.controllers.gains import DEFAULT_POSITION, load_gains_file
 from mjquad.errors import InputError, MjquadError
 from mjquad.factory import check_model_path
@@ -137,6 +137,7 @@ def run(ns, argv) -> dict:
         outputs.stage(out / "results.json", lambda p: Path(p).write_text(json.dumps(res, indent=1) + "\n"),
                       index=True)
         outputs.stage(out / "report.md", lambda p: Path(p).write_text(report.render(res)), index=True)
+        raise_if_signalled()     # a signal a library swallowed: no commit
         outputs.commit(remove=[out / VIDEO])     # an earlier run's video, when this set has none
     return res
 

@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from mjquad import __version__
-from mjquad.apps.cli import ArgumentParser, path_arg, run_command
+from mjquad.apps.cli import ArgumentParser, path_arg, raise_if_signalled, run_command
 from mjquad.controllers import CONTROLLERS
 from mjquad.controllers.gains import (
     DEFAULT_POSITION,
@@ -272,6 +272,7 @@ def run(cfg: FlightConfig, *, stdout=None) -> int:
         summary["outputs"] = {"summary": "summary.json", "log": "flight.npz", "plot": "tracking.png", **shot}
         outputs.stage(out / "summary.json", lambda p: Path(p).write_text(json_text(summary)),
                       index=True)
+        raise_if_signalled()     # a signal a library swallowed: no commit
         outputs.commit(remove=[out / "flight.mp4"])    # an earlier run's video, when this set has none there
     if shot.get("video"):
         print(f"video: {video} ({shot['frames']} frames, {shot['seconds']:.1f} s, "
