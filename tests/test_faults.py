@@ -423,3 +423,16 @@ def test_gains_true_is_not_a_gain():
         with pytest.raises(InputError, match="true/false"):
             check_gains(bad, 8, "k")
     assert check_gains(np.arange(1, 9), 8, "k").dtype == float
+
+
+def test_interrupted_dask_client_cancels_its_tasks_on_the_cluster():
+    distributed = pytest.importorskip("distributed")
+    from mjquad.tuning.executor import make_executor
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None,
+                                  silence_logs=40) as cluster, distributed.Client(cluster.scheduler_address) as watch:
+        with pytest.raises(KeyboardInterrupt), make_executor(scheduler=cluster.scheduler_address) as ex:
+            ex.submit(time.sleep, 6)
+            assert wait_until(lambda: any(watch.processing().values()), timeout=20)
+            raise KeyboardInterrupt
+        # cancelled at once: without the cancel the task would be processing for 6 s
+        assert wait_until(lambda: not any(watch.processing().values()), timeout=3), watch.processing()
