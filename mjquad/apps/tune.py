@@ -77,9 +77,9 @@ def _interrupted(ckpt: Path, command: str, resume: bool, generations: int) -> In
     try:
         generation = load_checkpoint(ckpt)[0].generation
     except InputError:
-        return Interrupted("interrupted before the first generation was scored; nothing to resume")
+        return Interrupted("before the first generation was scored; nothing to resume")
     again = command if resume else command + " --resume"
-    return Interrupted(f"interrupted after generation {generation}/{generations}; checkpoint saved to {ckpt} "
+    return Interrupted(f"after generation {generation}/{generations}; checkpoint saved to {ckpt} "
                        f"(valid); resume with: {again}")
 
 
