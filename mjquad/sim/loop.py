@@ -42,7 +42,7 @@ def control_substeps(physics_dt: float, control_rate: float) -> int:
     if n is None:
         raise InputError(f"control period 1/{control_rate:g} Hz = {1e3 / control_rate:g} ms is not a whole "
                          f"multiple of the physics step {physics_dt * 1e3:g} ms; choose a rate that divides "
-                         f"the physics rate, e.g. {', '.join(suggested_rates(physics_dt))} Hz")
+                         f"the physics rate {1.0 / physics_dt:g} Hz, e.g. {', '.join(suggested_rates(physics_dt))} Hz")
     return n
 
 
