@@ -44,6 +44,8 @@ def main(argv=None) -> int:
         return 1
     print(f"wrote {info['path']}: {info['frames']} frames, {info['seconds']:.2f} s of video, "
           f"{info['bytes'] / 1e6:.2f} MB, rendered at {info['fps_render']:.1f} frames/s")
+    if info["note"]:                        # a log cut short (a failed flight): say how much and why
+        print(f"render.py: note: {info['note']}", file=sys.stderr)
     return 0
 
 

@@ -9,28 +9,39 @@ slows a flight, and a saved ``flight.npz`` renders again to the same frames::
     render_comparison([log_ga, log_fuzzy], ["GA", "fuzzy"], "cmp.mp4")
     frames = render_frames(log, width=160, height=120)   # (F, H, W, 3) uint8; iter_frames streams them
 
-A frame shows a follow camera (a free camera whose look-at point is low-pass filtered towards the vehicle)
-or a camera of the model by name, the reference path and the trail as thin line markers added to the
-scene's geometry, a small sphere at the current reference point, and a text overlay (time, label,
-position error). Several flights render as tinted copies of the one vehicle model (``plant.compose``).
+A frame shows a follow camera (a free camera framed from the whole log: its look-at point a zero-phase
+smoothing of the vehicle's position held close to it, so fast flights stay in frame) or a camera of the
+model by name, the reference path (where x, y were flown to) and the trail as thin line markers added to
+the scene's geometry, a small sphere at the current reference point, a drop line and a floor disc under
+each vehicle (its height), a floor that reaches the horizon, a text overlay (time, label, error) and a
+legend. Several flights render as tinted copies of the one vehicle model (``plant.compose``).
 
-The package: :mod:`.gl` (the OpenGL context), :mod:`.replay` (what a log gives), :mod:`.scene` (model,
-camera, markers, overlay, presets), :mod:`.video` (frames and MP4).
+The package: :mod:`.gl` (the OpenGL context), :mod:`.replay` (what a log gives), :mod:`.camera` (the
+follow camera's framing, the projection of a rendered camera), :mod:`.scene` (model, markers, presets),
+:mod:`.overlay` (text and legend), :mod:`.video` (frames and MP4).
 """
+from mjquad.viz.render.camera import (
+                                     FOLLOW_DISTANCE,
+                                     FOLLOW_SLACK,
+                                     FOLLOW_TAU,
+                                     follow,
+                                     framing,
+                                     project,
+                                     rendered_camera,
+                                     smooth,
+)
 from mjquad.viz.render.gl import RenderError
 from mjquad.viz.render.replay import REQUIRED_KEYS, Replay, load_replays
 from mjquad.viz.render.scene import (
-                                     FOLLOW_DISTANCE,
-                                     FOLLOW_TAU,
                                      LINE_TOLERANCE,
                                      MAX_SEGMENTS,
                                      MAX_SIZE,
                                      PALETTE,
                                      PATH_RGBA,
                                      QUALITIES,
+                                     TRAIL_RGBA,
                                      Quality,
                                      check_options,
-                                     follow,
                                      simplify,
 )
 from mjquad.viz.render.video import (
@@ -42,7 +53,7 @@ from mjquad.viz.render.video import (
                                      write_video,
 )
 
-__all__ = ["FOLLOW_DISTANCE", "FOLLOW_TAU", "LINE_TOLERANCE", "MAX_SEGMENTS", "MAX_SIZE", "PALETTE", "PATH_RGBA",
-           "QUALITIES", "REQUIRED_KEYS", "Quality", "RenderError", "Replay", "check_options", "check_output",
-           "follow", "iter_frames", "load_replays", "render_comparison", "render_flight", "render_frames",
-           "simplify", "write_video"]
+__all__ = ["FOLLOW_DISTANCE", "FOLLOW_SLACK", "FOLLOW_TAU", "LINE_TOLERANCE", "MAX_SEGMENTS", "MAX_SIZE", "PALETTE",
+           "PATH_RGBA", "QUALITIES", "REQUIRED_KEYS", "TRAIL_RGBA", "Quality", "RenderError", "Replay",
+           "check_options", "check_output", "follow", "framing", "iter_frames", "load_replays", "project",
+           "render_comparison", "render_flight", "render_frames", "rendered_camera", "simplify", "smooth", "write_video"]

@@ -14,6 +14,7 @@ import numpy as np
 from mjquad.errors import InputError
 from mjquad.vehicle import state as S
 from mjquad.vehicle.params import ROTORS, SPIN_SIGNS
+from mjquad.viz.flightinfo import position_loop
 
 REQUIRED_KEYS = ("time", "state", "reference", "omegas_actual")
 
@@ -23,7 +24,11 @@ class Replay:
     """What rendering needs of one flight, T log rows (cut before the first non-finite pose).
 
     time (T,) s; qpos (T, 7) free-joint pose [x y z qw qx qy qz]; spin (T, 4) propeller hinge angles, rad;
-    position (T, 3) and reference (T, 3): actual and reference [x, y, z] world position, m; label; status.
+    position (T, 3) and reference (T, 3): actual and reference [x, y, z] world position, m; label; status;
+    position_loop: whether the flight tracked x, y (False: the paper's attitude steps, where the logged x, y
+    reference is a held constant nobody flies to; None: not known); rows_logged, end_logged: the log's row
+    count and last time, s, before the cut; stopped: why the replay ends before the log does ("" when it
+    does not).
     """
 
     time: np.ndarray
@@ -33,10 +38,14 @@ class Replay:
     reference: np.ndarray
     label: str
     status: str = "ok"
+    position_loop: bool | None = None
+    rows_logged: int = 0
+    end_logged: float = math.nan
+    stopped: str = ""
 
     @classmethod
     def from_arrays(cls, time, state, reference, omegas_actual, *, label: str, status: str = "ok",
-                    source: str = "log") -> Replay:
+                    source: str = "log", position_loop: bool | None = None) -> Replay:
         """From one vehicle's log arrays: time (T,) s, state (T, 12), reference (T, 6, 3), omegas_actual
         (T, 4) rad/s. InputError (naming source) on wrong shapes, no finite pose, or a non-increasing time."""
         a = {"time": time, "state": state, "reference": reference, "omegas_actual": omegas_actual}
@@ -53,6 +62,8 @@ class Replay:
         if n == 0 or not np.isfinite(t).all() or np.any(np.diff(t) <= 0):
             raise InputError(f"{source}: needs a finite pose in the first row and a finite, strictly "
                              "increasing 'time'")
+        stopped = "" if n == T else (f"the state is not finite from log row {n} (t = {a['time'][n]:.3f} s) of "
+                                     f"{T} ({a['time'][-1]:.3f} s)")
         X = a["state"][:n]
         w = np.nan_to_num(a["omegas_actual"][:n])
         # hinge angle of rotor i: s_i times the integral of its actual speed, held over each log interval
@@ -61,7 +72,8 @@ class Replay:
         idx = {c: i for i, c in enumerate(S.CHANNEL_NAMES)}
         return cls(time=t, qpos=S.to_mujoco(X)[0], spin=np.mod(turned * np.array(SPIN_SIGNS), 2 * np.pi),
                    position=X[:, [S.X, S.Y, S.Z]], reference=ref[:, [idx["x"], idx["y"], idx["z"]]],
-                   label=str(label), status=str(status))
+                   label=str(label), status=str(status), position_loop=position_loop, rows_logged=T,
+                   end_logged=float(a["time"][-1]), stopped=stopped)
 
     def rows(self, times: np.ndarray) -> np.ndarray:
         """Index (F,) of the log row nearest each time (F,) s (ties to the earlier row); the last row after
@@ -87,7 +99,8 @@ def load_replays(source) -> list[Replay]:
         if missing:
             raise InputError(f"{name}: missing arrays {missing}; a flight log needs {list(REQUIRED_KEYS)}")
         a, status = {k: source[k] for k in REQUIRED_KEYS}, source.get("status", "ok")
-        meta = {k: np.asarray(source[k]).reshape(-1)[0] for k in ("label", "controller", "tuner")
+        meta = {k: np.asarray(source[k]).reshape(-1)[0] for k in ("label", "controller", "tuner", "scenario",
+                                                                   "position_loop")
                 if k in source and np.asarray(source[k]).size}
     elif all(hasattr(source, k) for k in REQUIRED_KEYS):
         a, status = {k: getattr(source, k) for k in REQUIRED_KEYS}, getattr(source, "status", "ok")
@@ -98,12 +111,15 @@ def load_replays(source) -> list[Replay]:
     a = {k: np.asarray(v, dtype=float) for k, v in a.items()}
     label = str(meta.get("label") or " / ".join(str(meta[k]) for k in ("controller", "tuner") if meta.get(k))
                 or Path(name).stem)
+    loop = position_loop(meta)
     if a["state"].ndim != 3:
-        return [Replay.from_arrays(**a, label=label, status=np.asarray(status).reshape(-1)[0], source=name)]
+        return [Replay.from_arrays(**a, label=label, status=np.asarray(status).reshape(-1)[0], source=name,
+                                   position_loop=loop)]
     n = a["state"].shape[0]
     status = np.broadcast_to(np.asarray(status).reshape(-1), (n,))
     return [Replay.from_arrays(a["time"], *(a[k][i] for k in REQUIRED_KEYS[1:]), label=f"{label} {i}",
-                               status=status[i], source=f"{name} vehicle {i}") for i in range(n)]
+                               status=status[i], source=f"{name} vehicle {i}", position_loop=loop)
+            for i in range(n)]
 
 
 def _read_npz(path: Path) -> dict[str, np.ndarray]:

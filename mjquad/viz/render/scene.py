@@ -1,5 +1,11 @@
-"""The scene of a replay: the model with tinted vehicles, the follow camera, path and trail markers, the
-overlay, and the render presets.
+"""The scene of a replay: the model with tinted vehicles, the follow camera, path, trail and height markers,
+the overlay, and the render presets.
+
+**What a frame shows.** The reference path (blue, where the flight tracked x, y) with the point being
+chased; the trail (the path flown, never in the hull's colour, so the vehicle stands out at its head); a
+drop line from each vehicle to the floor with a dark disc where it meets it (height stays readable without
+shadows); the floor, enlarged to reach the horizon and fogged into the sky's colour towards it; the text
+box and a legend (:mod:`.overlay`). The follow camera is framed from the whole log (:mod:`.camera`).
 
 **Presets.** "fast" (default): no shadows, no floor reflection, no multisampling (each costs 1.5-4x a
 frame on the software renderer llvmpipe). "high": all on. Both coarsen the render grid of planes.
@@ -8,7 +14,6 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
-import math
 
 import mujoco
 import numpy as np
@@ -17,20 +22,28 @@ from mjquad import DEFAULT_MODEL
 from mjquad.errors import InputError
 from mjquad.vehicle.model import compose
 from mjquad.vehicle.params import ROTORS, load_model
+from mjquad.viz.render import overlay as overlay_mod
+from mjquad.viz.render.camera import FOLLOW_DISTANCE, framing
 from mjquad.viz.render.gl import _make_renderer
 from mjquad.viz.render.replay import Replay, _frame_times
 
-#: Vehicle colours (hull tint and trail) in order; a single flight keeps the model's own hull colour.
+#: Vehicle colours (hull tint; the trail is a darker shade) in order; a single flight keeps the model's
+#: own hull colour and draws its trail in TRAIL_RGBA.
 PALETTE = ((0.90, 0.36, 0.08), (0.10, 0.62, 0.50), (0.60, 0.28, 0.85), (0.90, 0.72, 0.10),
            (0.85, 0.15, 0.45), (0.35, 0.55, 0.15))
 PATH_RGBA = (0.10, 0.35, 0.95, 1.0)
+TRAIL_RGBA = (0.78, 0.10, 0.72, 1.0)      # magenta: apart from the orange hull and the blue path
+TRAIL_SHADE = 0.6                         # several flights: trail = this times the vehicle's hull tint
+DROP_RGBA = (0.12, 0.12, 0.14, 0.85)      # drop line under each vehicle
+DISC_RGBA = (0.05, 0.05, 0.06, 0.45)      # and the disc where it meets the floor (a "shadow")
+FOG_RGB = (0.93, 0.95, 0.99)              # assets/quadrotor.xml's sky at the horizon
+FLOOR_REACH = 1000.0                      # m beyond the farthest logged position the floor extends
+FOG_START, FOG_DEPTH = 30.0, 200.0        # m beyond the farthest camera distance; over how far it thickens
 MAX_SEGMENTS = 150           # per polyline (path or trail); each line geom costs ~8 us on llvmpipe
-LINE_TOLERANCE = 0.003       # m, how far a drawn path or trail may stray from the logged one (< 1 px at 3.5 m)
-FOLLOW_TAU = 0.4             # s, time constant of the follow camera's look-at filter
-FOLLOW_DISTANCE = 3.5        # m
+LINE_TOLERANCE = 0.003       # m, how far a drawn path or trail may stray from the logged one (< 1 px at 2.5 m)
 MAX_SIZE = 4096              # px, either side
+LEGEND_MIN_HEIGHT = 240      # px, the smallest frame with a legend
 _ZERO3, _EYE9 = np.zeros(3), np.eye(3).ravel()
-
 
 @dataclasses.dataclass(frozen=True)
 class Quality:
@@ -53,17 +66,6 @@ class Quality:
 QUALITIES = {"fast": Quality(shadows=False, reflection=False, samples=0),
              "high": Quality(shadows=True, reflection=True, samples=4, shadowclip=0.25, headlight=0.4,
                              x264="veryfast")}
-
-
-def follow(target: np.ndarray, fps: float, tau: float = FOLLOW_TAU) -> np.ndarray:
-    """Look-at points (F, 3) of the follow camera: a first-order low-pass (time constant tau s, exact
-    discretisation at fps) of the target (F, 3) m, starting on it."""
-    alpha = 1.0 - math.exp(-1.0 / (fps * tau))
-    out = np.empty_like(target)
-    out[0] = target[0]
-    for k in range(1, len(target)):
-        out[k] = out[k - 1] + alpha * (target[k] - out[k - 1])
-    return out
 
 
 def simplify(points: np.ndarray, tol: float, max_segments: int) -> np.ndarray:
@@ -91,8 +93,11 @@ def simplify(points: np.ndarray, tol: float, max_segments: int) -> np.ndarray:
 
 
 # -------------------------------------------------------------------------------------------------- scene
-def _scene_model(model_path, n: int, q: Quality, width: int, height: int) -> mujoco.MjModel:
-    """The model of the scene (n tinted vehicles when n > 1) with the preset's visual settings."""
+def _scene_model(model_path, n: int, q: Quality, width: int, height: int, *,
+                 reach: float = 0.0) -> mujoco.MjModel:
+    """The model of the scene (n tinted vehicles when n > 1) with the preset's visual settings, its finite
+    planes enlarged to FLOOR_REACH m beyond reach (m, the farthest logged horizontal position) with their
+    texture's scale kept (see _fog for the far clipping plane)."""
     model = load_model(model_path) if n == 1 else compose(model_path or DEFAULT_MODEL, n)
     for i in range(n if n > 1 else 0):     # hull in the vehicle's colour, frame a darker shade of it
         for mat, shade in (("hull", 1.0), ("frame", 0.45)):
@@ -104,8 +109,19 @@ def _scene_model(model_path, n: int, q: Quality, width: int, height: int) -> muj
     model.vis.quality.offsamples = q.samples
     model.vis.map.shadowclip = q.shadowclip
     model.vis.headlight.diffuse[:] *= q.headlight
-    planes = model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE
-    model.geom_size[planes, 2] = np.maximum(model.geom_size[planes, 2], q.plane_grid)
+    size = FLOOR_REACH + reach
+    scaled = set()
+    for p in np.flatnonzero(model.geom_type == mujoco.mjtGeom.mjGEOM_PLANE):
+        half = model.geom_size[p, :2].copy()
+        if np.all(half > 0) and half.min() < size:   # a finite floor would end below the horizon
+            mid = model.geom_matid[p]
+            if mid >= 0 and mid not in scaled and not model.mat_texuniform[mid]:
+                model.mat_texrepeat[mid] *= size / half          # texrepeat counts repeats over the plane
+                scaled.add(mid)
+            model.geom_size[p, :2] = size
+            # directional lights only: a coarse render grid looks the same (10 x 10 cells)
+            model.geom_size[p, 2] = max(model.geom_size[p, 2], size / 5)
+        model.geom_size[p, 2] = max(model.geom_size[p, 2], q.plane_grid)
     return model
 
 
@@ -141,7 +157,11 @@ class _Scene:
         self.q = check_options(width, height, fps, quality, camera)
         self.replays, self.fps, self.overlay = replays, float(fps), overlay
         n = len(replays)
-        self.model = m = _scene_model(model_path, n, self.q, width, height)
+        self.times = _frame_times(replays, self.fps)
+        self.idx = [r.rows(self.times) for r in replays]
+        self.pos = np.stack([r.position[i] for r, i in zip(replays, self.idx)])        # (N, F, 3)
+        reach = float(np.abs(self.pos[..., :2]).max())
+        self.model = m = _scene_model(model_path, n, self.q, width, height, reach=reach)
         prefixes = [""] if n == 1 else [f"v{i}/" for i in range(n)]
         try:
             self.qadr = [m.jnt_qposadr[_free_joint(m, p + "quad")] for p in prefixes]
@@ -150,23 +170,32 @@ class _Scene:
             raise InputError(f"model '{model_path or DEFAULT_MODEL}' has no {exc} (a vehicle needs the body "
                              "'quad' with a free joint and hinges 'spin1'..'spin4')") from None
         self.data = mujoco.MjData(m)
-        self.times = _frame_times(replays, self.fps)
-        self.idx = [r.rows(self.times) for r in replays]
-        self.pos = np.stack([r.position[i] for r, i in zip(replays, self.idx)])        # (N, F, 3)
+        self.radius = _vehicle_radius(m, self.data, prefixes[0] + "quad")
         self.camera = self._camera(camera, prefixes[0])
-        self.lookat = follow(self.pos.mean(axis=0), self.fps)
+        self.lookat, self.distance = framing(self.pos, self.fps, fovy=m.vis.global_.fovy, width=width,
+                                             height=height, radius=self.radius)
+        _fog(m, reach, float(self.distance.max()) if isinstance(self.camera, mujoco.MjvCamera) else 10.0)
+        self.floor_z = _floor_height(m, self.data)
+        self.fog = True                    # (the context reads the fog's range and colour when it is made)
         self.opt = mujoco.MjvOption()
         self.opt.sitegroup[:] = 0          # hub and IMU sites are for physics, not pictures
+        # x, y references are drawn only where they were flown (not in the attitude steps)
+        self.tracks_xy = [r.position_loop is not False for r in replays]
         self.paths = self._paths() if path else []
+        self.chase = path
         # the trail: the logged positions simplified once; frame k draws the points up to its time
         self.trail = []
         for r in replays if trail else ():
             i = simplify(r.position, LINE_TOLERANCE, MAX_SEGMENTS)
             self.trail.append((r.time[i], r.position[i]))
         self.line_px = max(1.5, height / 240.0)
-        self.colors = [np.array((*PALETTE[v % len(PALETTE)], 1.0), np.float32) for v in range(n)]
+        self.colors = [np.array(TRAIL_RGBA if n == 1 else (*(TRAIL_SHADE * np.array(PALETTE[v % len(PALETTE)])),
+                                                           1.0), np.float32) for v in range(n)]
         self.renderer = _make_renderer(m, width, height)
-        self.font = _font(max(10, height // 28)) if overlay else None
+        self.font = overlay_mod.font(max(10, height // 28)) if overlay else None
+        # the legend from 240 px high up (below, it would cover a third of the picture)
+        self.legend = (overlay_mod.Legend(self._legend_entries(), overlay_mod.font(max(10, height // 40)), width,
+                                          height) if overlay and height >= LEGEND_MIN_HEIGHT else None)
 
     def _camera(self, name: str, prefix: str):
         if name == "follow":
@@ -183,13 +212,28 @@ class _Scene:
         raise InputError(f"no camera named '{name}' (choose one of {names})")
 
     def _paths(self) -> list[np.ndarray]:
-        """Distinct reference paths, each (K, 3) points, simplified to LINE_TOLERANCE."""
+        """Distinct reference paths of the flights that tracked x, y, each (K, 3) points, simplified to
+        LINE_TOLERANCE."""
         paths: list[np.ndarray] = []
-        for r in self.replays:
+        for r, xy in zip(self.replays, self.tracks_xy):
+            if not xy:
+                continue
             p = r.reference[simplify(r.reference, LINE_TOLERANCE, MAX_SEGMENTS)]
             if not any(q.shape == p.shape and np.allclose(q, p) for q in paths):
                 paths.append(p)
         return paths
+
+    def _legend_entries(self) -> list[tuple[str, tuple, str]]:
+        entries = []
+        if self.paths:
+            entries.append(("reference path", PATH_RGBA, "line"))
+        if self.chase and not all(self.tracks_xy):
+            entries.append(("reference height (x, y not flown to)", PATH_RGBA, "line"))
+        for v, _ in enumerate(self.trail):
+            name = "flown path" if len(self.replays) == 1 else f"flown: {self.replays[v].label}"
+            entries.append((name, tuple(self.colors[v]), "line"))
+        entries.append(("height above the floor", DROP_RGBA, "drop"))
+        return entries
 
     def __len__(self) -> int:
         return len(self.times)
@@ -207,65 +251,101 @@ class _Scene:
         mujoco.mj_camlight(m, d)
         if isinstance(self.camera, mujoco.MjvCamera):
             self.camera.lookat[:] = self.lookat[k]
+            self.camera.distance = self.distance[k]
         rn = self.renderer
         rn.update_scene(d, self.camera, self.opt)
         rn.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.q.shadows
         rn.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = self.q.reflection
+        rn.scene.flags[mujoco.mjtRndFlag.mjRND_FOG] = self.fog
         self._markers(rn.scene, k)
         img = rn.render()
         if self.overlay:
             self._text(img, k)
+            if self.legend is not None:
+                self.legend.draw(img)
         return img
 
     def _markers(self, scn: mujoco.MjvScene, k: int) -> None:
         # the trail is 2.5x wider than the path: where the vehicle tracks well the two coincide and the path
-        # shows as a blue core in an orange band; alone, blue is the path still ahead
+        # shows as a blue core in a magenta band; alone, blue is the path still ahead
+        drop = np.asarray(DROP_RGBA, np.float32)
         lines = [(p, np.asarray(PATH_RGBA, np.float32), self.line_px) for p in self.paths]
         for v, (t, p) in enumerate(self.trail):
             j = np.searchsorted(t, self.times[k], side="right")
             lines.append((np.vstack([p[:j], self.pos[v, k]]), self.colors[v], 2.5 * self.line_px))
-        room = scn.maxgeom - scn.ngeom
+        ground = self.pos[:, k].copy()
+        ground[:, 2] = self.floor_z
+        lines += [(np.stack([p, g]), drop, self.line_px) for p, g in zip(self.pos[:, k], ground)]
+        room = scn.maxgeom - scn.ngeom - 2 * len(self.replays)     # keep room for the spheres and discs
         for points, rgba, width in lines:
             for a, b in itertools.pairwise(points):
                 if room <= 0:
-                    return
+                    break
                 g = scn.geoms[scn.ngeom]
                 mujoco.mjv_initGeom(g, mujoco.mjtGeom.mjGEOM_LINE, _ZERO3, _ZERO3, _EYE9, rgba)
                 mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_LINE, width, a, b)
                 scn.ngeom += 1
                 room -= 1
-        for r, i in zip(self.replays if self.paths else (), self.idx):   # the point being chased
-            if scn.ngeom < scn.maxgeom:
-                mujoco.mjv_initGeom(scn.geoms[scn.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE, np.full(3, 0.025),
-                                    r.reference[i[k]], _EYE9, np.asarray(PATH_RGBA, np.float32))
+        disc, disc_rgba = np.array([0.6 * self.radius, 0.6 * self.radius, 0.002]), np.asarray(DISC_RGBA, np.float32)
+        for v, (r, i) in enumerate(zip(self.replays, self.idx)):
+            if scn.ngeom < scn.maxgeom:           # where the drop line meets the floor: the "shadow"
+                mujoco.mjv_initGeom(scn.geoms[scn.ngeom], mujoco.mjtGeom.mjGEOM_ELLIPSOID, disc,
+                                    ground[v] + (0, 0, 0.003), _EYE9, disc_rgba)
+                scn.ngeom += 1
+            if self.chase and scn.ngeom < scn.maxgeom:   # the point being chased (only its height in a step)
+                at = r.reference[i[k]] if self.tracks_xy[v] else np.append(self.pos[v, k, :2], r.reference[i[k], 2])
+                mujoco.mjv_initGeom(scn.geoms[scn.ngeom], mujoco.mjtGeom.mjGEOM_SPHERE, np.full(3, 0.025), at,
+                                    _EYE9, np.asarray(PATH_RGBA, np.float32))
                 scn.ngeom += 1
 
     def _text(self, img: np.ndarray, k: int) -> None:
-        from PIL import Image, ImageDraw
         t = self.times[k]
         lines = [(f"t = {t:5.2f} s", (255, 255, 255))]
         for v, (r, i) in enumerate(zip(self.replays, self.idx)):
-            err = float(np.linalg.norm(r.reference[i[k]] - r.position[i[k]]))
+            if self.tracks_xy[v]:
+                err = f"|e_pos| = {float(np.linalg.norm(r.reference[i[k]] - r.position[i[k]])):.3f} m"
+            else:
+                err = f"e_z = {float(r.reference[i[k], 2] - r.position[i[k], 2]):+.3f} m (x, y free)"
             end = f"  ({r.status})" if r.status != "ok" and t > r.time[-1] + 0.5 / self.fps else ""
             rgb = (255, 255, 255) if len(self.replays) == 1 else tuple(
                 int(255 * min(1.0, 1.25 * c)) for c in PALETTE[v % len(PALETTE)])
-            lines.append((f"{r.label}   |e_pos| = {err:.3f} m{end}", rgb))
-        lh = self.font.size + 4
-        h = min(img.shape[0], 6 + lh * len(lines))
-        w = min(img.shape[1], 12 + max(int(self.font.getlength(s)) for s, _ in lines))
-        box = Image.fromarray((img[:h, :w] * 0.45).astype(np.uint8))    # darkened backdrop under the text
-        draw = ImageDraw.Draw(box)
-        for j, (s, rgb) in enumerate(lines):
-            draw.text((6, 3 + j * lh), s, font=self.font, fill=rgb)
-        img[:h, :w] = np.asarray(box)
+            lines.append((f"{r.label}   {err}{end}", rgb))
+        overlay_mod.draw_text(img, lines, self.font)
 
     def close(self) -> None:
         self.renderer.close()
 
 
-def _font(size: int):
-    from PIL import ImageFont
-    try:
-        return ImageFont.load_default(size=size)
-    except TypeError:      # Pillow < 10.1: only the fixed bitmap font
-        return ImageFont.load_default()
+def _vehicle_radius(m: mujoco.MjModel, d: mujoco.MjData, body: str) -> float:
+    """Radius, m, about the body's origin of the sphere holding every geom of body and its children."""
+    root = m.body(body).id
+    inside = [g for g in range(m.ngeom) if _descends(m, m.geom_bodyid[g], root)]
+    mujoco.mj_kinematics(m, d)
+    return float(max((np.linalg.norm(d.geom_xpos[g] - d.xpos[root]) + m.geom_rbound[g] for g in inside),
+                     default=0.3))
+
+
+def _descends(m: mujoco.MjModel, b: int, root: int) -> bool:
+    while b > 0:
+        if b == root:
+            return True
+        b = m.body_parentid[b]
+    return False
+
+
+def _floor_height(m: mujoco.MjModel, d: mujoco.MjData) -> float:
+    """World height, m, of the highest plane facing up (the floor the drop lines reach; 0 if none)."""
+    mujoco.mj_kinematics(m, d)
+    planes = [g for g in range(m.ngeom) if m.geom_type[g] == mujoco.mjtGeom.mjGEOM_PLANE
+              and d.geom_xmat[g, 8] > 0.99]
+    return float(max((d.geom_xpos[g, 2] for g in planes), default=0.0))
+
+
+def _fog(model: mujoco.MjModel, reach: float, view: float) -> None:
+    """Far clipping plane past the enlarged floor, and fog from FOG_START m beyond the camera distance view
+    m, in the sky's colour (it hides the floor's far aliasing and fades it into the horizon)."""
+    extent = model.stat.extent
+    vm = model.vis.map
+    vm.zfar = max(vm.zfar, 1.5 * (FLOOR_REACH + 2 * reach + view) / extent)
+    vm.fogstart, vm.fogend = (view + FOG_START) / extent, (view + FOG_START + FOG_DEPTH) / extent
+    model.vis.rgba.fog[:] = (*FOG_RGB, 1.0)

@@ -12,7 +12,7 @@ import numpy as np
 from mjquad.errors import InputError, MjquadError
 from mjquad.io import write_atomic
 from mjquad.viz.render.gl import RenderError
-from mjquad.viz.render.replay import _replays
+from mjquad.viz.render.replay import Replay, _replays
 from mjquad.viz.render.scene import QUALITIES, _Scene
 
 
@@ -98,19 +98,33 @@ def write_video(frames: Iterable[np.ndarray], path, fps: float = 30, *, x264: st
 
 
 def render_flight(log, path, *, fps: float = 30, quality: str = "fast", progress: bool = True,
-                  **options) -> dict:
+                  labels: str | Sequence[str] | None = None, label: str | None = None, **options) -> dict:
     """Render log (one flight or a list, options as iter_frames) to the MP4 at path, streaming.
 
     Returns {"path", "frames", "seconds" (video length, s), "bytes", "wall_s", "fps_render" (frames per
-    wall second, encoding included)}. The output path is checked before rendering starts.
+    wall second, encoding included), "log_seconds" (the longest log's last time, s), "rendered_seconds"
+    (the last time rendered, s), "stopped" (one line per flight whose replay ends before its log: which row
+    and why; [] when none) and "note" (one line saying what was rendered and why it stopped; "" when the
+    whole of every log was rendered)}. The output path is checked before rendering starts.
     """
     p = check_output(path)
     t0 = _time.perf_counter()
-    frames = iter_frames(log, fps=fps, quality=quality, progress=progress, **options)
+    reps = _replays(log, labels if labels is not None else label)
+    frames = iter_frames(reps, fps=fps, quality=quality, progress=progress, **options)
     count = write_video(frames, p, fps, x264=QUALITIES.get(quality, QUALITIES["fast"]).x264)
     wall = _time.perf_counter() - t0
     return {"path": str(p), "frames": count, "seconds": count / fps, "bytes": p.stat().st_size,
-            "wall_s": wall, "fps_render": count / wall}
+            "wall_s": wall, "fps_render": count / wall, **truncation(reps)}
+
+
+def truncation(reps: Sequence[Replay]) -> dict:
+    """{"log_seconds", "rendered_seconds", "stopped", "note"} of replays (see render_flight)."""
+    logged = max(r.end_logged for r in reps)
+    rendered = max(r.time[-1] for r in reps)
+    stopped = [(r.stopped if len(reps) == 1 else f"{r.label}: {r.stopped}") +
+               (f" (status: {r.status})" if r.status != "ok" else "") for r in reps if r.stopped]
+    note = "" if not stopped else (f"rendered {rendered:.2f} s of the {logged:.2f} s log: " + "; ".join(stopped))
+    return {"log_seconds": logged, "rendered_seconds": rendered, "stopped": stopped, "note": note}
 
 
 def render_comparison(logs: Sequence, labels: Sequence[str] | None, path, **options) -> dict:
