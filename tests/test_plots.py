@@ -105,6 +105,15 @@ def test_fuzzy_gains_are_drawn_as_mu_per_channel(helix):
     assert 0.66 <= mu.min() and mu.max() <= 1.84 and np.ptp(mu) > 0      # Table 2: mu in [0.667, 1.833]
 
 
+def test_without_base_gains_varying_gains_are_relative_to_their_start_and_not_called_mu(helix):
+    log, _ = helix
+    fig = plots.tracking_figure(log)
+    ax = panels(fig)["gains"]
+    assert "t = 0" in ax.get_ylabel() and not any(s.startswith("μ") for s in labels(ax))
+    assert np.allclose(ax.lines[0].get_ydata(), log.gains[:, 0] / log.gains[0, 0])
+    plt.close(fig)
+
+
 def test_inputs_have_their_own_axes_and_units(helix):
     log, fig = helix
     p = panels(fig)

@@ -83,7 +83,7 @@ def tracking_figure(log: FlightLog, *, title: str = "", omega_max: float | None 
                 first = ax
             else:
                 ax.sharex(first)
-        ax.grid(alpha=0.3, which="both" if name in ("error_attitude", "error_position", "lyapunov") else "major")
+        ax.grid(alpha=0.3)
         axes[name] = ax
     t = log.time
 
@@ -187,12 +187,12 @@ def _gains(ax, log: FlightLog, base) -> None:
     base = None if base is None else np.asarray(base, dtype=float).reshape(-1)
     pairs = g.shape[1] == 2 * len(S.INNER_CHANNELS)
     if base is not None and base.shape == (g.shape[1],) and np.all(base > 0):
-        mu, what = g / base, "μ = gain / base gain"
+        mu, what, sym = g / base, "μ = gain / base gain", "μ_{}"
     else:
-        mu, what = g / gf[0], "gain / its value at t = 0 (no base gains given)"
+        mu, what, sym = g / gf[0], "gain / its value at t = 0 (no base gains given)", "{} gains"
     if pairs:       # the scheduler scales both gains of a channel by one mu: draw it once per channel
         for c, name in enumerate(S.INNER_CHANNELS):
-            ax.plot(log.time, mu[:, 2 * c], lw=1.0, label=f"μ_{_GREEK[name]}")
+            ax.plot(log.time, mu[:, 2 * c], lw=1.0, label=sym.format(_GREEK[name]))
     else:
         for i in range(g.shape[1]):
             ax.plot(log.time, mu[:, i], lw=1.0, label=f"g{i + 1}")
