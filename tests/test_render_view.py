@@ -138,12 +138,10 @@ def test_height_marks_trail_legend_and_horizon():
     cols = np.rint(np.interp(rows, [top[1], floor[1]], [top[0], floor[0]])).astype(int)
     hits = [dark[y, max(0, x - 2):x + 3].any() for y, x in zip(rows, cols)]
     assert len(hits) > 20 and np.mean(hits) > 0.9
-    # the floor reaches the horizon: without the fog (which fades it into the sky there), the first row of
-    # floor (grey-green: g > b; the sky is blue) lies within 2 px of the horizon's row
+    # the floor reaches the horizon: the first row of floor (grey-green: g > b; the sky is blue) lies within
+    # 2 px of the horizon's row (the old 40 m floor ended 18 px below it)
     scene = _Scene(render.load_replays(log), overlay=False, path=False, trail=False, **kw)
     try:
-        assert scene.model.vis.map.fogstart * scene.model.stat.extent > scene.distance.max() + 10   # not on us
-        scene.fog = False
         img = scene.frame(0).astype(int)
         cam = render.rendered_camera(scene.renderer.scene)
         ahead = np.array(cam.forward) * (1, 1, 0)

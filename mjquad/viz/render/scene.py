@@ -4,7 +4,7 @@ the overlay, and the render presets.
 **What a frame shows.** The reference path (blue, where the flight tracked x, y) with the point being
 chased; the trail (the path flown, never in the hull's colour, so the vehicle stands out at its head); a
 drop line from each vehicle to the floor with a dark disc where it meets it (height stays readable without
-shadows); the floor, enlarged to reach the horizon and fogged into the sky's colour towards it; the text
+shadows); the floor, enlarged to reach the horizon (1 km past the farthest logged position); the text
 box and a legend (:mod:`.overlay`). The follow camera is framed from the whole log (:mod:`.camera`).
 
 **Presets.** "fast" (default): no shadows, no floor reflection, no multisampling (each costs 1.5-4x a
@@ -36,9 +36,7 @@ TRAIL_RGBA = (0.78, 0.10, 0.72, 1.0)      # magenta: apart from the orange hull 
 TRAIL_SHADE = 0.6                         # several flights: trail = this times the vehicle's hull tint
 DROP_RGBA = (0.12, 0.12, 0.14, 0.85)      # drop line under each vehicle
 DISC_RGBA = (0.05, 0.05, 0.06, 0.45)      # and the disc where it meets the floor (a "shadow")
-FOG_RGB = (0.93, 0.95, 0.99)              # assets/quadrotor.xml's sky at the horizon
 FLOOR_REACH = 1000.0                      # m beyond the farthest logged position the floor extends
-FOG_START, FOG_DEPTH = 30.0, 200.0        # m beyond the farthest camera distance; over how far it thickens
 MAX_SEGMENTS = 150           # per polyline (path or trail); each line geom costs ~8 us on llvmpipe
 LINE_TOLERANCE = 0.003       # m, how far a drawn path or trail may stray from the logged one (< 1 px at 2.5 m)
 MAX_SIZE = 4096              # px, either side
@@ -97,7 +95,7 @@ def _scene_model(model_path, n: int, q: Quality, width: int, height: int, *,
                  reach: float = 0.0) -> mujoco.MjModel:
     """The model of the scene (n tinted vehicles when n > 1) with the preset's visual settings, its finite
     planes enlarged to FLOOR_REACH m beyond reach (m, the farthest logged horizontal position) with their
-    texture's scale kept (see _fog for the far clipping plane)."""
+    texture's scale kept (see _far_plane for the far clipping plane)."""
     model = load_model(model_path) if n == 1 else compose(model_path or DEFAULT_MODEL, n)
     for i in range(n if n > 1 else 0):     # hull in the vehicle's colour, frame a darker shade of it
         for mat, shade in (("hull", 1.0), ("frame", 0.45)):
@@ -174,9 +172,8 @@ class _Scene:
         self.camera = self._camera(camera, prefixes[0])
         self.lookat, self.distance = framing(self.pos, self.fps, fovy=m.vis.global_.fovy, width=width,
                                              height=height, radius=self.radius)
-        _fog(m, reach, float(self.distance.max()) if isinstance(self.camera, mujoco.MjvCamera) else 10.0)
+        _far_plane(m, reach, float(self.distance.max()) if isinstance(self.camera, mujoco.MjvCamera) else 10.0)
         self.floor_z = _floor_height(m, self.data)
-        self.fog = True                    # (the context reads the fog's range and colour when it is made)
         self.opt = mujoco.MjvOption()
         self.opt.sitegroup[:] = 0          # hub and IMU sites are for physics, not pictures
         # x, y references are drawn only where they were flown (not in the attitude steps)
@@ -256,7 +253,6 @@ class _Scene:
         rn.update_scene(d, self.camera, self.opt)
         rn.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = self.q.shadows
         rn.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = self.q.reflection
-        rn.scene.flags[mujoco.mjtRndFlag.mjRND_FOG] = self.fog
         self._markers(rn.scene, k)
         img = rn.render()
         if self.overlay:
@@ -341,11 +337,9 @@ def _floor_height(m: mujoco.MjModel, d: mujoco.MjData) -> float:
     return float(max((d.geom_xpos[g, 2] for g in planes), default=0.0))
 
 
-def _fog(model: mujoco.MjModel, reach: float, view: float) -> None:
-    """Far clipping plane past the enlarged floor, and fog from FOG_START m beyond the camera distance view
-    m, in the sky's colour (it hides the floor's far aliasing and fades it into the horizon)."""
-    extent = model.stat.extent
+def _far_plane(model: mujoco.MjModel, reach: float, view: float) -> None:
+    """Far clipping plane past the enlarged floor's far edge, for cameras up to view m away (MuJoCo's zfar
+    is in model extents). The floor's texture mipmaps into its mean grey towards the horizon, no fog
+    needed (fog costs ~15 % of a frame on llvmpipe and greys out the sky)."""
     vm = model.vis.map
-    vm.zfar = max(vm.zfar, 1.5 * (FLOOR_REACH + 2 * reach + view) / extent)
-    vm.fogstart, vm.fogend = (view + FOG_START) / extent, (view + FOG_START + FOG_DEPTH) / extent
-    model.vis.rgba.fog[:] = (*FOG_RGB, 1.0)
+    vm.zfar = max(vm.zfar, 1.5 * (FLOOR_REACH + 2 * reach + view) / model.stat.extent)
