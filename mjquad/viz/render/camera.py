@@ -7,7 +7,8 @@ camera distance from the vehicle (a soft clamp, r tanh(|o| / r), so the camera n
 camera ``FOLLOW_DISTANCE`` m away that keeps the vehicle's centre within about 10 degrees of the image
 centre whatever it does (a unit roll step accelerates sideways at 15 m/s^2 and leaves the floor's 40 m
 half-size within 2.3 s). Several vehicles: the camera looks at their mean and backs away until all of them
-fit (the distance is a running maximum over half a second, smoothed, so it never shrinks too early).
+fit (the look-at point held 3 times closer to their mean; the distance a running maximum over half a
+second, smoothed, so it never shrinks too early).
 """
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ import numpy as np
 FOLLOW_TAU = 0.25            # s, time constant of the (zero-phase) smoothing of the look-at point
 FOLLOW_DISTANCE = 2.5        # m, camera to look-at point (the 0.68 m vehicle spans ~1/4 of a 4:3 frame)
 FOLLOW_SLACK = 0.14          # the look-at point stays within this fraction of the distance of the vehicle
-FIT_FRACTION = 0.8           # several vehicles fit inside this fraction of the narrower half field of view
+FIT_FRACTION = 0.85          # several vehicles fit inside this fraction of the narrower half field of view
 
 
 def follow(target: np.ndarray, fps: float, tau: float = FOLLOW_TAU) -> np.ndarray:
@@ -62,6 +63,8 @@ def framing(positions: np.ndarray, fps: float, *, fovy: float, width: int, heigh
     px. One vehicle: distance throughout; several: far enough that all fit (see the module doc)."""
     positions = np.asarray(positions, dtype=float)
     centre = positions.mean(axis=0)
+    if len(positions) > 1:
+        slack /= 3          # the mean of several moves smoothly: hold it closer, back away less
     t = math.tan(FIT_FRACTION * half_fov(fovy, width, height))
     spread = np.linalg.norm(positions - centre, axis=2).max(axis=0)                      # (F,)
     # vehicle at lateral offset e <= spread + slack d, depth >= d - e: (e + radius) / (d - e) <= t
