@@ -45,8 +45,7 @@ def _log_floor(ax) -> None:
 
 
 def _note(ax, text: str) -> None:
-    ax.text(0.5, 0.5, text, transform=ax.transAxes, ha="center", va="center", fontsize=9, color="0.35",
-            wrap=True)
+    ax.text(0.5, 0.5, text, transform=ax.transAxes, ha="center", va="center", fontsize=9, color="0.35")
 
 
 def tracking_figure(log: FlightLog, *, title: str = "", omega_max: float | None = None,
@@ -181,8 +180,11 @@ def _gains(ax, log: FlightLog, base) -> None:
     gf = g[finite]
     if np.all(np.ptp(gf, axis=0) <= 1e-12 * np.maximum(1.0, np.abs(gf[0]))):
         names = [GAIN_NAMES[i] if i < len(GAIN_NAMES) else f"g{i + 1}" for i in range(g.shape[1])]
-        _note(ax, "fixed gains: " + ", ".join(f"{n} = {v:.4g}" for n, v in zip(names, gf[0])))
+        cells = [f"{n} = {v:.4g}" for n, v in zip(names, gf[0])]
+        _note(ax, "fixed gains (constant over the flight)\n" + "\n".join(", ".join(cells[i:i + 4])
+                                                                      for i in range(0, len(cells), 4)))
         ax.set_ylabel("gains")
+        ax.set_yticks([])
         return
     base = None if base is None else np.asarray(base, dtype=float).reshape(-1)
     pairs = g.shape[1] == 2 * len(S.INNER_CHANNELS)
