@@ -220,3 +220,24 @@ def test_structural_errors_are_one_line_model_errors(tmp_path, edit, words):
         MujocoPlant(path)
     for w in words:
         assert w in str(info.value)
+
+
+@pytest.mark.parametrize("path", [XFRAME, CRAZYFLIE])
+def test_b_c_a_short_video_renders_without_rotor_bodies_or_cameras(tmp_path, path):
+    """fly.py with a video on airframes with no spinning rotor bodies, no mjquad names or cameras: the
+    follow camera needs none, and nothing turns (the scene finds no rotor hinges)."""
+    import imageio_ffmpeg
+    import mediapy
+
+    from mjquad.viz.render import Replay
+    from mjquad.viz.render.scene import _Scene
+    mediapy.set_ffmpeg(imageio_ffmpeg.get_ffmpeg_exe())
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "fly.py"), "--model", str(path), "--duration",
+                           "1", "--width", "64", "--height", "48", "--fps", "10", "--out", str(tmp_path / "o")],
+                          capture_output=True, text=True, timeout=300, check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert mediapy.read_video(tmp_path / "o" / "flight.mp4").shape == (11, 48, 64, 3)
+    rep = Replay.from_arrays([0.0, 0.1], np.zeros((2, 12)), np.zeros((2, 6, 3)), np.zeros((2, 4)), label="x")
+    scene = _Scene([rep], model_path=path, width=32, height=24, fps=10)
+    assert not scene.has_rotors and scene.sadr == [[]]
+    scene.close()

@@ -164,15 +164,24 @@ def test_log_rows_are_the_nearest_to_each_frame_time():
     assert np.array_equal(rep.rows(times), expected)
 
 
+def render_scene(rep):
+    from mjquad.viz.render.scene import _Scene
+    scene = _Scene([rep], width=32, height=24, fps=10)
+    scene.close()
+    return scene
+
+
 def test_propeller_angles_integrate_the_logged_speeds():
     t = np.arange(0, 1.0, 0.002)
     w = np.array([200.0, 210.0, 220.0, 230.0])
     rep = render.Replay.from_arrays(t, np.zeros((len(t), 12)), np.zeros((len(t), 6, 3)),
                                     np.tile(w, (len(t), 1)), label="x")
-    expected = np.array(SPIN_SIGNS) * w * t[:, None]
+    expected = w * t[:, None]          # the angle turned; the scene applies each rotor's spin direction
     assert np.allclose(np.cos(rep.spin), np.cos(expected), atol=1e-9)
     assert np.allclose(np.sin(rep.spin), np.sin(expected), atol=1e-9)
     assert rep.spin.min() >= 0 and rep.spin.max() < 2 * np.pi
+    scene = render_scene(rep)
+    np.testing.assert_array_equal(scene.spin_signs, SPIN_SIGNS)       # from the model's gears
 
 
 def seg_distance(points, poly):

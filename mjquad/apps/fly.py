@@ -254,7 +254,8 @@ def _stage_video(outputs: OutputSet, video: Path, log: FlightLog, cfg: FlightCon
         outputs.stage(video, render)
     except (RenderError, OutputError) as exc:
         return {"video": None, "video_error": str(exc)}
-    return {"video": str(video), "frames": info["frames"], "seconds": info["seconds"], "bytes": info["bytes"]}
+    return {"video": str(video), "frames": info["frames"], "seconds": info["seconds"], "bytes": info["bytes"],
+            "video_note": info.get("note") or None}
 
 
 def run(cfg: FlightConfig, *, stdout=None) -> int:
@@ -267,7 +268,8 @@ def run(cfg: FlightConfig, *, stdout=None) -> int:
     tuner = cfg.tuner if is_builtin(cfg.controller) else None      # a user's controller brings its own gains
     title = (f"{cfg.controller} · {tuner + ' gains · ' if tuner else ''}{cfg.scenario}"
              + (" · ideal plant" if cfg.ideal else ""))
-    log.meta.update(controller=cfg.controller, tuner=tuner or "", scenario=cfg.scenario, label=title)
+    log.meta.update(controller=cfg.controller, tuner=tuner or "", scenario=cfg.scenario, label=title,
+                    base_gains=b.base_gains, position_loop=bool(b.scenario.position_loop))
     summary = summarize(cfg, b, log)
     print(table(summary), file=stdout)
     with OutputSet() as outputs:        # nothing of this run stays behind unless commit() is reached
@@ -283,6 +285,8 @@ def run(cfg: FlightConfig, *, stdout=None) -> int:
     if shot.get("video"):
         print(f"video: {video} ({shot['frames']} frames, {shot['seconds']:.1f} s, "
               f"{shot['bytes'] / 1e6:.2f} MB)", file=stdout)
+        if shot.get("video_note"):             # a failed flight's log ends early: say how much was rendered
+            print(f"video: note: {shot['video_note']}", file=stdout)
     print(f"wrote {out}/summary.json, flight.npz, tracking.png in {time.perf_counter() - t0:.1f} s", file=stdout)
     if shot.get("video_error"):
         raise OutputError(f"the video was not written ({shot['video_error']}); summary.json, flight.npz and "

@@ -7,6 +7,7 @@ renderer or encoder cannot run or the video cannot be written (nothing written: 
 renamed into place only when complete), 130 on SIGINT, 143 on SIGTERM.
 """
 import argparse
+import sys
 
 from mjquad.apps.cli import ArgumentParser, path_arg, run_command
 from mjquad.io import check_input_file, check_writable_file

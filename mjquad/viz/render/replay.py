@@ -13,7 +13,7 @@ import numpy as np
 
 from mjquad.errors import InputError
 from mjquad.vehicle import state as S
-from mjquad.vehicle.params import ROTORS, SPIN_SIGNS
+from mjquad.vehicle.params import ROTORS
 from mjquad.viz.flightinfo import position_loop
 
 REQUIRED_KEYS = ("time", "state", "reference", "omegas_actual")
@@ -23,7 +23,8 @@ REQUIRED_KEYS = ("time", "state", "reference", "omegas_actual")
 class Replay:
     """What rendering needs of one flight, T log rows (cut before the first non-finite pose).
 
-    time (T,) s; qpos (T, 7) free-joint pose [x y z qw qx qy qz]; spin (T, 4) propeller hinge angles, rad;
+    time (T,) s; qpos (T, 7) free-joint pose [x y z qw qx qy qz] of the centre of mass; spin (T, 4) the
+    angles the rotors have turned (mod 2 pi, rad; the scene applies each rotor's spin direction);
     position (T, 3) and reference (T, 3): actual and reference [x, y, z] world position, m; label; status;
     position_loop: whether the flight tracked x, y (False: the paper's attitude steps, where the logged x, y
     reference is a held constant nobody flies to; None: not known); rows_logged, end_logged: the log's row
@@ -70,7 +71,7 @@ class Replay:
         turned = np.cumsum(np.vstack([np.zeros((1, 4)), w[:-1] * np.diff(t)[:, None]]), axis=0)
         ref = a["reference"][:n, :, 0]
         idx = {c: i for i, c in enumerate(S.CHANNEL_NAMES)}
-        return cls(time=t, qpos=S.to_mujoco(X)[0], spin=np.mod(turned * np.array(SPIN_SIGNS), 2 * np.pi),
+        return cls(time=t, qpos=S.to_mujoco(X)[0], spin=np.mod(turned, 2 * np.pi),
                    position=X[:, [S.X, S.Y, S.Z]], reference=ref[:, [idx["x"], idx["y"], idx["z"]]],
                    label=str(label), status=str(status), position_loop=position_loop, rows_logged=T,
                    end_logged=float(a["time"][-1]), stopped=stopped)

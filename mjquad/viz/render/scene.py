@@ -21,7 +21,7 @@ import numpy as np
 from mjquad import DEFAULT_MODEL
 from mjquad.errors import InputError
 from mjquad.vehicle.model import compose
-from mjquad.vehicle.params import ROTORS, load_model
+from mjquad.vehicle.params import QuadParams, find_vehicle, load_model
 from mjquad.viz.render import overlay as overlay_mod
 from mjquad.viz.render.camera import FOLLOW_DISTANCE, framing
 from mjquad.viz.render.gl import _make_renderer
@@ -138,15 +138,6 @@ def check_options(width, height, fps, quality, camera) -> Quality:
     return QUALITIES[quality]
 
 
-def _free_joint(m: mujoco.MjModel, body: str) -> int:
-    """The id of the free joint of the named body (KeyError when there is none)."""
-    b = m.body(body).id
-    for j in range(m.njnt):
-        if m.jnt_bodyid[j] == b and m.jnt_type[j] == mujoco.mjtJoint.mjJNT_FREE:
-            return j
-    raise KeyError(f"free joint on body '{body}'")
-
-
 class _Scene:
     """N vehicles in one model, a renderer, and the per-frame plan (log rows, camera, markers)."""
 
@@ -161,14 +152,18 @@ class _Scene:
         reach = float(np.abs(self.pos[..., :2]).max())
         self.model = m = _scene_model(model_path, n, self.q, width, height, reach=reach)
         prefixes = [""] if n == 1 else [f"v{i}/" for i in range(n)]
-        try:
-            self.qadr = [m.jnt_qposadr[_free_joint(m, p + "quad")] for p in prefixes]
-            self.sadr = [[m.joint(f"{p}spin{i}").qposadr[0] for i in ROTORS] for p in prefixes]
-        except KeyError as exc:
-            raise InputError(f"model '{model_path or DEFAULT_MODEL}' has no {exc} (a vehicle needs the body "
-                             "'quad' with a free joint and hinges 'spin1'..'spin4')") from None
+        source = str(model_path or DEFAULT_MODEL)
+        vehicles = [find_vehicle(m, prefix=p, source=source) for p in prefixes]
+        params = QuadParams.from_model(m, prefix=prefixes[0], source=source)
+        self.qadr = [int(m.jnt_qposadr[v.joint]) for v in vehicles]
+        # the rotors' hinges, when the model has spinning rotor bodies (none: nothing turns)
+        self.sadr = [[int(m.jnt_qposadr[j]) for j in v.rotor_joints] for v in vehicles]
+        self.spin_signs = np.asarray(params.spin_signs, dtype=float)
+        self.has_rotors = all(len(a) == 4 for a in self.sadr)
+        # the log holds the centre of mass; the free joint places the body origin: origin = COM - R c
+        self.com = np.asarray(params.com_offset, dtype=float)
         self.data = mujoco.MjData(m)
-        self.radius = _vehicle_radius(m, self.data, prefixes[0] + "quad")
+        self.radius = _vehicle_radius(m, self.data, vehicles[0].body)
         self.camera = self._camera(camera, prefixes[0])
         self.lookat, self.distance = framing(self.pos, self.fps, fovy=m.vis.global_.fovy, width=width,
                                              height=height, radius=self.radius)
@@ -240,9 +235,14 @@ class _Scene:
         m, d = self.model, self.data
         for r, i, qa, sa in zip(self.replays, self.idx, self.qadr, self.sadr):
             d.qpos[qa:qa + 7] = r.qpos[i[k]]
+            if self.com.any():
+                R = np.empty(9)
+                mujoco.mju_quat2Mat(R, d.qpos[qa + 3:qa + 7])
+                d.qpos[qa:qa + 3] -= R.reshape(3, 3) @ self.com
             # The propellers turn by the logged speed. At 30 fps a 225 rad/s rotor advances 7.5 rad a frame,
             # so the two-bladed props alias (the stroboscopic "wagon wheel"): accepted, the angle is true.
-            d.qpos[sa] = r.spin[i[k]]
+            if len(sa) == 4:
+                d.qpos[sa] = np.mod(self.spin_signs * r.spin[i[k]], 2 * np.pi)
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)            # the model's trackcom cameras follow the subtree centre of mass
         mujoco.mj_camlight(m, d)
@@ -312,9 +312,9 @@ class _Scene:
         self.renderer.close()
 
 
-def _vehicle_radius(m: mujoco.MjModel, d: mujoco.MjData, body: str) -> float:
-    """Radius, m, about the body's origin of the sphere holding every geom of body and its children."""
-    root = m.body(body).id
+def _vehicle_radius(m: mujoco.MjModel, d: mujoco.MjData, body: int) -> float:
+    """Radius, m, about the body's origin of the sphere holding every geom of body (an id) and its children."""
+    root = int(body)
     inside = [g for g in range(m.ngeom) if _descends(m, m.geom_bodyid[g], root)]
     mujoco.mj_kinematics(m, d)
     return float(max((np.linalg.norm(d.geom_xpos[g] - d.xpos[root]) + m.geom_rbound[g] for g in inside),
