@@ -26,6 +26,7 @@ from mjquad.sim.metrics import flight_metrics
 from mjquad.vehicle import state as S
 from mjquad.vehicle.mixer import Mixer
 from mjquad.vehicle.params import QuadParams
+from mjquad.verify.crosscheck import rk4_attitude_defect
 
 HERE = Path(__file__).parent / "airframes"
 XFRAME, CRAZYFLIE = HERE / "xframe.xml", HERE / "crazyflie.xml"
@@ -88,16 +89,22 @@ def test_b_mujoco_matches_the_exact_model_with_full_inertia_and_com_offset():
     X0 = hover_state()
     X0[[S.PHI, S.DPHI, S.THETA, S.DTHETA, S.DPSI, S.DX]] = [0.2, 1.0, -0.1, -0.5, 0.8, 0.3]
     om = np.sqrt([2.0, 2.9, 2.4, 2.6])
-    outs = []
+    outs, path = [], []
     for params in (mj.params, mj.params.replace(products=(0.0, 0.0, 0.0))):
         an = AnalyticPlant(params, timestep=mj.timestep, ideal=True)
         an.reset(X0, om)
-        an.step(om, 100)
+        states = [an.state]
+        for _ in range(100):
+            an.step(om, 1)
+            states.append(an.state)
         outs.append(an.state)
+        path.append(np.array(states))
     mj.reset(X0, om)
     mj.step(om, 100)
     err = np.abs(mj.state - outs[0]).max()
-    assert err < 1e-9, err
+    # MuJoCo 3's RK4 is second order in the attitude (tests/test_mujoco_release.py): its bound, 0 on MuJoCo 4
+    defect = rk4_attitude_defect(path[0], mj.timestep, mj.timestep)
+    assert err < 1e-9 + defect, (err, defect)
     assert np.abs(mj.state - outs[1]).max() > 1e-3
 
 
