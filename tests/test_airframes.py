@@ -248,3 +248,18 @@ def test_b_c_a_short_video_renders_without_rotor_bodies_or_cameras(tmp_path, pat
     scene = _Scene([rep], model_path=path, width=32, height=24, fps=10)
     assert not scene.has_rotors and scene.sadr == [[]]
     scene.close()
+
+
+def test_b_effort_is_measured_from_each_rotors_hover_command():
+    """The X frame hovers with unequal rotor commands (the COM is nearer the front pair): holding hover costs
+    no effort, measured from each rotor's own hover speed; one shared hover speed would report the rotors'
+    spread about it, sqrt(mean((w_i - w_h)^2)) = 0.0713 sqrt(N)."""
+    plant = MujocoPlant(XFRAME)
+    log = simulate(plant, make_controller("backstepping", plant.params), SCENARIOS["hover"](), duration=1.0)
+    w = np.asarray(log.meta["hover_speeds"])
+    assert np.ptp(w) > 0.1
+    m = flight_metrics(log)
+    assert m["effort"] < 1e-9, m["effort"]
+    shared = flight_metrics(log, hover_speed=plant.params.hover_speed)["effort"]
+    assert shared == pytest.approx(np.sqrt(np.mean((w - plant.params.hover_speed) ** 2)), rel=1e-6)
+    assert shared > 0.05

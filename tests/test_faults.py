@@ -178,7 +178,7 @@ def test_signal_while_rendering_keeps_the_earlier_set_and_leaves_no_process(tmp_
     (out / "summary.json").write_text('{"scenario": "circle"}')
     (out / "flight.mp4").write_bytes(b"the circle's video")
     before = snapshot(out)
-    p = script("fly", "--scenario", "helix", "--duration", "20", "--out", out, "--width", "160", "--height", "120")
+    p = script("fly", "--scenario", "helix", "--duration", "120", "--out", out, "--width", "160", "--height", "120")
     try:
         assert wait_until(lambda: any(".tmp.mp4" in f.name for f in out.iterdir()) and children(p.pid),
                           timeout=60), "never rendered"

@@ -395,7 +395,8 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
         status=status, reason=reason, t_fail=t_fail, dt_control=dt_c, dt_physics=plant.timestep,
         wall_time_s=wall,
         meta={"n_valid": n_valid, "controller": controller.name, "control_rate_hz": 1.0 / dt_c,
-              "hover_speed": plant.params.hover_speed, "n_substeps": n_sub,
+              "hover_speed": plant.params.hover_speed,
+              "hover_speeds": [float(w) for w in plant.params.hover_speeds], "n_substeps": n_sub,
               "omega_unit": plant.params.omega_unit, "actuator": plant.params.actuator,
               "path": "compiled" if fast is not None else "contract", "log_every": every,
               "control_steps": int(k_fail.max() + 1 if single and codes[0] else min(T, k + 1))})

@@ -193,9 +193,13 @@ def _valid_rows(log) -> int:
     return int(bad[0]) if len(bad) else len(good)
 
 
-def _hover_speed(log, hover_speed: float | None) -> float:
+def _hover_speed(log, hover_speed) -> float | np.ndarray:
+    """The origin of the effort: the given value (a number, or (4,) per rotor), else the log's per-rotor hover
+    speeds (unequal with a centre of mass off the rotors' centre), else its hover speed."""
     if hover_speed is not None:
-        return float(hover_speed)
+        return np.asarray(hover_speed, dtype=float) if np.ndim(hover_speed) else float(hover_speed)
+    if "hover_speeds" in log.meta:
+        return np.asarray(log.meta["hover_speeds"], dtype=float)
     if "hover_speed" in log.meta:
         return float(log.meta["hover_speed"])
     return QuadParams.from_mjcf().hover_speed      # the shipped vehicle, when the caller gives nothing
@@ -204,7 +208,8 @@ def _hover_speed(log, hover_speed: float | None) -> float:
 def flight_metrics(log, *, hover_speed: float | None = None, min_step: float = MIN_STEP) -> dict:
     """The metrics block of ``summary.json`` for a single-vehicle FlightLog.
 
-    hover_speed: Omega_h, rad/s, the origin of the effort (default ``log.meta["hover_speed"]`` if present,
+    hover_speed: Omega_h, rad/s (or (4,) per rotor), the origin of the effort (default the log's per-rotor
+    ``meta["hover_speeds"]``, else ``log.meta["hover_speed"]`` if present,
     else the hover speed of the shipped vehicle assets/quadrotor.xml; pass ``plant.params.hover_speed``).
     A failed flight is measured up to its last finite row. Returns
     ``{"metrics": {channel: {CHANNEL_KEYS...}} for channel in state.CHANNEL_NAMES, "position_rms_m",
