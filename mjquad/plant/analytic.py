@@ -83,6 +83,13 @@ class AnalyticPlant(_PlantBase):
         """dX/dt at the current state and actual rotor speeds, (12,) or (N, 12)."""
         return self._shape_out(self._derivative(self._X, np.sqrt(self._w), self.params, self.gyro))
 
+    def linearize(self, X0: np.ndarray | None = None, U0: np.ndarray | None = None, *, dt: float | None = None):
+        """The linear model about (X0 (12,), U0 (4,) actuator commands, default hover at 1 m) from the
+        analytic model's Jacobian: :class:`mjquad.plant.linearize.Linearization` (continuous, and its exact
+        ZOH discretisation over dt s, default one physics step)."""
+        from mjquad.plant import linearize
+        return linearize.analytic(self, X0, U0, dt=dt)
+
     def step(self, omegas: np.ndarray, n: int = 1) -> None:
         w_cmd = self._w_cmd(omegas)
         for _ in range(n):

@@ -119,6 +119,7 @@ class MujocoPlant(_PlantBase):
         else:   # no rotor bodies: nothing spins (Jr = 0), the hinge speeds are kept in a scratch array
             self._spin = np.zeros((N, 4))
         self.rotor_bodies = rotors
+        self._spin_dofs = list(sadr[0])   # vehicle 0's rotor hinge dofs (linearize)
         self._ctrl = d.ctrl.reshape(N, 4)
         self._act = d.act.reshape(N, 4) if self._lagged else self._ctrl
         self._signs = np.array(self.params.spin_signs)
@@ -221,6 +222,14 @@ class MujocoPlant(_PlantBase):
     def apply_force(self, force: np.ndarray) -> None:
         """External force on each vehicle's centre of mass, world frame, N: (3,) or (N, 3); held until changed."""
         self.data.xfrc_applied[self._xfrc_ids, :3] = force
+
+    def linearize(self, X0: np.ndarray | None = None, U0: np.ndarray | None = None, *, dt: float | None = None,
+                  eps: float = 1e-4):
+        """The linear model about (X0 (12,), U0 (4,) actuator commands, default hover at 1 m) from MuJoCo's
+        own finite differences: :class:`mjquad.plant.linearize.Linearization` (continuous and discrete over
+        dt s, default one physics step; states and units in :mod:`mjquad.plant.linearize`)."""
+        from mjquad.plant import linearize
+        return linearize.mujoco(self, X0, U0, dt=dt, eps=eps)
 
     def forward(self) -> None:
         """Recompute derived quantities (qacc, ...) for the current state, without stepping."""
