@@ -83,6 +83,14 @@ def test_case_names_cover_the_brief(results):
     assert units <= {"m/s^2", "rad/s^2", "ratio", "N", "N m", "rad/s", "rad", "m"}
 
 
+def test_the_default_vehicle_runs_every_case(results):
+    """Issue 12: skipping is for airframes a case does not apply to; the default vehicle has rotor bodies,
+    lagged motors and a diagonal inertia, so all 39 cases run, in the order of crosscheck.CASES."""
+    assert [r.name for r in results] == [c.name for c in crosscheck.CASES] and len(results) == 39
+    assert not any(r.skipped for r in results)
+    assert crosscheck.counts(results) == {"passed": 39, "failed": 0, "skipped": 0}
+
+
 def test_tolerances_are_tight_where_the_models_coincide(by_name, rk4_defect):
     """Same equations: accelerations at round-off, RK4 trajectories at the armature level, plus, on MuJoCo 3,
     the Magnus term its RK4 drops (crosscheck.MUJOCO_RK4_ORDER): up to (h^2/12) int |w x dw/dt| dt, 3.3e-8 rad
@@ -131,10 +139,11 @@ def test_lagged_rk4_rotors_differ_from_the_analytic_lag_at_first_order(by_name):
 
 def test_json_document(results):
     doc = json.loads(json.dumps(crosscheck.to_json(results), allow_nan=False))
-    assert list(doc) == ["cases"] and len(doc["cases"]) == len(results)
+    assert list(doc) == ["cases", "summary"] and len(doc["cases"]) == len(results)
+    assert doc["summary"] == {"passed": len(results), "failed": 0, "skipped": 0}
     for entry, r in zip(doc["cases"], results):
-        assert {"name", "max_error", "tolerance", "passed"} <= set(entry)
-        assert entry["name"] == r.name and entry["passed"] is True
+        assert {"name", "max_error", "tolerance", "passed", "skipped", "status"} <= set(entry)
+        assert entry["name"] == r.name and entry["passed"] is True and entry["status"] == "passed"
         assert entry["max_error"] == r.max_error and entry["tolerance"] == r.tolerance
 
 
@@ -191,18 +200,22 @@ def test_script_runs_writes_json_and_exits_0(tmp_path, capsys):
     doc = json.loads(out.read_text())
     n = len(doc["cases"])
     assert n >= 10 and all(c["passed"] for c in doc["cases"])
+    assert doc["summary"] == {"passed": n, "failed": 0, "skipped": 0}
+    assert doc["neglected"]["products"] == [0.0, 0.0, 0.0] and doc["neglected"]["attitude_rad"] == 0.0
     last = stdout.strip().splitlines()[-1]
-    assert last.startswith(f"{n}/{n} cases passed") and "worst error/tolerance" in last
+    assert last.startswith(f"{n}/{n} cases passed, 0 failed, 0 skipped") and "worst error/tolerance" in last
+    assert "nothing neglected" in stdout
     assert list(tmp_path.iterdir()) == [out]  # no temporary file left behind
 
 
 def test_script_exits_1_when_a_case_fails(monkeypatch, capsys):
     bad = crosscheck.CaseResult("fake", 2.0, 1.0, "rad", False, "")
     ok = crosscheck.CaseResult("fine", 0.5, 1.0, "m", True, "")
-    monkeypatch.setattr(crosscheck, "run_all", lambda model=None: [ok, bad])
+    skip = crosscheck.CaseResult("other", float("nan"), float("nan"), "m", False, "does not apply", skipped=True)
+    monkeypatch.setattr(crosscheck, "run_all", lambda model=None: [ok, bad, skip])
     assert _script().main([]) == 1
     last = capsys.readouterr().out.strip().splitlines()[-1]
-    assert last.startswith("1/2 cases passed") and "fake" in last and "2" in last
+    assert last.startswith("1/2 cases passed, 1 failed, 1 skipped") and "fake" in last and "2" in last
 
 
 @pytest.mark.parametrize("content", [None, "this is not xml", "<mujoco><worldbody/></mujoco>"])

@@ -1,7 +1,9 @@
 """Analytic models vs MuJoCo: python scripts/crosscheck.py [--json FILE] [--model FILE.xml] [--verbose].
 
-Prints one row per case (max error and tolerance with their units, pass) and a summary line. Exit code 0
-when every case passes, 1 when any fails, 2 on bad input (missing or invalid MJCF, unwritable --json:
+Prints one row per case (max error and tolerance with their units, pass, or skipped with the reason when the
+case does not apply to the airframe), the size of what the controllers neglect (products of inertia) and a
+summary line with the passed / failed / skipped counts. Exit code 0 when every case run passes, 1 when any
+fails, 2 on bad input (missing or invalid MJCF, unwritable --json:
 checked before the cases run), 3 when --json cannot be written after all, 130 on SIGINT, 143 on SIGTERM.
 The cases and their tolerances are in mjquad.verify.crosscheck.
 """
@@ -22,7 +24,8 @@ def _parser() -> argparse.ArgumentParser:
                     "MuJoCo: the §8 reference accelerations, gyroscopic cases, tilted hovers, the mixer and "
                     "rotor wrench, the motor lag, and 1 s open-loop trajectories.")
     ap.add_argument("--json", metavar="FILE", type=path_arg,
-                    help='also write {"cases": [{"name", "max_error", "tolerance", "unit", "passed", "detail"}]} '
+                    help='also write {"cases": [{"name", "max_error", "tolerance", "unit", "passed", "detail", '
+                         '"skipped", "status"}], "summary": {"passed", "failed", "skipped"}, "neglected": {...}} '
                          "to FILE (atomically)")
     ap.add_argument("--model", metavar="FILE.xml", type=path_arg, default=None,
                     help="vehicle MJCF (default: assets/quadrotor.xml)")
@@ -40,11 +43,11 @@ def _main(argv) -> int:
     out = None if args.json is None else check_writable_file(args.json, "--json", folder_must_exist=True)
     model = None if args.model is None else check_model_path(args.model)
     results = crosscheck.run_all(model)
+    neglected = crosscheck.neglected_inertia(model)
     print(crosscheck.format_table(results, verbose=args.verbose))
+    print(crosscheck.format_neglected(neglected))
     if out is not None:
-        write_json_atomic(out, crosscheck.to_json(results))
-    n_pass = sum(r.passed for r in results)
-    w = crosscheck.worst(results)
-    print(f"{n_pass}/{len(results)} cases passed; worst error/tolerance {crosscheck.ratio(w):.3g} "
-          f"({w.name}: {w.max_error:.3e} {w.unit} against {w.tolerance:.3e} {w.unit})")
-    return 0 if n_pass == len(results) else 1
+        write_json_atomic(out, crosscheck.to_json(results, neglected))
+    print(crosscheck.summary(results))
+    n = crosscheck.counts(results)
+    return 0 if n["failed"] == 0 and n["passed"] > 0 else 1

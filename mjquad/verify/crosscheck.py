@@ -36,13 +36,20 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-from mjquad import DEFAULT_MODEL
-from mjquad.errors import ModelError
 from mjquad.plant import AnalyticPlant, MujocoPlant, hover_state
 from mjquad.vehicle import state as S
 from mjquad.vehicle.dynamics import exact_derivative, paper_derivative
-from mjquad.vehicle.mixer import Mixer
-from mjquad.vehicle.params import ROTORS, QuadParams
+from mjquad.vehicle.params import QuadParams
+from mjquad.verify.airframe import (
+    D_SPEED,
+    DELTA_W2,
+    LARGE,
+    SMALL,
+    Airframe,
+    Manoeuvre,
+    rigid_accelerations,
+    site_frames,
+)
 
 EPS = float(np.finfo(float).eps)
 #: Round-off floor, in units in the last place of the largest term of the quantity compared.
@@ -53,8 +60,6 @@ MARGIN = 1.5
 #: limit A -> infinity; 1e-8 keeps the effect below 1e-8 rad per rad of yaw.
 ARMATURE_BUDGET = 1e-8
 DURATION = 1.0  # s, every open-loop trajectory
-D_SPEED = 10.0  # rad/s, the §8 speed differential d
-DELTA_W2 = 2000.0  # rad^2/s^2, the §8 Omega^2 differential delta
 #: Order of MuJoCo's RK4 in a free body's attitude. MuJoCo 3 advances the quaternion by one exponential map
 #: of the RK4-weighted angular velocity, which drops the second Magnus term h^3/12 w x dw/dt of each step:
 #: second order whenever the rotation axis turns, a global error up to (h^2/12) int |w x dw/dt| dt (measured
@@ -62,94 +67,47 @@ DELTA_W2 = 2000.0  # rad^2/s^2, the §8 Omega^2 differential delta
 MUJOCO_RK4_ORDER = 4 if int(mujoco.__version__.split(".")[0]) >= 4 else 2
 
 
+def _always(ctx: Airframe) -> str | None:
+    return None
+
+
 @dataclasses.dataclass(frozen=True)
 class Case:
     """One named comparison. run(ctx) -> (max_error, tolerance, detail), both numbers in ``unit``.
 
     The tolerance is computed when the case runs (from the vehicle, the timestep and the measured error
-    estimates); ``why`` states the rule.
+    estimates); ``why`` states the rule. ``skip(ctx)`` is the reason the case does not apply to an airframe
+    (None: it applies), e.g. the gyroscopic cases on a model without rotor bodies.
     """
 
     name: str
     description: str
     unit: str
     why: str
-    run: Callable[[_Context], tuple[float, float, str]]
+    run: Callable[[Airframe], tuple[float, float, str]]
+    skip: Callable[[Airframe], str | None] = _always
 
 
 @dataclasses.dataclass(frozen=True)
 class CaseResult:
+    """One case's outcome. A skipped case has NaN error and tolerance, passed False and its reason in detail."""
+
     name: str
     max_error: float
     tolerance: float
     unit: str
     passed: bool
     detail: str
+    skipped: bool = False
+
+    @property
+    def status(self) -> str:
+        """'passed', 'failed' or 'skipped'."""
+        return "skipped" if self.skipped else ("passed" if self.passed else "failed")
 
 
-# --- shared state of one run (no module-level mutable state) -------------------------------------------
-class _Context:
-    def __init__(self, model_path: str | Path | None):
-        self.model_path = Path(model_path) if model_path is not None else DEFAULT_MODEL
-        self.params = QuadParams.from_mjcf(self.model_path)  # ModelError (an InputError) on a bad file
-        self.mj = MujocoPlant(self.model_path, ideal=True)
-        self.h = self.mj.timestep
-        self.mixer = Mixer(self.params)
-        self._check_feasible()
-        m = self.mj.model
-        arm = [m.dof_armature[m.jnt_dofadr[m.joint(f"spin{i}").id]] for i in ROTORS]
-        p = self.params
-        #: relative yaw-inertia deficit of MuJoCo's airframe caused by the hinge armature
-        self.eps_arm = float(sum(p.Jr ** 2 / (a + p.Jr) for a in arm) / p.Izz)
-        self._cache: dict = {}
-
-    def _check_feasible(self) -> None:
-        """ModelError when the vehicle cannot hover within its control range, or leaves no room for the
-        §8 cases' speed differentials (D_SPEED, DELTA_W2) below Omega_max."""
-        p = self.params
-        w, top = p.hover_speed, p.omega_max
-        if not w < top:
-            raise ModelError(f"{self.model_path}: infeasible vehicle: hovering needs Omega = {w:.1f} rad/s per "
-                             f"rotor, above its limit Omega_max = {top:.1f} rad/s (the actuators' ctrlrange); "
-                             "it cannot lift itself")
-        need = max(w + D_SPEED, math.sqrt(w * w + DELTA_W2))
-        if need > top:
-            raise ModelError(f"{self.model_path}: hover speed {w:.1f} rad/s leaves {top - w:.1f} rad/s below "
-                             f"Omega_max = {top:.1f} rad/s; the cross-check's cases need {need - w:.1f} rad/s "
-                             "of headroom")
-
-    def speed_range(self) -> tuple[float, float]:
-        """(low, high) rotor speeds, rad/s, for the cases' random and step inputs: half to 1.5 times the hover
-        speed, the top cut at Omega_max (inputs inside the control range: MuJoCo clips beyond it, the
-        analytic side does not)."""
-        w = self.params.hover_speed
-        return 0.5 * w, min(1.5 * w, self.params.omega_max)
-
-    def fit(self, man: "Manoeuvre") -> "Manoeuvre":
-        """The manoeuvre with its amplitudes scaled (by the largest factor <= 1) so that every rotor speed
-        stays within [0, Omega_max] around the hover speed."""
-        w, top = self.params.hover_speed, self.params.omega_max
-        swing = max(abs(man.pitch), abs(man.roll)) + abs(man.yaw)      # Manoeuvre.speeds: w + b + c + z, ...
-        up, down = swing + max(man.thrust, 0.0), swing + max(-man.thrust, 0.0)
-        scale = min(1.0, (top - w) / up, w / down)
-        if scale >= 1.0:
-            return man
-        return dataclasses.replace(man, name=f"{man.name}x{scale:.4f}", roll=man.roll * scale,
-                                   pitch=man.pitch * scale, yaw=man.yaw * scale, thrust=man.thrust * scale)
-
-    def once(self, key, fn):
-        if key not in self._cache:
-            self._cache[key] = fn()
-        return self._cache[key]
-
-    def scale_angular(self) -> float:
-        """Largest angular-acceleration term, rad/s^2: one rotor's moment plus the drag torques."""
-        p = self.params
-        return p.arm * p.kp * p.omega_max ** 2 / min(p.Ixx, p.Iyy) + 4 * p.kd * p.omega_max ** 2 / p.Izz
-
-    def scale_linear(self) -> float:
-        p = self.params
-        return p.g + 4 * p.kp * p.omega_max ** 2 / p.mass
+#: The run's vehicle and inputs (kept under its old name for callers of the private API).
+_Context = Airframe
 
 
 def _floor(scale: float) -> float:
@@ -163,12 +121,13 @@ def _maxabs(a) -> float:
 # --- accelerations at one state (§8 rows, gyro rows, tilted hovers) --------------------------------------
 @dataclasses.dataclass(frozen=True)
 class _Accel:
-    """X: paper state; speeds(w): rotor speeds from the hover speed w; expected(p): closed-form
-    ([ax, ay, az] world m/s^2, [dp, dq, dr] body rad/s^2) from §8."""
+    """X: paper state; speeds(ctx): per-rotor commands derived from the airframe (mjquad.verify.airframe);
+    expected(p, d, delta): the §8 closed form ([ax, ay, az] world m/s^2, [dp, dq, dr] body rad/s^2) for the
+    + layout with the differentials d, delta (other airframes: Newton-Euler, airframe.rigid_accelerations)."""
 
     X: tuple
-    speeds: Callable[[float], tuple]
-    expected: Callable[[QuadParams], tuple]
+    speeds: Callable[[Airframe], tuple]
+    expected: Callable[[QuadParams, float, float], tuple]
     gyro: bool = True
 
 
@@ -183,37 +142,48 @@ def _state(**kw) -> tuple:
     return tuple(X)
 
 
-def _accelerations(ctx: _Context, spec: _Accel) -> dict:
+def _accelerations(ctx: Airframe, spec: _Accel) -> dict:
     p = ctx.params
-    X, om = np.array(spec.X), np.array(spec.speeds(p.hover_speed))
+    X, om = np.array(spec.X), np.array(spec.speeds(ctx))
     ctx.mj.gyro = spec.gyro
     ctx.mj.reset(X, om)
     ctx.mj.forward()
     qacc = ctx.mj.data.qacc[:6].copy()
-    out = {"MuJoCo": (qacc[:3], qacc[3:])}
+    out = {"MuJoCo": (ctx.com_origin_shift(qacc), qacc[3:]), "speeds": om}
     for label, f in (("exact", exact_derivative), ("paper", paper_derivative)):
         dX = f(X, om, p, gyro=spec.gyro)
         out[label] = (dX[[S.DX, S.DY, S.DZ]], dX[[S.DPHI, S.DTHETA, S.DPSI]])
-    lin, ang = (np.asarray(v, dtype=float) for v in spec.expected(p))
-    out["closed form"] = (lin, ang)
+    if ctx.c2:
+        lin, ang = (np.asarray(v, dtype=float) for v in spec.expected(p, ctx.d, ctx.delta))
+        out["closed form"] = out["diagonal form"] = (lin, ang)
+    else:
+        out["closed form"] = rigid_accelerations(p, X, om, gyro=spec.gyro)
+        # what the paper model (and the controllers) keep: the diagonal of J
+        out["diagonal form"] = rigid_accelerations(p.replace(products=(0.0, 0.0, 0.0)), X, om, gyro=spec.gyro)
     return out
 
 
-def _accel_run(spec: _Accel, part: str, ctx: _Context) -> tuple[float, float, str]:
+def _accel_run(spec: _Accel, part: str, ctx: Airframe) -> tuple[float, float, str]:
     res = ctx.once(("accel", id(spec)), lambda: _accelerations(ctx, spec))
     k = 0 if part == "linear" else 1
-    ref = res["closed form"][k]
+    ref, diag = res["closed form"][k], res["diagonal form"][k]
     # MuJoCo's yaw acceleration is larger by 1 / (1 - eps_arm) (hinge armature, module doc): predicted exactly
     mj_ref = ref.copy()
     if part == "angular":
         mj_ref[2] = ref[2] / (1.0 - ctx.eps_arm)
     errs = {"MuJoCo": _maxabs(res["MuJoCo"][k] - mj_ref),
-            "exact": _maxabs(res["exact"][k] - ref), "paper": _maxabs(res["paper"][k] - ref)}
+            "exact": _maxabs(res["exact"][k] - ref), "paper": _maxabs(res["paper"][k] - diag)}
     tol = _floor(ctx.scale_linear() if part == "linear" else ctx.scale_angular())
     unit = "m/s^2" if part == "linear" else "rad/s^2"
-    detail = (f"closed form {np.array2string(ref, precision=6)} {unit}; |error| " +
+    form = "closed form" if ctx.c2 else "Newton-Euler"
+    detail = (f"{form} {np.array2string(ref, precision=6)} {unit}; |error| " +
               ", ".join(f"{k}: {v:.2e}" for k, v in errs.items()))
-    if part == "angular" and ref[2] != 0.0:
+    if not ctx.c2:
+        detail += (f" (paper vs its diagonal-inertia form); inputs "
+                   f"{np.array2string(res['speeds'], precision=6)} {ctx.params.omega_unit}")
+        if any(ctx.params.products):
+            detail += f"; the diagonal inertia (paper model, controllers) misses {_maxabs(ref - diag):.3e} {unit}"
+    if part == "angular" and ref[2] != 0.0 and ctx.eps_arm:
         detail += f"; armature effect on MuJoCo's yaw: {abs(mj_ref[2] - ref[2]):.3e} rad/s^2 (predicted)"
     return max(errs.values()), tol, detail
 
@@ -222,78 +192,85 @@ def _lin(ax=0.0, ay=0.0, az=0.0):
     return (ax, ay, az)
 
 
-# closed-form pieces of §8 (w = hover speed, d = D_SPEED)
-def _climb(p, k):  # z'' of k rotors at w + d or w - d in pairs, m/s^2
-    return k * p.kp * D_SPEED ** 2 / p.mass
+# closed-form pieces of §8 (w = hover speed, d the speed differential)
+def _climb(p, k, d):  # z'' of k rotors at w + d or w - d in pairs, m/s^2
+    return k * p.kp * d ** 2 / p.mass
 
 
 def _tilt(p, angle):  # thrust m g tilted by angle: (horizontal, vertical - g), m/s^2
     return p.g * math.sin(angle), p.g * (math.cos(angle) - 1)
 
 
-def _roll_acc(p):  # rad/s^2
-    return 4 * p.arm * p.kp * p.hover_speed * D_SPEED / p.Ixx
+def _roll_acc(p, d):  # rad/s^2
+    return 4 * p.arm * p.kp * p.hover_speed * d / p.Ixx
 
 
-def _yaw_acc(p):  # rad/s^2, the yaw differential
-    return 8 * p.kd * p.hover_speed * D_SPEED / p.Izz
+def _yaw_acc(p, d):  # rad/s^2, the yaw differential
+    return 8 * p.kd * p.hover_speed * d / p.Izz
 
 
-def _W(w):
-    return (w, w, w, w)
-def _YAW(w):
-    return (w + D_SPEED, w - D_SPEED, w + D_SPEED, w - D_SPEED)
+def _W(ctx):
+    return tuple(float(w) for w in ctx.base)
+def _YAW(ctx):
+    return ctx.diff("yaw")
 _BOTH = ("linear", "angular")
+_GYRO = ("gyro_yaw_diff_pitch_rate", "gyro_yaw_diff_roll_rate", "gyro_off_pitch_rate")
 _ACCEL_ROWS: tuple[tuple[str, str, _Accel, tuple[str, ...]], ...] = (
     ("hover_level", "Omega_i = w, level: all accelerations 0",
-     _Accel(_state(), _W, lambda p: (_lin(), (0, 0, 0))), _BOTH),
+     _Accel(_state(), _W, lambda p, d, e: (_lin(), (0, 0, 0))), _BOTH),
     ("roll_diff", "(w, w-d, w, w+d): phi'' = 4 l kp w d / Ixx, psi'' = -2 kd d^2 / Izz, z'' = 2 kp d^2 / m",
-     _Accel(_state(), lambda w: (w, w - D_SPEED, w, w + D_SPEED),
-            lambda p: (_lin(az=_climb(p, 2)), (_roll_acc(p), 0, -2 * p.kd * D_SPEED ** 2 / p.Izz))), _BOTH),
+     _Accel(_state(), lambda c: c.diff("roll"),
+            lambda p, d, e: (_lin(az=_climb(p, 2, d)), (_roll_acc(p, d), 0, -2 * p.kd * d ** 2 / p.Izz))), _BOTH),
     ("roll_delta", "Omega_4^2 = w^2 + delta, Omega_2^2 = w^2 - delta: phi'' = 2 l kp delta / Ixx, rest 0",
-     _Accel(_state(), lambda w: (w, math.sqrt(w * w - DELTA_W2), w, math.sqrt(w * w + DELTA_W2)),
-            lambda p: (_lin(), (2 * p.arm * p.kp * DELTA_W2 / p.Ixx, 0, 0))), _BOTH),
+     _Accel(_state(), lambda c: c.delta_diff("roll"),
+            lambda p, d, e: (_lin(), (2 * p.arm * p.kp * e / p.Ixx, 0, 0))), _BOTH),
     ("pitch_diff", "(w+d, w, w-d, w): theta'' = 4 l kp w d / Iyy, psi'' = +2 kd d^2 / Izz, z'' = 2 kp d^2 / m",
-     _Accel(_state(), lambda w: (w + D_SPEED, w, w - D_SPEED, w),
-            lambda p: (_lin(az=_climb(p, 2)), (0, _roll_acc(p) * p.Ixx / p.Iyy, 2 * p.kd * D_SPEED ** 2 / p.Izz))),
+     _Accel(_state(), lambda c: c.diff("pitch"),
+            lambda p, d, e: (_lin(az=_climb(p, 2, d)),
+                             (0, _roll_acc(p, d) * p.Ixx / p.Iyy, 2 * p.kd * d ** 2 / p.Izz))),
      _BOTH),
     ("yaw_diff", "(w+d, w-d, w+d, w-d): psi'' = 8 kd w d / Izz, z'' = 4 kp d^2 / m, Omega_r = -4 d",
-     _Accel(_state(), _YAW, lambda p: (_lin(az=_climb(p, 4)), (0, 0, _yaw_acc(p)))), _BOTH),
+     _Accel(_state(), _YAW, lambda p, d, e: (_lin(az=_climb(p, 4, d)), (0, 0, _yaw_acc(p, d)))), _BOTH),
     ("gyro_yaw_diff_pitch_rate", "yaw differential with theta' = 1 rad/s: phi'' = -a2 q Omega_r = +4 a2 d",
      _Accel(_state(dtheta=1.0), _YAW,
-            lambda p: (_lin(az=_climb(p, 4)), (-p.a2 * 1.0 * (-4 * D_SPEED), 0, _yaw_acc(p)))), ("angular",)),
+            lambda p, d, e: (_lin(az=_climb(p, 4, d)), (-p.a2 * 1.0 * (-4 * d), 0, _yaw_acc(p, d)))), ("angular",)),
     ("gyro_yaw_diff_roll_rate", "yaw differential with phi' = 1 rad/s: theta'' = a4 p Omega_r = -4 a4 d",
      _Accel(_state(dphi=1.0), _YAW,
-            lambda p: (_lin(az=_climb(p, 4)), (0, p.a4 * 1.0 * (-4 * D_SPEED), _yaw_acc(p)))), ("angular",)),
+            lambda p, d, e: (_lin(az=_climb(p, 4, d)), (0, p.a4 * 1.0 * (-4 * d), _yaw_acc(p, d)))), ("angular",)),
     ("gyro_off_pitch_rate", "as gyro_yaw_diff_pitch_rate with gyro=False: the gyroscopic term vanishes",
-     _Accel(_state(dtheta=1.0), _YAW, lambda p: (_lin(az=_climb(p, 4)), (0, 0, _yaw_acc(p))), gyro=False),
+     _Accel(_state(dtheta=1.0), _YAW, lambda p, d, e: (_lin(az=_climb(p, 4, d)), (0, 0, _yaw_acc(p, d))),
+            gyro=False),
      ("angular",)),
     ("tilt_theta", "hover speeds, theta = 0.1: x'' = g sin 0.1, z'' = g (cos 0.1 - 1)",
-     _Accel(_state(theta=0.1), _W, lambda p: (_lin(ax=_tilt(p, 0.1)[0], az=_tilt(p, 0.1)[1]), (0, 0, 0))),
+     _Accel(_state(theta=0.1), _W,
+            lambda p, d, e: (_lin(ax=_tilt(p, 0.1)[0], az=_tilt(p, 0.1)[1]), (0, 0, 0))),
      _BOTH),
     ("tilt_phi", "hover speeds, phi = 0.1: y'' = -g sin 0.1, z'' = g (cos 0.1 - 1)",
-     _Accel(_state(phi=0.1), _W, lambda p: (_lin(ay=-_tilt(p, 0.1)[0], az=_tilt(p, 0.1)[1]), (0, 0, 0))),
+     _Accel(_state(phi=0.1), _W,
+            lambda p, d, e: (_lin(ay=-_tilt(p, 0.1)[0], az=_tilt(p, 0.1)[1]), (0, 0, 0))),
      _BOTH),
     ("tilt_phi_yaw", "hover speeds, phi = 0.1, psi = pi/2: x'' = +g sin 0.1, z'' = g (cos 0.1 - 1)",
      _Accel(_state(phi=0.1, psi=math.pi / 2), _W,
-            lambda p: (_lin(ax=_tilt(p, 0.1)[0], ay=-_tilt(p, 0.1)[0] * math.cos(math.pi / 2),
-                            az=_tilt(p, 0.1)[1]), (0, 0, 0))), _BOTH),
+            lambda p, d, e: (_lin(ax=_tilt(p, 0.1)[0], ay=-_tilt(p, 0.1)[0] * math.cos(math.pi / 2),
+                                  az=_tilt(p, 0.1)[1]), (0, 0, 0))), _BOTH),
 )
 _ACCEL_WHY = (f"round-off floor {ULPS} ulp of the largest term (l kp Omega_max^2/Ixx + 4 kd Omega_max^2/Izz "
-              "for rad/s^2, g + 4 kp Omega_max^2/m for m/s^2); MuJoCo's yaw value is predicted with the "
-              "armature factor 1/(1 - eps), so the comparison is exact up to round-off")
+              "for rad/s^2, g + 4 kp Omega_max^2/m for m/s^2; other layouts: max|J^-1| x the largest torque "
+              "sum, g + sum of thrusts / m); MuJoCo's yaw value is predicted with the armature factor "
+              "1/(1 - eps), so the comparison is exact up to round-off")
 
 
 def expected_accelerations(name: str, params: QuadParams) -> tuple[np.ndarray, np.ndarray]:
-    """Closed-form accelerations of the acceleration case ``name`` (e.g. "roll_diff", §8):
+    """Closed-form accelerations of the acceleration case ``name`` (e.g. "roll_diff", §8) for a + layout
+    vehicle with the default vehicle's differentials d = D_SPEED, delta = DELTA_W2:
     ([x'', y'', z''] world, m/s^2; [p', q', r'] body, rad/s^2)."""
     spec = next((s for n, _, s, _ in _ACCEL_ROWS if n == name), None)
     if spec is None:
         raise KeyError(f"no acceleration case '{name}' (known: {[n for n, *_ in _ACCEL_ROWS]})")
-    return tuple(np.asarray(v, dtype=float) for v in spec.expected(params))
+    return tuple(np.asarray(v, dtype=float) for v in spec.expected(params, D_SPEED, DELTA_W2))
 
 
-def _armature_run(ctx: _Context) -> tuple[float, float, str]:
+def _armature_run(ctx: Airframe) -> tuple[float, float, str]:
     spec = next(s for n, _, s, _ in _ACCEL_ROWS if n == "yaw_diff")
     res = ctx.once(("accel", id(spec)), lambda: _accelerations(ctx, spec))
     measured = float(1.0 - res["exact"][1][2] / res["MuJoCo"][1][2])
@@ -301,57 +278,60 @@ def _armature_run(ctx: _Context) -> tuple[float, float, str]:
 
 
 # --- mixer and rotor wrench -------------------------------------------------------------------------------
-def _mixer_run(ctx: _Context) -> tuple[float, float, str]:
+def _mixer_run(ctx: Airframe) -> tuple[float, float, str]:
     M, Minv = ctx.mixer.matrix, ctx.mixer.inverse
+    e_id = _maxabs(M @ Minv - np.eye(4))
+    tol = 4 * np.linalg.cond(M) * EPS
+    if not ctx.c2:
+        return e_id, tol, (f"|M M^-1 - I| = {e_id:.2e} (the §3 closed form is the + layout's; this airframe's "
+                           "M comes from its site geometry, which the wrench cases check)")
     kp, kd = ctx.params.kp, ctx.params.kd
     a, b, c = 1 / (4 * kp), 1 / (2 * kp), 1 / (4 * kd)
     closed = np.array([[a, 0, b, c], [a, -b, 0, -c], [a, 0, -b, c], [a, b, 0, -c]])  # §3
-    e_id = _maxabs(M @ Minv - np.eye(4))
     e_inv = _maxabs(Minv - closed) / _maxabs(closed)
-    tol = 4 * np.linalg.cond(M) * EPS
     return max(e_id, e_inv), tol, f"|M M^-1 - I| = {e_id:.2e}; |M^-1 - §3 closed form| / max|M^-1| = {e_inv:.2e}"
 
 
-def _wrenches(ctx: _Context) -> dict:
-    """Body-frame [F (3) N, tau (3) N m] from MuJoCo's actuator forces and site geometry, from MuJoCo's
-    qfrc_actuator on the free joint, and from the mixer, for seeded random speeds at a tilted attitude."""
+def _wrenches(ctx: Airframe) -> dict:
+    """Body-frame [F (3) N, tau (3) N m about the centre of mass] from MuJoCo's actuator forces and site
+    geometry, from MuJoCo's qfrc_actuator on the free joint, and from the mixer, for seeded random commands
+    at a tilted attitude."""
     m, d = ctx.mj.model, ctx.mj.data
     rng = np.random.default_rng(20240601)
     X = np.array(_state(phi=0.3, theta=-0.2, psi=1.0))
     out = {"geometry": [], "qfrc_actuator": [], "mixer": []}
     ctx.mj.gyro = True
     lo, hi = ctx.speed_range()
+    c = np.array(ctx.params.com_offset)
     for _ in range(5):
         om = rng.uniform(lo, hi, 4)
         ctx.mj.reset(X, om)
         ctx.mj.forward()
         F, T = np.zeros(3), np.zeros(3)
-        for i in ROTORS:
-            act = m.actuator(f"rotor{i}")
-            site = int(act.trnid[0])
-            Rs = np.empty(9)
-            mujoco.mju_quat2Mat(Rs, m.site_quat[site])
-            Rs = Rs.reshape(3, 3)
-            f = d.actuator_force[act.id]
-            Fi = Rs @ m.actuator_gear[act.id, :3] * f
+        for Rs, pos, act in site_frames(ctx):
+            f = d.actuator_force[act]
+            Fi = Rs @ m.actuator_gear[act, :3] * f
             F += Fi
-            T += Rs @ m.actuator_gear[act.id, 3:] * f + np.cross(m.site_pos[site], Fi)
+            T += Rs @ m.actuator_gear[act, 3:] * f + np.cross(pos, Fi)
         out["geometry"].append(np.r_[F, T])
-        R = d.xmat[m.body("quad").id].reshape(3, 3)
-        q = d.qfrc_actuator[:6]  # free joint: world force, body-frame torque (§2.1)
-        out["qfrc_actuator"].append(np.r_[R.T @ q[:3], q[3:]])
+        R = d.xmat[ctx.vehicle.body].reshape(3, 3)
+        q = d.qfrc_actuator[:6]  # free joint: world force, body-frame torque about the body origin (§2.1)
+        Fb, Tb = R.T @ q[:3], q[3:]
+        if np.any(c):
+            Tb = Tb - np.cross(c, Fb)       # about the centre of mass
+        out["qfrc_actuator"].append(np.r_[Fb, Tb])
         U = ctx.mixer.body_wrench(om)
         out["mixer"].append(np.r_[0.0, 0.0, U[0], U[1:]])
     return {k: np.array(v) for k, v in out.items()}
 
 
-def _wrench_run(part: str, ctx: _Context) -> tuple[float, float, str]:
+def _wrench_run(part: str, ctx: Airframe) -> tuple[float, float, str]:
     W = ctx.once("wrench", lambda: _wrenches(ctx))
     sl = slice(0, 3) if part == "force" else slice(3, 6)
     ref = W["mixer"][:, sl]
     errs = {k: _maxabs(W[k][:, sl] - ref) for k in ("geometry", "qfrc_actuator")}
     p = ctx.params
-    scale = 4 * p.kp * p.omega_max ** 2 * (1.0 if part == "force" else p.arm + p.kd / p.kp)
+    scale = 4 * p.kp * p.omega_max ** 2 * (1.0 if part == "force" else ctx.lever() + p.kd / p.kp)
     return max(errs.values()), _floor(scale), ", ".join(f"{k} vs M w: {v:.2e}" for k, v in errs.items())
 
 
@@ -369,10 +349,8 @@ def activation_gain(x: float, integrator: str) -> float:
     return exact
 
 
-def _lag_run(integrator: str, ctx: _Context) -> tuple[float, float, str]:
+def _lag_run(integrator: str, ctx: Airframe) -> tuple[float, float, str]:
     p = ctx.params
-    if p.motor_tau == 0.0:
-        return 0.0, 0.0, "the model has no motor lag"
     plant = MujocoPlant(ctx.model_path, integrator=integrator)
     (w0, w1), n = ctx.speed_range(), 60
     plant.reset(hover_state(), np.full(4, w0))
@@ -394,37 +372,10 @@ def _lag_run(integrator: str, ctx: _Context) -> tuple[float, float, str]:
     return err, _floor(w1), detail
 
 
-# --- open-loop trajectories ------------------------------------------------------------------------------
-@dataclasses.dataclass(frozen=True)
-class Manoeuvre:
-    """Rotor-speed doublets (+1, -1, -1, +1 periods) on roll (rotors 2/4), pitch (1/3) and yaw (1,3 vs 2,4),
-    staggered by 50 ms, plus a constant thrust offset. Amplitudes in rad/s, period in s."""
-
-    name: str
-    roll: float
-    pitch: float
-    yaw: float
-    thrust: float
-    period: float = 0.2
-
-    def _doublet(self, t: float, t0: float) -> float:
-        s = (t - t0) / self.period
-        return 0.0 if s < 0 or s >= 4 else (1.0 if s < 1 or s >= 3 else -1.0)
-
-    def speeds(self, t: float, w: float) -> np.ndarray:
-        a, b, c = (self._doublet(t, t0) * amp for t0, amp in ((0.05, self.roll), (0.10, self.pitch),
-                                                               (0.15, self.yaw)))
-        z = self.thrust
-        return np.array([w + b + c + z, w - a - c + z, w - b + c + z, w + a - c + z])
-
-
-SMALL = Manoeuvre("small", roll=2.5, pitch=2.5, yaw=6.0, thrust=1.0)   # ~0.09 rad roll/pitch, 0.03 yaw
-LARGE = Manoeuvre("large", roll=20.0, pitch=20.0, yaw=60.0, thrust=10.0)  # ~0.95 / 0.47 / 0.64 rad
-
-
-def _fly(ctx: _Context, kind: str, man: Manoeuvre, ideal: bool, integrator: str | None, sub: int):
+# --- open-loop trajectories (the doublets: mjquad.verify.airframe.Manoeuvre) ----------------------------
+def _fly(ctx: Airframe, kind: str, man: Manoeuvre, ideal: bool, integrator: str | None, sub: int):
     """(X (n+1, 12), rotor speeds (n+1, 4)) at the control instants k h, physics step h / sub; the
-    manoeuvre scaled into the control range (_Context.fit)."""
+    manoeuvre carried to the airframe and scaled into its control range (Airframe.fit)."""
     man = ctx.fit(man)
 
     def run():
@@ -440,7 +391,7 @@ def _fly(ctx: _Context, kind: str, man: Manoeuvre, ideal: bool, integrator: str 
         X, W = np.empty((n + 1, S.SIZE)), np.empty((n + 1, 4))
         X[0], W[0] = plant.state, plant.rotor_speeds
         for k in range(n):
-            om = man.speeds(k * ctx.h, ctx.params.hover_speed)
+            om = ctx.speeds(man, k * ctx.h)
             for _ in range(sub):
                 plant.step(om)
             X[k + 1], W[k + 1] = plant.state, plant.rotor_speeds
@@ -488,7 +439,7 @@ def _integral(y: np.ndarray, h: float) -> np.ndarray:
     return np.concatenate([np.zeros((1,) + y.shape[1:]), np.cumsum(0.5 * h * (y[1:] + y[:-1]), axis=0)])
 
 
-def _armature_bias(ctx: _Context, run, quantity: str) -> float:
+def _armature_bias(ctx: Airframe, run, quantity: str) -> float:
     """Allowance for MuJoCo's yaw-inertia deficit eps along a trajectory: yaw off by eps int |r - r0| dt
     (rad); a heading error turns the horizontal thrust acceleration a_h, so positions are off by at most
     that times max a_h T^2 / 2 (m); rotor speeds are not affected."""
@@ -499,13 +450,13 @@ def _armature_bias(ctx: _Context, run, quantity: str) -> float:
         return yaw
     if quantity == "position":
         p = ctx.params
-        a_h = p.kp * np.sum(W ** 2, axis=1) / p.mass * np.sqrt(1 - (np.cos(X[:, S.PHI]) * np.cos(X[:, S.THETA])) ** 2)
+        a_h = p.kp * np.sum(W ** 2 * np.asarray(p.thrust_scale), axis=1) / p.mass * np.sqrt(1 - (np.cos(X[:, S.PHI]) * np.cos(X[:, S.THETA])) ** 2)
         return yaw * float(np.max(a_h)) * DURATION ** 2 / 2
     return 0.0
 
 
 def _traj_run(man: Manoeuvre, ref: str, integrator: str, ideal: bool, quantity: str,
-              ctx: _Context) -> tuple[float, float, str]:
+              ctx: Airframe) -> tuple[float, float, str]:
     mj = _fly(ctx, "mujoco", man, ideal, integrator, 1)
     an = _fly(ctx, ref, man, ideal, None, 1)
     Q_mj, Q_an = _pick(mj, quantity), _pick(an, quantity)
@@ -529,7 +480,7 @@ def _traj_run(man: Manoeuvre, ref: str, integrator: str, ideal: bool, quantity: 
     return err, tol, detail
 
 
-def _paper_identity_run(man: Manoeuvre, ctx: _Context) -> tuple[float, float, str]:
+def _paper_identity_run(man: Manoeuvre, ctx: Airframe) -> tuple[float, float, str]:
     """(eta_MuJoCo - eta_paper) vs int (eta_dot - omega) dt along MuJoCo's trajectory (trapezoid)."""
     mj = _fly(ctx, "mujoco", man, True, "rk4", 1)
     pa = _fly(ctx, "paper", man, True, None, 1)
@@ -567,8 +518,15 @@ def _traj_cases() -> list[Case]:
                 why += " + the kinematic bound int |eta_dot - omega| dt of the paper model (§2.5: O(A^2))"
             desc = (f"{DURATION:g} s open loop, {man.name} doublets, MuJoCo {integ} vs AnalyticPlant({ref}), "
                     f"{motors} motors: {q}")
-            out.append(Case(name, desc, _QUANTITY[q][1], why, partial(_traj_run, man, ref, integ, ideal, q)))
+            out.append(Case(name, desc, _QUANTITY[q][1], why, partial(_traj_run, man, ref, integ, ideal, q),
+                            _traj_skip(ref, ideal)))
     return out
+
+
+def _traj_skip(ref: str, ideal: bool) -> Callable[[Airframe], str | None]:
+    if not ideal:
+        return Airframe.needs_lag
+    return Airframe.needs_diagonal if ref == "paper" else _always
 
 
 def _build_cases() -> tuple[Case, ...]:
@@ -577,10 +535,12 @@ def _build_cases() -> tuple[Case, ...]:
         for part in parts:
             unit = "m/s^2" if part == "linear" else "rad/s^2"
             cases.append(Case(f"{name}_{part}", f"{desc} ({part}; MuJoCo, exact, paper vs closed form)", unit,
-                              _ACCEL_WHY, partial(_accel_run, spec, part)))
+                              _ACCEL_WHY, partial(_accel_run, spec, part),
+                              Airframe.needs_rotors if name in _GYRO else _always))
     cases += [
         Case("rotor_armature", "relative yaw-inertia error of MuJoCo's airframe from the rotor-hinge armature",
-             "ratio", f"budget {ARMATURE_BUDGET:g}: the analytic model is the limit A -> infinity", _armature_run),
+             "ratio", f"budget {ARMATURE_BUDGET:g}: the analytic model is the limit A -> infinity", _armature_run,
+             Airframe.needs_rotors),
         Case("mixer_inverse", "M M^-1 = I and M^-1 = the §3 closed form", "ratio",
              "4 cond(M) eps: the forward-error bound of a backward-stable 4 x 4 inversion", _mixer_run),
         Case("wrench_force", "body force from actuator forces x gear at the hub sites, and from qfrc_actuator, "
@@ -590,16 +550,16 @@ def _build_cases() -> tuple[Case, ...]:
              f"round-off floor {ULPS} ulp of 4 kp Omega_max^2 (l + kd/kp)", partial(_wrench_run, "torque")),
         Case("motor_lag_implicitfast", "60-step activation response, MuJoCo implicitfast vs the exact first-order "
              "lag (what AnalyticPlant integrates)", "rad/s", f"{ULPS} ulp of Omega",
-             partial(_lag_run, "implicitfast")),
+             partial(_lag_run, "implicitfast"), Airframe.needs_lag),
         Case("motor_lag_rk4", "60-step activation response, MuJoCo RK4 vs the gain P(x)(1 - e^-x) its RK4 applies "
-             "(module doc)", "rad/s", f"{ULPS} ulp of Omega", partial(_lag_run, "rk4")),
+             "(module doc)", "rad/s", f"{ULPS} ulp of Omega", partial(_lag_run, "rk4"), Airframe.needs_lag),
     ]
     cases += _traj_cases()
     cases.append(Case(f"traj_{SMALL.name}_rk4_ideal_paper_kinematics",
                       f"{DURATION:g} s open loop, {SMALL.name} doublets: eta_MuJoCo - eta_paper = "
                       "int (eta_dot - omega) dt (the paper's only error is eta_dot := omega)", "rad",
                       f"{MARGIN} x (trapezoid h^2 error estimated at 2h + Richardson estimates + armature bias)",
-                      partial(_paper_identity_run, SMALL)))
+                      partial(_paper_identity_run, SMALL), Airframe.needs_diagonal))
     return tuple(cases)
 
 
@@ -607,27 +567,85 @@ CASES: tuple[Case, ...] = _build_cases()
 
 
 def run_all(model_path: str | Path | None = None, *, names: list[str] | None = None) -> list[CaseResult]:
-    """Run every case (or those named) on the MJCF at model_path (default assets/quadrotor.xml).
+    """Run every case (or those named) on the MJCF at model_path (default assets/quadrotor.xml); a case that
+    does not apply to the airframe (Case.skip) is returned skipped, with its reason as detail.
 
     Raises mjquad.errors.ModelError (an InputError) when the file is missing or not a valid vehicle.
     """
-    ctx = _Context(model_path)
+    ctx = Airframe(model_path)
     chosen = [c for c in CASES if names is None or c.name in names]
     results = []
     for case in chosen:
+        # the per-rotor channel is sqrt(ctrl): rad/s for Omega^2 motors, sqrt(N) for thrust motors
+        unit = ctx.params.omega_unit if case.unit == "rad/s" else case.unit
+        reason = case.skip(ctx)
+        if reason is not None:
+            results.append(CaseResult(case.name, math.nan, math.nan, unit, False, reason, skipped=True))
+            continue
         err, tol, detail = case.run(ctx)
         err, tol = float(err), float(tol)
-        results.append(CaseResult(case.name, err, tol, case.unit, bool(np.isfinite(err) and err <= tol), detail))
+        results.append(CaseResult(case.name, err, tol, unit, bool(np.isfinite(err) and err <= tol), detail))
     return results
 
 
+def neglected_inertia(model_path: str | Path | None = None) -> dict:
+    """What the controllers (and the paper model) neglect by cancelling the diagonal of the inertia tensor only:
+
+    {"products": [Ixy, Ixz, Iyz] kg m^2, "coupling": max over the body axes of |(J^-1 - diag(J)^-1) e_j| /
+    |diag(J)^-1 e_j| (the off-diagonal angular acceleration a pure torque causes, relative to the diagonal
+    one), "attitude_rad", "position_m": the largest difference over the 1 s large doublets (carried to this
+    airframe) between the exact model with the full J and with its diagonal, RK4 at the model's timestep,
+    ideal motors}. All 0 for a diagonal tensor."""
+    ctx = Airframe(model_path)
+    p = ctx.params
+    out = {"products": list(p.products), "coupling": 0.0, "attitude_rad": 0.0, "position_m": 0.0}
+    if not any(p.products):
+        return out
+    J, D = p.inertia, np.diag(np.diag(p.inertia))
+    off = np.linalg.inv(J) - np.linalg.inv(D)
+    out["coupling"] = float(max(_maxabs(off[:, j]) / _maxabs(np.linalg.inv(D)[:, j]) for j in range(3)))
+    runs = [_fly_params(ctx, q, LARGE) for q in (p, p.replace(products=(0.0, 0.0, 0.0)))]
+    out["attitude_rad"] = _maxabs(_pick(runs[0], "attitude") - _pick(runs[1], "attitude"))
+    out["position_m"] = _maxabs(_pick(runs[0], "position") - _pick(runs[1], "position"))
+    return out
+
+
+def _fly_params(ctx: Airframe, params: QuadParams, man: Manoeuvre):
+    """(X, W) of AnalyticPlant(exact, ideal) with ``params`` along the fitted manoeuvre at step h."""
+    man = ctx.fit(man)
+    plant = AnalyticPlant(params, model="exact", ideal=True, timestep=ctx.h)
+    plant.reset(hover_state())
+    n = round(DURATION / ctx.h)
+    X, W = np.empty((n + 1, S.SIZE)), np.empty((n + 1, 4))
+    X[0], W[0] = plant.state, plant.rotor_speeds
+    for k in range(n):
+        plant.step(ctx.speeds(man, k * ctx.h))
+        X[k + 1], W[k + 1] = plant.state, plant.rotor_speeds
+    return X, W
+
+
+def format_neglected(info: dict) -> str:
+    """One line: the products of inertia and what neglecting them costs (:func:`neglected_inertia`)."""
+    xy, xz, yz = info["products"]
+    head = f"neglected by the controllers (diagonal inertia only): products (Ixy, Ixz, Iyz) = ({xy:.3g}, {xz:.3g}, {yz:.3g}) kg m^2"
+    if not any(info["products"]):
+        return head + ": nothing neglected"
+    return (f"{head}; a pure torque's off-axis angular acceleration up to {100 * info['coupling']:.3g} % of its "
+            f"on-axis one; over the 1 s large doublets the attitude differs by {info['attitude_rad']:.3e} rad, "
+            f"the position by {info['position_m']:.3e} m (exact model, full vs diagonal J)")
+
+
 def format_table(results: list[CaseResult], *, verbose: bool = False) -> str:
-    """Fixed-width table: case, max error with unit, tolerance with unit, pass (and details if verbose)."""
+    """Fixed-width table: case, max error with unit, tolerance with unit, pass (yes / NO / skipped: reason),
+    and the details if verbose."""
     why = {c.name: c.why for c in CASES}
     desc = {c.name: c.description for c in CASES}
     w = max([len(r.name) for r in results] + [4])
     lines = [f"{'case':<{w}}  {'max error':<19}  {'tolerance':<19}  pass"]
     for r in results:
+        if r.skipped:
+            lines.append(f"{r.name:<{w}}  {'-':<19}  {'-':<19}  skipped: {r.detail}")
+            continue
         lines.append(f"{r.name:<{w}}  {f'{r.max_error:.3e} {r.unit}':<19}  {f'{r.tolerance:.3e} {r.unit}':<19}  "
                      f"{'yes' if r.passed else 'NO'}")
         if verbose:
@@ -637,8 +655,29 @@ def format_table(results: list[CaseResult], *, verbose: bool = False) -> str:
     return "\n".join(lines)
 
 
+def counts(results: list[CaseResult]) -> dict:
+    """{"passed", "failed", "skipped"}: how many cases ended each way."""
+    return {k: sum(r.status == k for r in results) for k in ("passed", "failed", "skipped")}
+
+
+def summary(results: list[CaseResult]) -> str:
+    """The summary line: "P/R cases passed, F failed, S skipped; worst error/tolerance ..." (R = cases run)."""
+    n = counts(results)
+    run = n["passed"] + n["failed"]
+    line = f"{n['passed']}/{run} cases passed, {n['failed']} failed, {n['skipped']} skipped"
+    ran = [r for r in results if not r.skipped]
+    if not ran:
+        return line
+    w = worst(ran)
+    return (f"{line}; worst error/tolerance {ratio(w):.3g} ({w.name}: {w.max_error:.3e} {w.unit} against "
+            f"{w.tolerance:.3e} {w.unit})")
+
+
 def ratio(r: CaseResult) -> float:
-    """error / tolerance (inf for a non-finite error or a non-zero error against a zero tolerance)."""
+    """error / tolerance (inf for a non-finite error or a non-zero error against a zero tolerance; NaN for a
+    skipped case)."""
+    if r.skipped:
+        return math.nan
     if not np.isfinite(r.max_error):
         return math.inf
     if r.tolerance > 0:
@@ -647,15 +686,23 @@ def ratio(r: CaseResult) -> float:
 
 
 def worst(results: list[CaseResult]) -> CaseResult:
-    """The case with the largest error / tolerance."""
-    return max(results, key=ratio)
+    """The case run with the largest error / tolerance (skipped cases are not candidates)."""
+    return max((r for r in results if not r.skipped), key=ratio)
 
 
-def to_json(results: list[CaseResult]) -> dict:
-    """{"cases": [{"name", "max_error", "tolerance", "unit", "passed", "detail"}, ...]}; a non-finite error
-    becomes null, so the document is strict JSON."""
+def to_json(results: list[CaseResult], neglected: dict | None = None) -> dict:
+    """{"cases": [{"name", "max_error", "tolerance", "unit", "passed", "detail", "skipped", "status"}, ...],
+    "summary": {"passed", "failed", "skipped"}} and, when given, "neglected" (:func:`neglected_inertia`). A
+    non-finite error becomes null, as do a skipped case's error, tolerance and passed, so the document is
+    strict JSON."""
     def clean(r: CaseResult) -> dict:
         d = dataclasses.asdict(r)
         d["max_error"] = r.max_error if np.isfinite(r.max_error) else None
+        d["status"] = r.status
+        if r.skipped:
+            d["tolerance"] = d["passed"] = None
         return d
-    return {"cases": [clean(r) for r in results]}
+    doc = {"cases": [clean(r) for r in results], "summary": counts(results)}
+    if neglected is not None:
+        doc["neglected"] = neglected
+    return doc
