@@ -4,7 +4,8 @@ the overlay, and the render presets.
 **What a frame shows.** The reference path (blue, where the flight tracked x, y) with the point being
 chased; the trail (the path flown, never in the hull's colour, so the vehicle stands out at its head); a
 drop line from each vehicle to the floor with a dark disc where it meets it (height stays readable without
-shadows); the floor, enlarged to reach the horizon (1 km past the farthest logged position); the text
+shadows); the floor, enlarged to reach the horizon (1 km past the farthest logged position; a model without
+floor, light or sky gets them in the render copy, :mod:`.stage`); the text
 box and a legend (:mod:`.overlay`). The follow camera is framed from the whole log (:mod:`.camera`).
 
 **Presets.** "fast" (default): no shadows, no floor reflection, no multisampling (each costs 1.5-4x a
@@ -26,6 +27,7 @@ from mjquad.viz.render import overlay as overlay_mod
 from mjquad.viz.render.camera import FOLLOW_DISTANCE, framing
 from mjquad.viz.render.gl import _make_renderer
 from mjquad.viz.render.replay import Replay, _frame_times
+from mjquad.viz.render.stage import load_scene_model
 
 #: Vehicle colours (hull tint; the trail is a darker shade) in order; a single flight keeps the model's
 #: own hull colour and draws its trail in TRAIL_RGBA.
@@ -95,8 +97,10 @@ def _scene_model(model_path, n: int, q: Quality, width: int, height: int, *,
                  reach: float = 0.0) -> mujoco.MjModel:
     """The model of the scene (n tinted vehicles when n > 1) with the preset's visual settings, its finite
     planes enlarged to FLOOR_REACH m beyond reach (m, the farthest logged horizontal position) with their
-    texture's scale kept (see _far_plane for the far clipping plane)."""
-    model = load_model(model_path) if n == 1 else compose(model_path or DEFAULT_MODEL, n)
+    texture's scale kept (see _far_plane for the far clipping plane). A model without a floor, a light or a
+    sky gets them in this copy only (:mod:`.stage`)."""
+    src = model_path or DEFAULT_MODEL
+    model = load_scene_model(src, load_model if n == 1 else (lambda p: compose(p, n)), load_model(src))
     for i in range(n if n > 1 else 0):     # hull in the vehicle's colour, frame a darker shade of it
         for mat, shade in (("hull", 1.0), ("frame", 0.45)):
             mid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_MATERIAL, f"v{i}/{mat}")
