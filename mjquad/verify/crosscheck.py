@@ -17,6 +17,14 @@ pass; ``Case.why`` says how. The ingredients:
 - Paper model (§2.4): its rate rows are the exact body-rate equations, so its only error is eta_dot := omega;
   the angle deviation is bounded by int |eta_dot - omega| dt along the true trajectory, an O(A^2) quantity.
 
+Any airframe (``--model``): the inputs are carried from the default vehicle to the model's own hover
+commands, directions, accelerations and control range, and the §8 closed forms give way to Newton-Euler with
+the full inertia tensor where they do not apply (mjquad.verify.airframe). A case that does not apply is
+skipped with the reason (``Case.skip``): the gyroscopic and armature cases need spinning rotor bodies, the
+motor-lag cases and lagged trajectories need actuator dynamics, the paper-model trajectories a diagonal
+inertia (the products the paper model and the controllers neglect are sized by :func:`neglected_inertia`).
+The tolerances follow the same rules.
+
 Findings measured on MuJoCo 3.17.0 and 4.0.1 that shape the lagged cases: with the Euler and implicitfast
 integrators MuJoCo's filterexact activation after one step is exactly c + (a - c) e^(-h/tau), with the thrust
 held at the start-of-step activation, which is what AnalyticPlant does. With RK4 the stage activations drive the thrust
@@ -50,6 +58,7 @@ from mjquad.verify.airframe import (
     rigid_accelerations,
     site_frames,
 )
+from mjquad.verify.results import CaseResult, counts, format_neglected, ratio, summary, to_json, worst
 
 EPS = float(np.finfo(float).eps)
 #: Round-off floor, in units in the last place of the largest term of the quantity compared.
@@ -88,26 +97,11 @@ class Case:
     skip: Callable[[Airframe], str | None] = _always
 
 
-@dataclasses.dataclass(frozen=True)
-class CaseResult:
-    """One case's outcome. A skipped case has NaN error and tolerance, passed False and its reason in detail."""
-
-    name: str
-    max_error: float
-    tolerance: float
-    unit: str
-    passed: bool
-    detail: str
-    skipped: bool = False
-
-    @property
-    def status(self) -> str:
-        """'passed', 'failed' or 'skipped'."""
-        return "skipped" if self.skipped else ("passed" if self.passed else "failed")
-
-
 #: The run's vehicle and inputs (kept under its old name for callers of the private API).
 _Context = Airframe
+__all__ = ["CASES", "Case", "CaseResult", "Manoeuvre", "SMALL", "LARGE", "activation_gain", "counts",
+           "expected_accelerations", "format_neglected", "format_table", "neglected_inertia", "ratio",
+           "rk4_attitude_defect", "run_all", "summary", "to_json", "worst"]
 
 
 def _floor(scale: float) -> float:
@@ -624,17 +618,6 @@ def _fly_params(ctx: Airframe, params: QuadParams, man: Manoeuvre):
     return X, W
 
 
-def format_neglected(info: dict) -> str:
-    """One line: the products of inertia and what neglecting them costs (:func:`neglected_inertia`)."""
-    xy, xz, yz = info["products"]
-    head = f"neglected by the controllers (diagonal inertia only): products (Ixy, Ixz, Iyz) = ({xy:.3g}, {xz:.3g}, {yz:.3g}) kg m^2"
-    if not any(info["products"]):
-        return head + ": nothing neglected"
-    return (f"{head}; a pure torque's off-axis angular acceleration up to {100 * info['coupling']:.3g} % of its "
-            f"on-axis one; over the 1 s large doublets the attitude differs by {info['attitude_rad']:.3e} rad, "
-            f"the position by {info['position_m']:.3e} m (exact model, full vs diagonal J)")
-
-
 def format_table(results: list[CaseResult], *, verbose: bool = False) -> str:
     """Fixed-width table: case, max error with unit, tolerance with unit, pass (yes / NO / skipped: reason),
     and the details if verbose."""
@@ -653,56 +636,3 @@ def format_table(results: list[CaseResult], *, verbose: bool = False) -> str:
             lines.append(f"{'':<{w}}    {r.detail}")
             lines.append(f"{'':<{w}}    tolerance: {why.get(r.name, '')}")
     return "\n".join(lines)
-
-
-def counts(results: list[CaseResult]) -> dict:
-    """{"passed", "failed", "skipped"}: how many cases ended each way."""
-    return {k: sum(r.status == k for r in results) for k in ("passed", "failed", "skipped")}
-
-
-def summary(results: list[CaseResult]) -> str:
-    """The summary line: "P/R cases passed, F failed, S skipped; worst error/tolerance ..." (R = cases run)."""
-    n = counts(results)
-    run = n["passed"] + n["failed"]
-    line = f"{n['passed']}/{run} cases passed, {n['failed']} failed, {n['skipped']} skipped"
-    ran = [r for r in results if not r.skipped]
-    if not ran:
-        return line
-    w = worst(ran)
-    return (f"{line}; worst error/tolerance {ratio(w):.3g} ({w.name}: {w.max_error:.3e} {w.unit} against "
-            f"{w.tolerance:.3e} {w.unit})")
-
-
-def ratio(r: CaseResult) -> float:
-    """error / tolerance (inf for a non-finite error or a non-zero error against a zero tolerance; NaN for a
-    skipped case)."""
-    if r.skipped:
-        return math.nan
-    if not np.isfinite(r.max_error):
-        return math.inf
-    if r.tolerance > 0:
-        return r.max_error / r.tolerance
-    return 0.0 if r.max_error == 0 else math.inf
-
-
-def worst(results: list[CaseResult]) -> CaseResult:
-    """The case run with the largest error / tolerance (skipped cases are not candidates)."""
-    return max((r for r in results if not r.skipped), key=ratio)
-
-
-def to_json(results: list[CaseResult], neglected: dict | None = None) -> dict:
-    """{"cases": [{"name", "max_error", "tolerance", "unit", "passed", "detail", "skipped", "status"}, ...],
-    "summary": {"passed", "failed", "skipped"}} and, when given, "neglected" (:func:`neglected_inertia`). A
-    non-finite error becomes null, as do a skipped case's error, tolerance and passed, so the document is
-    strict JSON."""
-    def clean(r: CaseResult) -> dict:
-        d = dataclasses.asdict(r)
-        d["max_error"] = r.max_error if np.isfinite(r.max_error) else None
-        d["status"] = r.status
-        if r.skipped:
-            d["tolerance"] = d["passed"] = None
-        return d
-    doc = {"cases": [clean(r) for r in results], "summary": counts(results)}
-    if neglected is not None:
-        doc["neglected"] = neglected
-    return doc
