@@ -263,3 +263,30 @@ def test_b_effort_is_measured_from_each_rotors_hover_command():
     shared = flight_metrics(log, hover_speed=plant.params.hover_speed)["effort"]
     assert shared == pytest.approx(np.sqrt(np.mean((w - plant.params.hover_speed) ** 2)), rel=1e-6)
     assert shared > 0.05
+
+
+# --- bench --model (issue 12, item 6) ------------------------------------------------------------------------
+@pytest.mark.parametrize("path, physics, control", [(XFRAME, 500.0, 500.0), (CRAZYFLIE, 2000.0, 500.0)])
+def test_b_c_bench_closed_loop_flies_the_given_model(path, physics, control):
+    """The closed-loop section on another airframe: its own physics step (2 ms, 0.5 ms), the default control
+    rate it allows, every figure finite and positive (a short flight: the figures themselves are for bench.py)."""
+    from mjquad.bench.closed_loop import closed_loop
+    out = closed_loop(duration=0.5, repeats=1, model=path)
+    assert out["physics_rate_hz"] == pytest.approx(physics) and out["control_rate_hz"] == pytest.approx(control)
+    for k in ("rtf", "rtf_fuzzy", "rtf_python_controller", "step_cost_ratio", "bare_mj_step_us"):
+        assert np.isfinite(out[k]) and out[k] > 0, (k, out[k])
+
+
+def test_bench_script_takes_a_model_and_refuses_a_bad_one(tmp_path):
+    from mjquad.apps.bench import main
+    out = tmp_path / "b.json"
+    assert main(["--only", "fuzzy", "--quick", "--model", str(XFRAME), "--json", str(out)]) == 0
+    import json
+    assert json.loads(out.read_text())["environment"]["model"] == str(XFRAME)
+    bad = tmp_path / "bad.xml"
+    bad.write_text("<mujoco><worldbody/></mujoco>")
+    for model in (bad, tmp_path / "missing.xml"):
+        proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "bench.py"), "--model", str(model), "--json",
+                               str(tmp_path / "c.json")], capture_output=True, text=True, timeout=120, check=False)
+        assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+        assert str(model.name) in proc.stderr and not (tmp_path / "c.json").exists()

@@ -54,35 +54,40 @@ class _ThroughTheContract(BacksteppingController):
         return super().compute(t, X, ref)
 
 
-def closed_loop(*, duration: float = 10.0, repeats: int = 3) -> dict:
+def closed_loop(*, duration: float = 10.0, repeats: int = 3, model=None) -> dict:
     """Real-time factor of a 10 s helix on the default plant (500 Hz control, 1 kHz physics, no video), with
     the fixed and the fuzzy tuner, the cost per physics step relative to a bare mj_step loop on the same
-    model, and the same for back-stepping through the contract path and for the plain-numpy cascaded PD."""
+    model, and the same for back-stepping through the contract path and for the plain-numpy cascaded PD.
+    model: another vehicle MJCF (its own timestep; control at the default rate, the largest <= 500 Hz that
+    divides its physics rate)."""
+    from mjquad.bench import reset_data
+    from mjquad.factory import default_control_rate
     from mjquad.plant import MujocoPlant
     from mjquad.references import get_scenario
     from mjquad.sim import simulate
     from mjquad.tuning.fuzzy import FuzzyGainScheduler
 
-    plant = MujocoPlant()
+    plant = MujocoPlant(model)
+    rate = default_control_rate(plant, ideal=False)
     scenario = get_scenario("helix")
     out, paths = {}, {}
     for label, ctrl in (("fixed", BacksteppingController(plant.params)),
                         ("fuzzy", BacksteppingController(plant.params, scheduler=FuzzyGainScheduler())),
                         ("contract", _ThroughTheContract(plant.params)),
                         ("python", CascadedPD(plant.params))):
-        log = simulate(plant, ctrl, scenario, duration=1.0)  # compile / warm up
+        log = simulate(plant, ctrl, scenario, duration=1.0, control_rate=rate)  # compile / warm up
         paths[label] = log.meta["path"]
-        wall = _best(lambda c=ctrl: simulate(plant, c, scenario, duration=duration), repeats)
+        wall = _best(lambda c=ctrl: simulate(plant, c, scenario, duration=duration, control_rate=rate), repeats)
         out[label] = wall
     if paths["contract"] != "contract" or paths["python"] != "contract" or paths["fixed"] != "compiled":
         raise RuntimeError(f"unexpected loop paths {paths}")
     n_steps = int(round(duration / plant.timestep))
-    n_control = int(round(duration * 500.0))
+    n_control = int(round(duration * rate))
     m = plant.model
     d = mujoco.MjData(m)
 
     def bare():
-        mujoco.mj_resetDataKeyframe(m, d, 0)
+        reset_data(m, d)
         step = mujoco.mj_step
         for _ in range(n_steps):
             step(m, d)
@@ -95,4 +100,4 @@ def closed_loop(*, duration: float = 10.0, repeats: int = 3) -> dict:
             "contract_overhead_us_per_control_step": 1e6 * (out["contract"] - out["fixed"]) / n_control,
             "python_controller_us_per_control_step": 1e6 * (out["python"] - out["fixed"]) / n_control,
             "bare_mj_step_us": 1e6 * bare_wall / n_steps, "loop_us_per_physics_step": 1e6 * out["fixed"] / n_steps,
-            "duration_s": duration}
+            "duration_s": duration, "control_rate_hz": rate, "physics_rate_hz": 1.0 / plant.timestep}

@@ -10,7 +10,7 @@ import numpy as np
 from mjquad.tuning.ga import GAConfig, tune
 
 
-def ga_bench(quick: bool = False) -> dict:
+def ga_bench(quick: bool = False, model=None) -> dict:
     """Figures for scripts/bench.py, measured in this run.
 
     batch_speedup: the default problem (MuJoCo) scored for a seeded population (within a factor 2 of the
@@ -19,7 +19,7 @@ def ga_bench(quick: bool = False) -> dict:
     same numbers (checked), plants built beforehand, one process. batch_speedup_analytic: the same on the
     analytic plant (fewer candidates: one numpy vehicle at a time is slow). default_run_s: wall time of
     ``scripts/tune.py --method ga`` with its defaults, in process (quick: not run; default_generation_s is
-    the mean over 5 generations instead).
+    the mean over 5 generations instead). model: another vehicle MJCF for every problem (None: the default).
     """
     import tempfile
     import time
@@ -30,8 +30,8 @@ def ga_bench(quick: bool = False) -> dict:
 
     out: dict = {}
     rng = np.random.default_rng(0)
-    for label, problem, n in (("", TuningProblem(), 10 if quick else 40),
-                              ("_analytic", TuningProblem(plant="analytic"), 4 if quick else 8)):
+    for label, problem, n in (("", TuningProblem(model=model), 10 if quick else 40),
+                              ("_analytic", TuningProblem(plant="analytic", model=model), 4 if quick else 8)):
         # candidates that fly the whole horizon (a single vehicle stops at its failure, a batch flies on):
         # within a factor 2 of the hand-tuned gains
         k = np.array(DEFAULT_BACKSTEPPING) * 10.0 ** rng.uniform(-0.3, 0.3, size=(n, 8))
@@ -51,11 +51,11 @@ def ga_bench(quick: bool = False) -> dict:
         out[f"batch_candidates{label}"] = n
         out[f"batch_eval_s{label}"] = t_batch
     workers = os.cpu_count() or 1
-    out.update(floor_ratio(workers=workers, population=20 if quick else 40, repeats=1 if quick else 3))
+    out.update(floor_ratio(workers=workers, population=20 if quick else 40, repeats=1 if quick else 3, model=model))
     with tempfile.TemporaryDirectory() as tmp:
         cfg = GAConfig(generations=5) if quick else GAConfig()
         t0 = time.perf_counter()
-        r = tune(TuningProblem(), cfg, out=Path(tmp) / "ga.json", workers=workers)
+        r = tune(TuningProblem(model=model), cfg, out=Path(tmp) / "ga.json", workers=workers)
         wall = time.perf_counter() - t0
     out["workers"] = workers
     if quick:
@@ -66,24 +66,24 @@ def ga_bench(quick: bool = False) -> dict:
     return out
 
 
-def floor_ratio(*, workers: int, population: int = 40, repeats: int = 3, seed: int = 0) -> dict:
+def floor_ratio(*, workers: int, population: int = 40, repeats: int = 3, seed: int = 0, model=None) -> dict:
     """Wall time of one GA population evaluation (the default problem: the four unit steps on the MuJoCo
     plant, 1 s each at 1 kHz, batched in chunks as in tuning, through the tuner's executor with ``workers``
     local processes, warmed up) over its physics floor: vehicle-steps x the cost of a bare ``mj_step`` of
     one single-vehicle model / workers. Vehicle-steps count the flights (population x runs x horizon /
     timestep; a failed vehicle is parked and stepped on in its batch) and the linearised holds of the cost's
-    tail (24 vehicles x one control period per run). Best of ``repeats``."""
+    tail (24 vehicles x one control period per run). Best of ``repeats``. model: another vehicle MJCF."""
     import time
 
     import mujoco
 
-    from mjquad.bench import _best
+    from mjquad.bench import _best, reset_data
     from mjquad.controllers.gains import DEFAULT_BACKSTEPPING
     from mjquad.plant import MujocoPlant
     from mjquad.tuning.cost import TuningProblem, control_substeps
     from mjquad.tuning.executor import chunk_size, evaluate_population, make_executor
 
-    problem = TuningProblem()
+    problem = TuningProblem(model=model)
     rng = np.random.default_rng(seed)
     k = np.array(DEFAULT_BACKSTEPPING) * 10.0 ** rng.uniform(-0.3, 0.3, size=(population, 8))
     c = chunk_size(problem)
@@ -95,7 +95,7 @@ def floor_ratio(*, workers: int, population: int = 40, repeats: int = 3, seed: i
     m, d = single.model, mujoco.MjData(single.model)
 
     def bare():
-        mujoco.mj_resetDataKeyframe(m, d, 0)
+        reset_data(m, d)
         for _ in range(20000):
             mujoco.mj_step(m, d)
     t_step = _best(bare, repeats) / 20000
