@@ -157,16 +157,18 @@ def test_a_lag_added_to_the_x_frame_brings_its_lag_cases_back(tmp_path):
     assert not by["motor_lag_rk4"].skipped and by["gyro_off_pitch_rate_angular"].skipped
 
 
-def test_script_on_the_x_frame_reports_the_counts(tmp_path):
+def test_script_on_the_x_frame_reports_the_counts(tmp_path, airframe_runs, monkeypatch, capsys):
+    """crosscheck.py --model (in process; the cases' results are the fixture's run of the same file)."""
+    from mjquad.apps.crosscheck import main
+    monkeypatch.setattr(crosscheck, "run_all", lambda model=None: airframe_runs["xframe"])
     out = tmp_path / "cc.json"
-    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "crosscheck.py"), "--model",
-                           str(AIRFRAMES / "xframe.xml"), "--json", str(out)],
-                          capture_output=True, text=True, timeout=300, check=False)
-    assert proc.returncode == 0, proc.stderr
-    lines = proc.stdout.strip().splitlines()
+    assert main(["--model", str(AIRFRAMES / "xframe.xml"), "--json", str(out)]) == 0
+    lines = capsys.readouterr().out.strip().splitlines()
     assert lines[-1].startswith("25/25 cases passed, 0 failed, 14 skipped; worst error/tolerance")
     assert lines[-2].startswith("neglected by the controllers") and "Ixz" in lines[-2]
+    assert sum("skipped: " in line for line in lines) == 14
     doc = json.loads(out.read_text())
     assert doc["summary"] == {"passed": 25, "failed": 0, "skipped": 14}
     assert sum(c["status"] == "skipped" for c in doc["cases"]) == 14
+    assert all(c["passed"] is None and c["max_error"] is None for c in doc["cases"] if c["skipped"])
     assert doc["neglected"]["products"][1] == pytest.approx(0.001)
