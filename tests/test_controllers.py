@@ -14,11 +14,23 @@ from mjquad.controllers import kernel as K
 from mjquad.controllers.contract import Applied
 from mjquad.controllers.position import attitude_command, command_filter
 from mjquad.errors import InputError
+from mjquad.factory import is_builtin
 from mjquad.vehicle import state as S
 from mjquad.vehicle.mixer import Mixer
 
 DT = 0.002          # control period used for the direct controller calls, s
 RNG_SEED = 20240611
+
+#: The compiled built-in laws (the registry's other entries, e.g. LQR and SE(3), have their own tests).
+COMPILED = sorted(n for n in CONTROLLERS if is_builtin(n))
+
+
+def plain(name, params, **options):
+    """The controller ``name`` with its plain law: integral back-stepping with zero integral gains (the
+    identity ki = 0 -> back-stepping, checked by the spec tests that use this)."""
+    if name == "integral-backstepping":
+        options["integral_gains"] = np.zeros(6)
+    return CONTROLLERS[name](params, **options)
 
 
 # ------------------------------------------------------------------------------------- the spec, in NumPy
@@ -211,7 +223,7 @@ def test_roll_unit_step_initial_U2(params):
     assert U[2] == 0.0 and U[3] == 0.0
 
 
-@pytest.mark.parametrize("name", sorted(CONTROLLERS))
+@pytest.mark.parametrize("name", COMPILED)
 def test_thrust_guard_E30(params, name):
     """U1 = m (g + v4) / max(cos phi cos theta, 0.2): with v4 = 0, U1 = m g / max(c, 0.2)."""
     ctrl = CONTROLLERS[name](params)
@@ -226,7 +238,7 @@ def test_thrust_guard_E30(params, name):
         assert np.isfinite(U).all()
 
 
-@pytest.mark.parametrize("name", sorted(CONTROLLERS))
+@pytest.mark.parametrize("name", COMPILED)
 def test_yaw_error_is_wrapped(params, name):
     """psi_d = pi - 0.1 seen from psi = -pi + 0.1 is an error of -0.2 rad, not 2 pi - 0.2."""
     ctrl = CONTROLLERS[name](params)
@@ -243,9 +255,10 @@ def test_yaw_error_is_wrapped(params, name):
     plain = U4(0.1, 0.3)                     # the same error, -0.2 rad, away from the cut
     assert across == pytest.approx(plain, rel=1e-9)
     assert U4(np.pi - 0.1 + 4 * np.pi, -np.pi + 0.1) == pytest.approx(plain, rel=1e-9)
-    # at rest the law is U4 = c0 e / b3 with c0 = 1 + k5 k6 (back-stepping) or c0 (IOFL)
+    # at rest the law is U4 = c0 e / b3 with c0 = 1 + k5 k6 (back-stepping) or c0 (IOFL); integral
+    # back-stepping adds ki_psi (its integral is still 0 at the first step)
     g = np.asarray(ctrl.gains, dtype=float)
-    c0 = 1.0 + g[4] * g[5] if name == "backstepping" else g[5]
+    c0 = 1.0 + g[4] * g[5] + ctrl.integral_gains[2] if ctrl.form == 0 else g[5]
     assert plain == pytest.approx(c0 * -0.2 / params.b3, rel=1e-12)
 
 
@@ -314,13 +327,13 @@ def test_attitude_command_clipped():
         assert abs(phd) <= 0.5 and abs(thd) <= 0.5
 
 
-@pytest.mark.parametrize("name", sorted(CONTROLLERS))
+@pytest.mark.parametrize("name", COMPILED)
 def test_position_loop_delivers_the_virtual_acceleration(params, name):
     """With phi = phi_d and theta = theta_d, U1 gives m ||(a_x, a_y, g + a_z)|| along the commanded
     direction (§4.3); the command is the exact inversion of the position laws (filter off)."""
     rng = np.random.default_rng(RNG_SEED + 5)
-    ctrl = CONTROLLERS[name](params, filter_omega=None)
-    form = "bs" if name == "backstepping" else "iofl"
+    ctrl = plain(name, params, filter_omega=None)
+    form = "bs" if ctrl.form == 0 else "iofl"
     kz = np.asarray(ctrl.gains, dtype=float)[6:8]
     kxy = np.asarray(ctrl.position_gains, dtype=float)
     checked = 0
@@ -348,14 +361,14 @@ def test_position_loop_delivers_the_virtual_acceleration(params, name):
     assert checked >= 20
 
 
-@pytest.mark.parametrize("name", sorted(CONTROLLERS))
+@pytest.mark.parametrize("name", COMPILED)
 def test_without_filter_the_command_is_used_at_once(params, name):
     """filter_omega=None: (phi_f, theta_f) = (phi_d, theta_d) of the same sample, derivatives 0 (§4.3 fallback)."""
     rng = np.random.default_rng(RNG_SEED + 8)
-    ctrl = CONTROLLERS[name](params, filter_omega=None)
+    ctrl = plain(name, params, filter_omega=None)
     ctrl.reset(1, dt=DT, position_loop=True)
     kxy = np.asarray(ctrl.position_gains, dtype=float)
-    form = "bs" if name == "backstepping" else "iofl"
+    form = "bs" if ctrl.form == 0 else "iofl"
     X = np.zeros(12)
     X[S.Z] = 1.0
     for i in range(4):
@@ -387,11 +400,11 @@ def test_command_filter_discretisation_is_exact():
     np.testing.assert_allclose(out[:, 1], yd, rtol=0, atol=1e-10)
 
 
-@pytest.mark.parametrize("name", sorted(CONTROLLERS))
+@pytest.mark.parametrize("name", COMPILED)
 def test_command_filter_is_critically_damped_in_the_loop(params, name):
     """A step of theta_d through the controller's filter (omega_f = 30 rad/s): no overshoot, monotone,
     0.95 reached at w t = 4.744 (1 - (1 + w t) e^{-w t} = 0.95), the closed form at every sample."""
-    ctrl = CONTROLLERS[name](params)
+    ctrl = plain(name, params)
     wf = 30.0
     ctrl.reset(1, dt=DT, position_loop=True)
     X = np.zeros(12)
@@ -399,7 +412,7 @@ def test_command_filter_is_critically_damped_in_the_loop(params, name):
     fly_step(ctrl, 0.0, X, hover_ref())                    # command 0 at the first sample
     X[S.X] = -0.05                                       # then a constant x error: constant theta_d
     kxy = np.asarray(ctrl.position_gains, dtype=float)
-    form = "bs" if name == "backstepping" else "iofl"
+    form = "bs" if ctrl.form == 0 else "iofl"
     ax = spec_virtual(form, kxy[0], kxy[1], 0.05, 0.0, 0.0)
     thd = np.arctan2(ax, params.g)
     n = 150
@@ -423,7 +436,7 @@ def test_command_filter_is_critically_damped_in_the_loop(params, name):
 
 # ------------------------------------------------------------------------------ contract, every controller
 @pytest.mark.parametrize("position_loop", [True, False])
-@pytest.mark.parametrize("name", sorted(CONTROLLERS))
+@pytest.mark.parametrize("name", COMPILED)
 def test_hover_is_an_equilibrium(params, name, position_loop):
     ctrl = CONTROLLERS[name](params)
     ctrl.reset(1, dt=DT, position_loop=position_loop)
@@ -437,7 +450,7 @@ def test_hover_is_an_equilibrium(params, name, position_loop):
         assert abs(ctrl.omega_r[0]) < 1e-9
 
 
-@pytest.mark.parametrize("name", sorted(CONTROLLERS))
+@pytest.mark.parametrize("name", COMPILED)
 def test_outputs_finite_and_shapes(params, name):
     rng = np.random.default_rng(RNG_SEED + 6)
     ctrl = CONTROLLERS[name](params)
@@ -455,7 +468,7 @@ def test_outputs_finite_and_shapes(params, name):
 
 @pytest.mark.parametrize("bad", [(1.0,) * 7, (1.0,) * 9, (1.0,) * 7 + (-1.0,), (1.0,) * 7 + (0.0,),
                                  (1.0,) * 7 + (float("nan"),), "fast"])
-@pytest.mark.parametrize("name", sorted(CONTROLLERS))
+@pytest.mark.parametrize("name", COMPILED)
 def test_bad_gains_rejected(params, name, bad):
     with pytest.raises(InputError):
         CONTROLLERS[name](params, bad)

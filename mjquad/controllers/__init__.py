@@ -8,11 +8,13 @@ from mjquad.controllers.backstepping import BacksteppingController
 from mjquad.controllers.base import CompiledController
 from mjquad.controllers.contract import Applied, Command, Controller
 from mjquad.controllers.feedback_linearization import IOFLController
+from mjquad.controllers.integral_backstepping import IntegralBacksteppingController
 from mjquad.registry import Registry
 
 #: Registry of the command line's --controller values: name -> class.
-CONTROLLERS: Registry = Registry("controller", {"backstepping": BacksteppingController, "iofl": IOFLController})
+CONTROLLERS: Registry = Registry("controller", {"backstepping": BacksteppingController, "iofl": IOFLController,
+                                                "integral-backstepping": IntegralBacksteppingController})
 register = CONTROLLERS.register
 
 __all__ = ["CONTROLLERS", "Applied", "BacksteppingController", "Command", "CompiledController", "Controller",
-           "IOFLController", "register"]
+           "IOFLController", "IntegralBacksteppingController", "register"]

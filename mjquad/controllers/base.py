@@ -38,6 +38,12 @@ class CompiledController:
 
     name = "controller"
     form = 0
+    #: integral gains ki (6,) or (N, 6) of phi, theta, psi, z, x, y (0: none), the integral's authority (6,) in
+    #: rad/s^2, m/s^2 and its input band (6,) in rad, m (set by IntegralBacksteppingController; the plain laws
+    #: have none)
+    integral_gains = np.zeros(6)
+    integral_limits = np.ones(6)
+    integral_band = np.ones(6)
 
     def __init__(self, params: QuadParams, gains, *, position_gains=None, scheduler=None,
                  tilt_max: float = 0.5, filter_omega: float | None = 30.0, filter_zeta: float = 1.0,
@@ -59,7 +65,8 @@ class CompiledController:
         p = params
         self._pv = np.array([p.mass, p.g, p.a1, p.a2, p.a3, p.a4, p.a5, p.b1, p.b2, p.b3, *p.spin_signs, p.arm])
         self._min_cos = float(min_cos)
-        rows = [a.shape[0] for a in (self.gains, self.position_gains) if a.ndim == 2]
+        rows = [a.shape[0] for a in (self.gains, self.position_gains, np.asarray(self.integral_gains))
+                if a.ndim == 2]
         self.reset(rows[0] if rows else 1)
 
     def _position_default(self):
@@ -77,16 +84,18 @@ class CompiledController:
         N = int(n_vehicles)
         if N < 1:
             raise InputError(f"{self.name}: n_vehicles must be >= 1, got {n_vehicles}")
-        for what, a in (("gains", self.gains), ("position gains", self.position_gains)):
+        for what, a in (("gains", self.gains), ("position gains", self.position_gains),
+                        ("integral gains", np.asarray(self.integral_gains))):
             if a.ndim == 2 and a.shape[0] != N:
                 raise InputError(f"{self.name}: {a.shape[0]} rows of {what} for {N} vehicles")
         loop = np.asarray(position_loop, dtype=float)
         if loop.shape not in ((), (N,)):
             raise InputError(f"{self.name}: position_loop must be one bool or {N} bools, got shape {loop.shape}")
         self.n_vehicles, self.dt = N, float(dt)
-        g = np.empty((N, 12))
+        g = np.empty((N, 18))
         g[:, :8] = self.gains
-        g[:, 8:] = self.position_gains
+        g[:, 8:12] = self.position_gains
+        g[:, 12:] = self.integral_gains
         self._gains = g
         sch = self.scheduler
         if self.filter_omega is None:   # no filter: the command is used as is, derivatives zero
@@ -100,7 +109,7 @@ class CompiledController:
             1.0 if (sch is not None and sch.compensate) else 0.0,
             1.0 if (sch is not None and sch.mode == "error") else 0.0,
             sch.tau if sch is not None else 1.0, self.dt, 0.0, self._min_cos,
-            wf, self.filter_zeta])
+            wf, self.filter_zeta, *self.integral_limits, *self.integral_band])
         self._table = np.ascontiguousarray(sch.table) if sch is not None else _NO_TABLE
         self._sched = (np.concatenate([np.asarray(sch.E, float), np.asarray(sch.D, float)])
                        if sch is not None else np.ones(8))
@@ -157,6 +166,8 @@ class CompiledController:
         if om.shape != (self.n_vehicles, 4):
             raise InputError(f"{self.name}: observe() needs rotor speeds ({self.n_vehicles}, 4), got {om.shape}")
         K.observe_speeds(self._cs, om, self._pv)
+        K.observe_saturation(self._cs, np.ascontiguousarray(np.broadcast_to(applied.saturated, (self.n_vehicles,)),
+                                                            dtype=bool))
 
     @property
     def omega_r(self) -> np.ndarray:

@@ -24,6 +24,44 @@ DEFAULT_BACKSTEPPING = (6.0, 6.0, 6.0, 6.0, 3.0, 3.0, 2.0, 2.0)
 #: Outer x/y loop (k9..k12): omega_n = 1.41 rad/s, zeta = 0.71, below a third of the slowest inner loop.
 DEFAULT_POSITION = (1.0, 1.0, 1.0, 1.0)
 GAIN_NAMES = tuple(f"k{i}" for i in range(1, 9))
+#: Integral back-stepping (MODEL_AND_CONTROL.md §4.4): integral gains ki of phi, theta, psi, z, x, y, 1/s (0: no
+#: integral in that channel). Defaults: z 3.0 (with (k7, k8) = (2, 2) the error poles are -1.36, -1.32 +- 1.63j:
+#: s^3 + (ka + kb) s^2 + (1 + ka kb + ki) s + ki kb), x and y 0.5 (with (1, 1): slowest pole -0.24 rad/s, well
+#: below the position loop's 1.41 rad/s), attitude off (no steady attitude error to remove in the scenarios).
+#: Chosen on the linear error model with the band below: a 30 % mass error is gone to 1 mm within 5 s (peak sag
+#: 0.34 m) while the 1 m z step overshoots 17 % (29 % at ki_z = 2 without the band).
+INTEGRAL_GAIN_NAMES = ("ki_phi", "ki_theta", "ki_psi", "ki_z", "ki_x", "ki_y")
+DEFAULT_INTEGRAL = (0.0, 0.0, 0.0, 3.0, 0.5, 0.5)
+#: Anti-windup band: each integral integrates its error clipped to +-band (rad or m).
+DEFAULT_INTEGRAL_BAND = (0.2, 0.2, 0.2, 0.2, 0.2, 0.2)
+#: Anti-windup: the largest share ki kb chi of a channel's virtual input (rad/s^2 for attitude, m/s^2 for
+#: positions). z: 0.5 g (a mass error up to +50 %), x, y: 2 m/s^2 (0.2 rad of tilt), attitude 10 rad/s^2.
+DEFAULT_INTEGRAL_LIMITS = (10.0, 10.0, 10.0, 4.905, 2.0, 2.0)
+#: The GA's genes for integral back-stepping (the four unit steps fly attitude and altitude, position loop off):
+#: k1..k8 then ki_phi, ki_theta, ki_psi, ki_z, each searched in log10 units within the bounds below.
+INTEGRAL_GENES = GAIN_NAMES + INTEGRAL_GAIN_NAMES[:4]
+#: log10 bounds of the genes: the pairs as the plain GA ([0.1, 100]), the integral gains [0.01, 10] 1/s.
+INTEGRAL_GENE_BOUNDS = ((-1.0,) * 8 + (-2.0,) * 4, (2.0,) * 8 + (1.0,) * 4)
+
+
+def integral_genes_to_gains(genes) -> tuple[np.ndarray, np.ndarray]:
+    """GA genes (..., 12) in log10 units -> (k (..., 8), ki (..., 6)) with ki_x = ki_y = the defaults."""
+    g = 10.0 ** np.asarray(genes, dtype=float)
+    ki = np.broadcast_to(np.asarray(DEFAULT_INTEGRAL, dtype=float), g.shape[:-1] + (6,)).copy()
+    ki[..., :4] = g[..., 8:12]
+    return g[..., :8], ki
+
+
+def check_integral(values, what: str, *, positive: bool = False) -> np.ndarray:
+    """Validate integral gains or limits: 6 finite numbers >= 0 (> 0 when positive), or a batch (N, 6)."""
+    if not _all_numbers(values):
+        raise InputError(f"{what} must be 6 numbers, got {values!r}")
+    a = np.asarray(values, dtype=float)
+    if a.ndim not in (1, 2) or a.shape[-1] != 6 or not np.all(np.isfinite(a)) or np.any(a < 0) \
+            or (positive and np.any(a <= 0)):
+        raise InputError(f"{what} must be 6 finite numbers {'> 0' if positive else '>= 0'} "
+                         f"({', '.join(INTEGRAL_GAIN_NAMES)}), got {a.tolist()}")
+    return a
 
 
 def iofl_from_backstepping(k) -> np.ndarray:

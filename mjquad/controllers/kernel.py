@@ -10,11 +10,21 @@ and Omega_r for the next sample (erratum E29). The laws are MODEL_AND_CONTROL.md
 
 Array layouts (documented once here, filled by mjquad.controllers.base):
     X (N, 12) paper state;  ref (N, 6, 3) [phi, theta, psi, z, x, y] x [value, d1, d2]
-    gains (N, 12) per channel (ka, kb) or (c1, c0) in channel order
+    gains (N, 18) per channel (ka, kb) or (c1, c0) in channel order (12), then the integral gains ki of phi,
+                 theta, psi, z, x, y (6; 0: no integral action in that channel; back-stepping form only)
     pv (15,) [m, g, a1, a2, a3, a4, a5, b1, b2, b3, s1..s4 spin signs, arm l]
     Ainv, A (4, 4): the mixer's wrench-form allocation;  wlim (2,) bounds on Omega^2;  priority: bool
-    cfg (11,) [form (0 BS, 1 IOFL), tilt_max, fuzzy, compensate, error_mode, tau_k, dt, (unused), min_cos,
-                 filter omega (rad/s), filter zeta]
+    cfg (23,) [form (0 BS, 1 IOFL), tilt_max, fuzzy, compensate, error_mode, tau_k, dt, (unused), min_cos,
+                 filter omega (rad/s), filter zeta, integral authority of phi, theta, psi, z, x, y (6),
+                 integral input band of the same (6)]
+
+Integral back-stepping (channels with ki > 0; MODEL_AND_CONTROL.md §4.4): chi = int z1 dt enters the first
+step's virtual rate, alpha = xd' + ka z1 + ki chi, so z2 = x' - alpha and v gains ki kb chi + ki z1;
+V = (ki chi^2 + z1^2 + z2^2) / 2 obeys V' = -ka z1^2 - kb z2^2. Anti-windup: the integral's share ki kb chi
+of v is clamped to the channel's authority, chi integrates the error clipped to the channel's band (a large
+transient such as a 1 m reference step winds it up less; a small steady error is integrated in full), and
+chi is frozen while the last step saturated a rotor and the error would grow |chi|. chi advances by forward
+Euler over the control period after its use.
 
 The laws compute the paper's U (U2, U3 force differences); the output is the body wrench
 [U1, l U2, l U3, U4] (N, N m), the contract's Command.wrench. Two entry points: :func:`control_law` (the
@@ -38,7 +48,9 @@ CS_PHI_F, CS_DPHI_F, CS_TH_F, CS_DTH_F, CS_OMEGA_R = 0, 1, 2, 3, 4
 CS_MU = 5            # 5..8: smoothed fuzzy multipliers of phi, theta, psi, z
 CS_INIT = 9          # 0 until the first step has run
 CS_POSLOOP = 10      # 1: outer x/y loop on for this vehicle
-CS_SIZE = 11
+CS_CHI = 11          # 11..16: integrals of the errors of phi, theta, psi, z, x, y (integral back-stepping)
+CS_SAT = 17          # 1.0 when the last step saturated a rotor
+CS_SIZE = 18
 # output columns
 OUT_U = 0            # 0..3 commanded body wrench [T, tau_x, tau_y, tau_z]
 OUT_UA = 4           # 4..7 applied body wrench
@@ -69,6 +81,23 @@ def _virtual(form, ka, kb, e, ed, rdd, kdot_a):
 
 
 @numba.njit(cache=True)
+def _integral(cs, c, ki, ka, kb, e, ed, dt, limit, band, v, V):
+    """Integral back-stepping of channel c (0..5: phi, theta, psi, z, x, y) with ki > 0: returns (v, V) of
+    the plain law _virtual(form 0) corrected by chi = cs[CS_CHI + c], and advances chi."""
+    col = CS_CHI + c
+    chi = cs[col]
+    z2 = -ed - ka * e - ki * chi
+    v = v + ki * kb * chi + ki * e
+    V = 0.5 * (ki * chi * chi + e * e + z2 * z2)
+    new = chi + dt * min(band, max(-band, e))
+    if cs[CS_SAT] > 0.5 and abs(new) > abs(chi):
+        new = chi
+    bound = limit / (ki * kb)
+    cs[col] = min(bound, max(-bound, new))
+    return v, V
+
+
+@numba.njit(cache=True)
 def _schedule(cs, col, first, table, e, ed, E, D, error_mode, dt, tau):
     """Advance the smoothed multiplier in cs[col]; return (mu used at this step, its rate dmu/dt)."""
     sigma, rho = channel_inputs(e, ed, E, D, error_mode)
@@ -88,6 +117,13 @@ def observe_speeds(cs, om, pv):
 
 
 @numba.njit(cache=True)
+def observe_saturation(cs, sat):
+    """Whether each vehicle's last step saturated a rotor, sat (N,) bool (the integrators' anti-windup)."""
+    for n in range(sat.shape[0]):
+        cs[n, CS_SAT] = 1.0 if sat[n] else 0.0
+
+
+@numba.njit(cache=True)
 def control_step(X, ref, gains, pv, Ainv, A, wlim, priority, cfg, Phi, Gam, table, sched, cs, out):
     """The fast path: control_law, then mixing (mix_into with the given allocation) and Omega_r."""
     control_law(X, ref, gains, pv, cfg, Phi, Gam, table, sched, cs, out)
@@ -104,6 +140,7 @@ def control_step(X, ref, gains, pv, Ainv, A, wlim, priority, cfg, Phi, Gam, tabl
             out[n, OUT_UA + i] = ua[n, i]
             out[n, OUT_OMEGA + i] = om[n, i]
         out[n, OUT_SAT] = 1.0 if sat[n] else 0.0
+        cs[n, CS_SAT] = out[n, OUT_SAT]
     observe_speeds(cs, om, pv)
 
 
@@ -137,6 +174,8 @@ def control_law(X, ref, gains, pv, cfg, Phi, Gam, table, sched, cs, out):
         ka, kb = mu[3] * gains[n, 6], mu[3] * gains[n, 7]
         kd_a = kdot[3] * gains[n, 6] if compensate else 0.0
         v4, V4 = _virtual(form, ka, kb, e_z, ref[n, 3, 1] - x[7], ref[n, 3, 2], kd_a)
+        if gains[n, 15] > 0.0:
+            v4, V4 = _integral(cs[n], 3, gains[n, 15], ka, kb, e_z, ref[n, 3, 1] - x[7], dt, cfg[14], cfg[20], v4, V4)
         out[n, OUT_GAINS + 6], out[n, OUT_GAINS + 7], out[n, OUT_V + 3] = ka, kb, V4
         # attitude references: given, or from the outer loop through the command filter
         r_phi0, r_phi1, r_phi2 = ref[n, 0, 0], ref[n, 0, 1], ref[n, 0, 2]
@@ -146,6 +185,12 @@ def control_law(X, ref, gains, pv, cfg, Phi, Gam, table, sched, cs, out):
                              ref[n, 4, 2], 0.0)
             ay, _ = _virtual(form, gains[n, 10], gains[n, 11], ref[n, 5, 0] - x[10], ref[n, 5, 1] - x[11],
                              ref[n, 5, 2], 0.0)
+            if gains[n, 16] > 0.0:
+                ax, _ = _integral(cs[n], 4, gains[n, 16], gains[n, 8], gains[n, 9], ref[n, 4, 0] - x[8],
+                                  ref[n, 4, 1] - x[9], dt, cfg[15], cfg[21], ax, 0.0)
+            if gains[n, 17] > 0.0:
+                ay, _ = _integral(cs[n], 5, gains[n, 17], gains[n, 10], gains[n, 11], ref[n, 5, 0] - x[10],
+                                  ref[n, 5, 1] - x[11], dt, cfg[16], cfg[22], ay, 0.0)
             phd, thd = attitude_command(ax, ay, v4, x[4], g, tilt_max)
             if first:
                 cs[n, CS_PHI_F], cs[n, CS_DPHI_F] = phd, 0.0
@@ -178,6 +223,9 @@ def control_law(X, ref, gains, pv, cfg, Phi, Gam, table, sched, cs, out):
             ka, kb = mu[c] * gains[n, 2 * c], mu[c] * gains[n, 2 * c + 1]
             kd_a = kdot[c] * gains[n, 2 * c] if compensate else 0.0
             v[c], Vc = _virtual(form, ka, kb, e[c], ed[c], rdd[c], kd_a)
+            if gains[n, 12 + c] > 0.0:
+                v[c], Vc = _integral(cs[n], c, gains[n, 12 + c], ka, kb, e[c], ed[c], dt, cfg[11 + c],
+                                     cfg[17 + c], v[c], Vc)
             out[n, OUT_GAINS + 2 * c], out[n, OUT_GAINS + 2 * c + 1], out[n, OUT_V + c] = ka, kb, Vc
         Wr = cs[n, CS_OMEGA_R]
         U[n, 1] = (v[0] - a1 * x[3] * x[5] + a2 * x[3] * Wr) / b1
