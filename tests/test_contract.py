@@ -184,7 +184,10 @@ class RotorSpeedPD(CascadedPD):
 # The controllers under test
 # --------------------------------------------------------------------------------------------------------
 
-BUILTINS = tuple(CONTROLLERS)           # every registered built-in ("backstepping", "iofl", ...)
+BUILTINS = tuple(CONTROLLERS)           # every registered built-in ("backstepping", "iofl", "lqr", ...)
+#: The built-ins with a compiled fast path (mjquad.controllers.CompiledController; LQR and SE(3) are plain numpy)
+COMPILED = tuple(n for n in BUILTINS if isinstance(CONTROLLERS[n], type)
+                 and issubclass(CONTROLLERS[n], mjquad.controllers.CompiledController))
 CONTROLLER_IDS = tuple(f"builtin:{n}" for n in BUILTINS) + ("backstepping+fuzzy", "user:pd-wrench",
                                                               "user:pd-rotors")
 USER_IDS = ("user:pd-wrench", "user:pd-rotors")
@@ -758,7 +761,7 @@ def test_fast_path_with_per_vehicle_gains(tuner):
 
 
 @pytest.mark.parametrize("scenario", ["helix", "step-roll"])
-@pytest.mark.parametrize("name", BUILTINS)
+@pytest.mark.parametrize("name", COMPILED)
 def test_every_builtin_fast_path_matches_its_contract_path(name, scenario):
     p = params()
     base = type(CONTROLLERS[name](p))

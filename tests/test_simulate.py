@@ -18,6 +18,7 @@ from mjquad import DEFAULT_MODEL
 from mjquad.controllers import CONTROLLERS, BacksteppingController, IOFLController
 from mjquad.controllers.gains import DEFAULT_BACKSTEPPING
 from mjquad.errors import InputError
+from mjquad.factory import is_builtin
 from mjquad.plant import AnalyticPlant, MujocoPlant
 from mjquad.references import SCENARIOS, ChannelReference, Step, get_scenario
 from mjquad.sim import simulate
@@ -205,9 +206,9 @@ def test_backstepping_equals_iofl_along_flights(mj, name):
 
 # --------------------------------------------------------------------------------- every scenario, §4.3
 @pytest.mark.parametrize("scenario", list(SCENARIOS))
-@pytest.mark.parametrize("name", sorted(CONTROLLERS))
+@pytest.mark.parametrize("name", sorted(n for n in CONTROLLERS if is_builtin(n)))
 def test_scenarios_tracked_on_the_default_plant(mj, name, scenario, params):
-    """Default gains on the default plant. Bounds (measured values in brackets, both controllers):
+    """Default gains on the default plant, the compiled built-ins (LQR and SE(3): tests/test_baselines.py). Bounds (measured values in brackets, both controllers):
     hover stays put within 1e-9 (4e-15); steps: every stepped/held attitude and altitude error over the last
     0.5 s below 2e-3 rad or m (6.4e-4, IOFL z step); trajectories: position RMS below 2 cm (5.4-8.2 mm;
     the helix ~7.6 mm, well inside the issue's 5 cm) and largest position error below 5 cm (2.6 cm)."""

@@ -143,7 +143,8 @@ def build(cfg: FlightConfig) -> Built:
         raise InputError("the fuzzy tuner schedules back-stepping gain pairs (MODEL_AND_CONTROL.md §7); use "
                          "--controller backstepping (IOFL with the mapped gains is the same controller)")
     if not builtin and (cfg.tuner != "fixed" or cfg.gains is not None):
-        raise InputError(f"--tuner and --gains apply to the built-in controllers ({', '.join(CONTROLLERS)}); "
+        raise InputError(f"--tuner and --gains apply to the compiled built-in controllers "
+                         f"({', '.join(n for n in CONTROLLERS if is_builtin(n))}); "
                          f"'{cfg.controller}' brings its own gains")
     spec = PlantSpec("mujoco", model=cfg.model, ideal=cfg.ideal)
     plant = make_plant(spec)

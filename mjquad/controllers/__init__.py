@@ -9,12 +9,16 @@ from mjquad.controllers.base import CompiledController
 from mjquad.controllers.contract import Applied, Command, Controller
 from mjquad.controllers.feedback_linearization import IOFLController
 from mjquad.controllers.integral_backstepping import IntegralBacksteppingController
+from mjquad.controllers.lqr import LQRController
+from mjquad.controllers.se3 import SE3Controller
 from mjquad.registry import Registry
 
 #: Registry of the command line's --controller values: name -> class.
 CONTROLLERS: Registry = Registry("controller", {"backstepping": BacksteppingController, "iofl": IOFLController,
-                                                "integral-backstepping": IntegralBacksteppingController})
+                                                "integral-backstepping": IntegralBacksteppingController,
+                                                "lqr": LQRController, "se3": SE3Controller})
 register = CONTROLLERS.register
 
 __all__ = ["CONTROLLERS", "Applied", "BacksteppingController", "Command", "CompiledController", "Controller",
-           "IOFLController", "IntegralBacksteppingController", "register"]
+           "IOFLController", "IntegralBacksteppingController", "LQRController",
+           "SE3Controller", "register"]

@@ -48,7 +48,9 @@ class QuadParams:
     choice C2 at distance arm).  thrust_scale, yaw_scale: (4,) per-rotor gear[2] / kp and gear[5] / kd.
     products: (Ixy, Ixz, Iyz) of the inertia tensor about the centre of mass, kg m^2 (the controllers
     neglect them).  com_offset: (3,) centre of mass in the frame of the vehicle body, m.
-    actuator: "speed" (ctrl = Omega^2) or "thrust" (ctrl = thrust in N).
+    actuator: "speed" (ctrl = Omega^2) or "thrust" (ctrl = thrust in N).  source: the MJCF file (or "model")
+    the parameters were read from (not compared: equal vehicles from two files are equal), so a controller
+    built from params can linearise the same MuJoCo model (the LQR).
     """
 
     mass: float
@@ -68,6 +70,7 @@ class QuadParams:
     products: tuple = (0.0, 0.0, 0.0)
     com_offset: tuple = (0.0, 0.0, 0.0)
     actuator: str = "speed"
+    source: str | None = dataclasses.field(default=None, compare=False)
 
     # --- derived coefficients (MODEL_AND_CONTROL.md §2.2) -------------------------------------------
     @property
@@ -251,7 +254,7 @@ class QuadParams:
                      omega_max=wmax[0], motor_tau=taus[0], rotor_pos=tuple(map(tuple, P.tolist())),
                      thrust_scale=tuple(k / kp for k in kps), yaw_scale=tuple(y / kd for y in yaws),
                      products=(float(off[0, 1]), float(off[0, 2]), float(off[1, 2])),
-                     com_offset=tuple(offset.tolist()), actuator=kinds.pop())
+                     com_offset=tuple(offset.tolist()), actuator=kinds.pop(), source=source)
         if params._is_c2():
             params = params.replace(rotor_pos=None)   # the + layout of choice C2 in its closed form (§3)
         check_allocation(params.allocation, source=source,

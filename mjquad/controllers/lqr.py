@@ -1,0 +1,146 @@
+"""LQR about hover (MODEL_AND_CONTROL.md §9.1): a discrete infinite-horizon regulator on MuJoCo's own
+linearisation of the vehicle (``MujocoPlant.linearize``, mjd_transitionFD), with trajectory feed-forward.
+
+Design, at every reset for the control period dt: (Ad, Bd) over one zero-order hold of dt at hover, input the
+body wrench W (through the mixer's inverse), state the 12 paper states plus the four actuator states of the
+motor lag when the MJCF has one; K = (R + Bd' P Bd)^-1 Bd' P Ad with P from the discrete algebraic Riccati
+equation (scipy.linalg.solve_discrete_are). Weights (Bryson's rule, one number per state or rotor):
+Q = diag(1 / dx_max^2) with dx_max = :data:`DEFAULT_STATE_SCALE`, and R = A^-T diag(1 / (rho w_h)^2) A^-1: a
+rotor command moving by rho = 30 % of its hover value costs as much as a state at its scale. With the
+position loop off (the paper's attitude steps) a second gain is designed on the same model without x, x', y,
+y' (hover is translation invariant, so that is an exact subsystem).
+
+Law, per vehicle: dx = X - X_d, with X_d the reference's position, velocity, yaw and yaw rate and, on
+trajectories, the attitude its acceleration needs (thrust-vector inversion, rates 0), else the reference's
+phi, theta and their rates; the x, y parts of dx are rotated into the heading frame (hover is yaw invariant:
+this is the hover linearisation at the measured heading); the actuator states are predicted from the applied
+commands through the plant's own first-order lag (``observe``; exact for the nominal motor). Then
+W = W_ff - K dx with W_ff = [m (g + z_d''), 0, 0, 0], and the thrust is divided by max(cos phi cos theta,
+min_cos) so that its vertical share holds the altitude when tilted (the one nonlinear correction).
+Neglected: everything the hover linearisation does not see (large-angle kinematics, the pitch-yaw coupling
+of a 1 rad roll hold, rotor gyroscopics at other speeds), and the reference's jerk.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from scipy.linalg import solve_discrete_are
+
+from mjquad.controllers.contract import Applied, Command
+from mjquad.controllers.direct import DirectController, check_positive
+from mjquad.errors import InputError
+from mjquad.vehicle import state as S
+from mjquad.vehicle.mixer import Mixer
+
+#: Bryson scales of the 12 paper states (rad, rad/s, m, m/s), in the order of mjquad.vehicle.state.
+DEFAULT_STATE_SCALE = (0.1, 1.0, 0.1, 1.0, 0.1, 1.0, 0.05, 0.5, 0.1, 0.5, 0.1, 0.5)
+#: Bryson scale of each rotor command, as a fraction of its hover command.
+DEFAULT_INPUT_FRACTION = 0.3
+_FREE = ("x", "dx", "y", "dy")
+
+
+def dlqr(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(K, P) of the discrete LQR: u = -K x minimises sum x'Qx + u'Ru for x+ = Ax + Bu."""
+    P = solve_discrete_are(A, B, Q, R)
+    K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
+    return K, P
+
+
+class LQRController(DirectController):
+    """LQR about hover through the public controller contract (module docstring).
+
+    params: vehicle (its MJCF, ``params.source``, is linearised with MuJoCo; without a file the analytic
+    model of params is).  state_scale: (12,) Bryson scales of the paper states.  input_fraction: Bryson scale
+    of a rotor command as a fraction of its hover command.  ideal: design for ideal motors (no lag states)
+    even when the MJCF has a lag.  plant: a plant to linearise instead (anything with ``linearize`` and
+    ``timestep``, one vehicle).  tilt_max, min_cos: DirectController.
+    """
+
+    name = "lqr"
+
+    def __init__(self, params, *, state_scale=DEFAULT_STATE_SCALE, input_fraction: float = DEFAULT_INPUT_FRACTION,
+                 ideal: bool = False, plant=None, tilt_max: float = 0.5, min_cos: float = 0.2):
+        self.state_scale = check_positive(self.name, "state_scale", state_scale, S.SIZE)
+        self.input_fraction = float(check_positive(self.name, "input_fraction", input_fraction, 1)[0])
+        self.ideal = bool(ideal) or params.motor_tau == 0.0
+        self._plant = plant
+        self._mixer = Mixer(params)
+        self._designs: dict[float, tuple] = {}
+        super().__init__(params, tilt_max=tilt_max, min_cos=min_cos)
+
+    # --- design --------------------------------------------------------------------------------------
+    def linearization(self, dt: float):
+        """The hover linearisation the design uses, over a hold of dt s, with the body wrench as input."""
+        plant = self._plant
+        if plant is None:
+            src = self.params.source
+            if src is not None and Path(src).is_file():
+                from mjquad.plant import MujocoPlant
+                plant = MujocoPlant(src, ideal=self.ideal)
+            else:
+                from mjquad.plant import AnalyticPlant
+                plant = AnalyticPlant(self.params, ideal=self.ideal, timestep=dt)
+            self._plant = plant
+        L = plant.linearize(dt=dt)
+        if L.augmented == self.ideal:
+            raise InputError(f"{self.name}: the plant to linearise has {'no ' if L.augmented is False else ''}"
+                             f"motor lag, the design was asked for {'ideal' if self.ideal else 'lagged'} motors")
+        return L.with_input(self._mixer.allocation_inverse, "wrench")
+
+    def weights(self, L) -> tuple[np.ndarray, np.ndarray]:
+        """(Q, R) of the design for the linearisation L (module docstring)."""
+        q = 1.0 / self.state_scale ** 2
+        Q = np.diag(np.concatenate([q, np.zeros(L.n_states - S.SIZE)]))
+        Ainv = self._mixer.allocation_inverse
+        Rw = np.diag(1.0 / (self.input_fraction * self.params.hover_commands) ** 2)
+        return Q, Ainv.T @ Rw @ Ainv
+
+    def _design(self, dt: float) -> None:
+        if dt not in self._designs:
+            L = self.linearization(dt)
+            Q, R = self.weights(L)
+            K, _ = dlqr(L.Ad, L.Bd, Q, R)
+            keep = [i for i, s in enumerate(L.states) if s not in _FREE]
+            Ka = np.zeros_like(K)
+            Ka[:, keep] = dlqr(L.Ad[np.ix_(keep, keep)], L.Bd[keep], Q[np.ix_(keep, keep)], R)[0]
+            decay = float(np.exp(-dt / self.params.motor_tau)) if L.augmented else 0.0
+            self._designs[dt] = (L, K, Ka, decay)
+        self.design, self.K, self.K_attitude, self._decay = self._designs[dt]
+        self._w_act = np.tile(self.params.hover_commands, (self.n_vehicles, 1))
+
+    # --- law -----------------------------------------------------------------------------------------
+    def _law(self, X: np.ndarray, ref: np.ndarray) -> Command:
+        p, N = self.params, X.shape[0]
+        loop = self.position_loop
+        Xd = np.zeros((N, S.SIZE))
+        Xd[:, S.CHANNEL_INDEX] = ref[:, :, 0]
+        Xd[:, S.CHANNEL_INDEX + 1] = ref[:, :, 1]
+        if loop.any():
+            att = self.trajectory_attitude(ref, X[:, S.PSI])
+            Xd[loop, S.PHI], Xd[loop, S.THETA] = att[loop, 0], att[loop, 1]
+            Xd[loop, S.DPHI], Xd[loop, S.DTHETA] = 0.0, 0.0
+        dx = X - Xd
+        dx[:, [S.PHI, S.THETA, S.PSI]] = S.wrap_angle(dx[:, [S.PHI, S.THETA, S.PSI]])
+        c, s = np.cos(X[:, S.PSI]), np.sin(X[:, S.PSI])
+        for i, j in ((S.X, S.Y), (S.DX, S.DY)):    # world -> heading frame
+            dx[:, i], dx[:, j] = c * dx[:, i] + s * dx[:, j], -s * dx[:, i] + c * dx[:, j]
+        tilt = np.maximum(np.cos(X[:, S.PHI]) * np.cos(X[:, S.THETA]), self.min_cos)
+        T_ff = p.mass * (p.g + ref[:, 3, 2])
+        W_ff = np.zeros((N, 4))
+        W_ff[:, 0] = T_ff / tilt
+        full = dx
+        if self.design.augmented:
+            w_ref = W_ff @ self._mixer.allocation_inverse.T
+            full = np.concatenate([dx, self._w_act - w_ref], axis=1)
+        K = np.where(loop[:, None, None], self.K[None], self.K_attitude[None])
+        dW = -np.einsum("nij,nj->ni", K, full)
+        W = W_ff + dW
+        W[:, 0] = (T_ff + dW[:, 0]) / tilt
+        return Command(wrench=W, attitude_ref=Xd[:, [S.PHI, S.THETA]])
+
+    def observe(self, applied: Applied) -> None:
+        """Advance the predicted actuator states with the applied rotor commands (the lag over one period)."""
+        if self.design.augmented:
+            w = np.square(np.asarray(applied.rotor_speeds, dtype=float))
+            self._w_act = self._decay * self._w_act + (1.0 - self._decay) * w
