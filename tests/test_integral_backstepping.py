@@ -99,3 +99,44 @@ def test_per_vehicle_integral_gains_and_the_ga_genes():
 def test_bad_integral_options_are_input_errors(bad):
     with pytest.raises(InputError):
         IntegralBacksteppingController(MujocoPlant().params, **bad)
+
+
+def test_ga_cost_of_integral_candidates_is_the_flights_cost():
+    """mjquad.tuning.integral.evaluate flies candidate p in run r as vehicle p R + r: its costs equal flying
+    each candidate alone and scoring with the GA's run_costs; batching is exact."""
+    from mjquad.tuning.cost import TuningProblem, run_costs
+    from mjquad.tuning.integral import evaluate
+    problem = TuningProblem(horizon=0.5, tail=False, sat_scale=None)
+    genes = np.log10([np.r_[DEFAULT_BACKSTEPPING, 0.01, 0.01, 0.01, 3.0],
+                      np.r_[3.0, 8.0, 3.0, 8.0, 2.0, 4.0, 2.0, 5.0, 0.5, 0.5, 1.0, 8.0]])
+    J = evaluate(genes, problem)
+    assert J.shape == (2,) and np.all(np.isfinite(J)) and J[0] != J[1]
+    np.testing.assert_array_equal(evaluate(genes[1:], problem), J[1:])
+    plant = MujocoPlant()
+    for p in range(2):
+        k, ki = integral_genes_to_gains(genes[p])
+        total = 0.0
+        for s in problem.scenarios:
+            log = simulate(plant, IntegralBacksteppingController(plant.params, k, integral_gains=ki,
+                                                                 filter_omega=None),
+                           get_scenario(s).with_duration(0.5))
+            total += run_costs(log.time, log.errors[None, :, :4], log.saturated[None], np.atleast_1d(log.t_fail),
+                               horizon=0.5)[0][0]
+        assert J[p] == pytest.approx(total, rel=1e-12)
+    with pytest.raises(InputError):
+        evaluate(genes, TuningProblem(horizon=0.5))         # tail=True: the hold model lacks the integrals
+
+
+def test_ga_tunes_integral_backstepping_deterministically():
+    from mjquad.tuning.cost import TuningProblem
+    from mjquad.tuning.ga import GAConfig
+    from mjquad.tuning.integral import tune
+    problem = TuningProblem(horizon=0.5, tail=False, sat_scale=None)
+    first = []
+    a = tune(problem, GAConfig(population=4, generations=2, seed=3),
+             on_generation=lambda s: first.append(s.cost.min()) if s.generation == 0 else None)
+    b = tune(problem, GAConfig(population=4, generations=2, seed=3))
+    np.testing.assert_array_equal(a.best_x, b.best_x)
+    assert a.best_cost <= first[0]                                  # elitism: never worse than generation 0
+    lo, hi = INTEGRAL_GENE_BOUNDS
+    assert np.all(a.best_x >= np.array(lo) - 1e-12) and np.all(a.best_x <= np.array(hi) + 1e-12)
