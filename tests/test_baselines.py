@@ -1,4 +1,4 @@
-"""The field's baselines, LQR about hover and geometric SE(3) control (MODEL_AND_CONTROL.md §9): oracles
+"""The field's baselines, LQR about hover and geometric SE(3) control (MODEL_AND_CONTROL.md §10): oracles
 (the Riccati equation, a closed-form scalar LQR, a hand-computed SE(3) wrench, hover as an equilibrium) and
 flights of every scenario on the default plant and of the helix on the other airframes.
 

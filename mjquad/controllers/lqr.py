@@ -1,4 +1,4 @@
-"""LQR about hover (MODEL_AND_CONTROL.md §9.1): a discrete infinite-horizon regulator on MuJoCo's own
+"""LQR about hover (MODEL_AND_CONTROL.md §10.2): a discrete infinite-horizon regulator on MuJoCo's own
 linearisation of the vehicle (``MujocoPlant.linearize``, mjd_transitionFD), with trajectory feed-forward.
 
 Design, at every reset for the control period dt: (Ad, Bd) over one zero-order hold of dt at hover, input the

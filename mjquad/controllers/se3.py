@@ -1,5 +1,5 @@
 """Geometric tracking control on SE(3) (Lee, Leok & McClamroch 2010, "Geometric tracking control of a quadrotor
-UAV on SE(3)"; MODEL_AND_CONTROL.md §9.2), in mjquad's ENU world and FLU body frames (z up: the paper's
+UAV on SE(3)"; MODEL_AND_CONTROL.md §10.3), in mjquad's ENU world and FLU body frames (z up: the paper's
 e3 points down, so its gravity and thrust signs flip here).
 
 Position loop on (trajectories): with e_x = x - x_d, e_v = v - v_d (centre of mass, world frame),

@@ -1,4 +1,5 @@
-"""Linearisation of a plant about an operating point: ``plant.linearize(X0, U0) -> Linearization``.
+"""Linearisation of a plant about an operating point: ``plant.linearize(X0, U0) -> Linearization``
+(MODEL_AND_CONTROL.md §10.1).
 
 State and input (the same for both plants):
 
