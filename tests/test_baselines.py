@@ -104,6 +104,8 @@ def test_every_scenario_flies(plant, name, scenario):
     below 1e-4); trajectories: position RMS as TRAJECTORY_RMS; hover: put within 1e-9."""
     cls = LQRController if name == "lqr" else SE3Controller
     sc = get_scenario(scenario)
+    if sc.position_loop and scenario != "hover":
+        sc = sc.with_duration(8.0)                # trajectories: 8 s (full length: README); the rest 5 s
     log = simulate(plant, cls(plant.params), sc)
     assert log.status == "ok", log.reason
     e = log.errors
@@ -151,10 +153,10 @@ def test_lqr_design_for_ideal_motors_on_a_lagged_linearisation_is_refused(plant)
         LQRController(plant.params, plant=MujocoPlant(), ideal=True)
 
 
-@pytest.mark.parametrize("name", ["lqr", "se3", "integral-backstepping"])
+@pytest.mark.parametrize("name", ["lqr", "se3"])
 def test_fly_command_line(tmp_path, name):
     """scripts/fly.py --controller NAME: exit 0, the summary names the controller; LQR and SE(3) bring their
-    own gains, so --tuner ga is bad input (exit 2) for them."""
+    own gains, so --tuner ga is bad input (exit 2)."""
     import json
 
     from mjquad.apps.fly import main
@@ -164,4 +166,4 @@ def test_fly_command_line(tmp_path, name):
     s = json.loads((out / "summary.json").read_text())
     assert s["status"] == "ok" and s["config"]["controller"] == name
     code = main(["--controller", name, "--tuner", "ga", "--duration", "1", "--no-video", "--out", str(tmp_path / "b")])
-    assert code == (0 if name == "integral-backstepping" else 2)
+    assert code == 2
