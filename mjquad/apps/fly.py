@@ -40,6 +40,9 @@ from mjquad.factory import (
 )
 from mjquad.io import OutputError, OutputSet, check_writable_folder, command_line, json_text, provenance
 from mjquad.plant import MujocoPlant
+from mjquad.plant import conditions as flight_conditions
+from mjquad.plant.conditions import FlightConditions
+from mjquad.plant.perturbations import Disturbance, Perturber
 from mjquad.references import DEFAULT_SCENARIO, get_scenario, scenario_names
 from mjquad.sim import FlightLog, simulate
 from mjquad.tuning.tuners import TUNERS, tuned_gains
@@ -65,6 +68,7 @@ class FlightConfig:
     width: int = 640
     height: int = 480
     fps: int = 30
+    conditions: FlightConditions = FlightConditions()   # perturbations and disturbances (--mass-scale, ...)
     argv: tuple = ()          # the command line's arguments (recorded in the summary's provenance)
 
 
@@ -93,6 +97,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--width", type=int, default=640, help="video width, px")
     p.add_argument("--height", type=int, default=480, help="video height, px")
     p.add_argument("--fps", type=int, default=30, help="video frames per second")
+    flight_conditions.add_arguments(p)
     return p
 
 
@@ -100,8 +105,9 @@ def config_from_args(argv=None) -> FlightConfig:
     import sys as _sys
     args = list(_sys.argv[1:] if argv is None else argv)
     ns = parser().parse_args(args)
-    return FlightConfig(**{f.name: getattr(ns, f.name) for f in dataclasses.fields(FlightConfig) if f.name != "argv"},
-                        argv=tuple(args))
+    return FlightConfig(**{f.name: getattr(ns, f.name) for f in dataclasses.fields(FlightConfig)
+                           if f.name not in ("argv", "conditions")},
+                        conditions=flight_conditions.from_args(ns), argv=tuple(args))
 
 
 @dataclasses.dataclass
@@ -114,6 +120,7 @@ class Built:
     gains_source: str
     base_gains: list
     gains_file: str | None = None
+    disturbance: Disturbance | None = None
 
 
 def build(cfg: FlightConfig) -> Built:
@@ -153,10 +160,13 @@ def build(cfg: FlightConfig) -> Built:
         raise InputError(f"--ideal is the paper's plant, controlled at every physics step "
                          f"({1.0 / plant.timestep:g} Hz for this model), got --control-rate {rate:g}; drop "
                          "--control-rate, or drop --ideal")
+    # the vehicle as it really is; the controller keeps the nominal params (what it was designed with)
+    Perturber(plant).apply([cfg.conditions.perturbation(params, ideal=cfg.ideal)])
+    disturbance = cfg.conditions.disturbance(rate, cfg.seed)
     if not builtin:
         controller = make_controller(cfg.controller, params)
         return Built(plant, controller, scenario, float(cfg.duration or scenario.duration), float(rate),
-                     "the controller's own", [], None)
+                     "the controller's own", [], None, disturbance)
     tuning = tuned_gains(cfg.tuner, cfg.gains)
     k, c, scheduler, gains_file = tuning.k, tuning.c, tuning.scheduler, tuning.gains_file
     pos = np.array(DEFAULT_POSITION) if tuning.position is None else tuning.position
@@ -172,13 +182,15 @@ def build(cfg: FlightConfig) -> Built:
         controller = make_controller(cfg.controller, params, gains=k, position_gains=pos, scheduler=scheduler)
     duration = cfg.duration if cfg.duration is not None else scenario.duration
     return Built(plant, controller, scenario, float(duration), float(rate), tuning.source,
-                 np.asarray(controller.gains).tolist(), gains_file)
+                 np.asarray(controller.gains).tolist(), gains_file, disturbance)
 
 
 def summarize(cfg: FlightConfig, b: Built, log: FlightLog) -> dict:
     from mjquad.sim.metrics import flight_metrics
     m = flight_metrics(log)
     conf = dataclasses.asdict(cfg)
+    conf["conditions"] = cfg.conditions.describe()
+    conf["conditions"]["delay_steps"] = 0 if b.disturbance is None else b.disturbance.delay_steps
     conf.update(model=str(b.plant.model_path), control_rate_hz=b.control_rate, physics_dt_s=b.plant.timestep,
                 base_gains=b.base_gains, gains_source=b.gains_source,
                 position_gains=(np.asarray(b.controller.position_gains).tolist()
@@ -264,10 +276,11 @@ def run(cfg: FlightConfig, *, stdout=None) -> int:
     out = Path(cfg.out)
     video = None if cfg.no_video else Path(cfg.video) if cfg.video else out / "flight.mp4"
     t0 = time.perf_counter()
-    log = simulate(b.plant, b.controller, b.scenario, duration=b.duration, control_rate=b.control_rate)
+    log = simulate(b.plant, b.controller, b.scenario, duration=b.duration, control_rate=b.control_rate,
+                   disturbance=b.disturbance)
     tuner = cfg.tuner if is_builtin(cfg.controller) else None      # a user's controller brings its own gains
     title = (f"{cfg.controller} · {tuner + ' gains · ' if tuner else ''}{cfg.scenario}"
-             + (" · ideal plant" if cfg.ideal else ""))
+             + (" · ideal plant" if cfg.ideal else "") + ("" if cfg.conditions.nominal else " · perturbed"))
     log.meta.update(controller=cfg.controller, tuner=tuner or "", scenario=cfg.scenario, label=title,
                     base_gains=b.base_gains, position_loop=bool(b.scenario.position_loop))
     summary = summarize(cfg, b, log)

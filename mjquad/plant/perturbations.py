@@ -22,15 +22,18 @@ class Perturbation:
 
     mass_scale, inertia_scale: factors on the mass and the inertia of the airframe and rotor bodies.
     thrust_scale: (4,) factors on each rotor's thrust and drag coefficients (e.g. (1, 1, 1, 0.8): rotor 4
-    gives 80 % of its thrust at a given speed).
+    gives 80 % of its thrust at a given speed).  motor_tau_scale: factor on the motors' first-order time
+    constant (actuator dynprm[0]; a model without motor lag keeps none).
     """
 
     mass_scale: float = 1.0
     inertia_scale: float = 1.0
     thrust_scale: tuple = (1.0, 1.0, 1.0, 1.0)
+    motor_tau_scale: float = 1.0
 
     def apply(self, model: mujoco.MjModel, prefixes: list[str]) -> None:
-        if self.mass_scale <= 0 or self.inertia_scale <= 0 or min(self.thrust_scale) < 0:
+        if (self.mass_scale <= 0 or self.inertia_scale <= 0 or min(self.thrust_scale) < 0
+                or not self.motor_tau_scale > 0):
             raise InputError(f"perturbation scales must be positive, got {self}")
         for p in prefixes:
             v = find_vehicle(model, prefix=p)
@@ -40,6 +43,7 @@ class Perturbation:
                     model.body_inertia[b] *= self.inertia_scale
             for a, s in zip(v.actuators, self.thrust_scale):
                 model.actuator_gear[a, [2, 5]] *= s
+                model.actuator_dynprm[a, 0] *= self.motor_tau_scale
         mujoco.mj_setConst(model, mujoco.MjData(model))
 
 
@@ -119,8 +123,8 @@ class Perturber:
     def __init__(self, plant):
         self.plant = plant
         m = getattr(plant, "model", None)
-        self.nominal = (None if m is None else
-                        (m.body_mass.copy(), m.body_inertia.copy(), m.actuator_gear.copy()))
+        self.nominal = (None if m is None else (m.body_mass.copy(), m.body_inertia.copy(),
+                                                m.actuator_gear.copy(), m.actuator_dynprm.copy()))
         self.perturbed = False
 
     def apply(self, perturbations: list[Perturbation | None]) -> None:
@@ -130,7 +134,7 @@ class Perturber:
             raise InputError("plant perturbations need a MuJoCo plant")
         self.perturbed = any(p is not None for p in perturbations)
         m = self.plant.model
-        m.body_mass[:], m.body_inertia[:], m.actuator_gear[:] = self.nominal
+        m.body_mass[:], m.body_inertia[:], m.actuator_gear[:], m.actuator_dynprm[:] = self.nominal
         n = self.plant.n_vehicles
         for i, p in enumerate(perturbations):
             if p is not None:

@@ -33,11 +33,9 @@ import dataclasses
 import numpy as np
 
 from mjquad.plant import Perturbation
-from mjquad.plant.perturbations import Disturbance, Gusts
+from mjquad.plant.conditions import GUSTS, NOISE_STD
+from mjquad.plant.perturbations import Disturbance
 
-#: Sensor noise std of each state entry [phi, dphi, theta, dtheta, psi, dpsi, z, dz, x, dx, y, dy].
-NOISE_STD = (0.01, 0.05, 0.01, 0.05, 0.01, 0.05, 0.01, 0.05, 0.01, 0.05, 0.01, 0.05)
-GUSTS = Gusts(count=3, peak=1.0, length=1.0)
 SCALE_RANGE = (0.7, 1.3)
 WEAK_THRUST = 0.8
 HELIX_TOLERANCE = 1.0     # m, max position error of a successful helix

@@ -1,0 +1,128 @@
+"""The robustness conditions as options (issue 13 item 5): FlightConditions, the perturbations they make,
+and fly.py / tune.py / compare.py taking them (recorded in the summary, bad values exit 2)."""
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mjquad.apps.fly import main as fly_main
+from mjquad.errors import InputError
+from mjquad.plant import MujocoPlant
+from mjquad.plant.conditions import GUSTS, NOISE_STD, FlightConditions
+from mjquad.plant.perturbations import Gusts, Perturber
+from mjquad.study import robust
+
+GA = Path(__file__).resolve().parent.parent / "assets" / "gains" / "ga.json"
+
+
+def test_the_study_and_the_options_share_one_vocabulary():
+    assert robust.NOISE_STD is NOISE_STD and robust.GUSTS is GUSTS
+    # the study's noise condition is --noise (F = 1): the same standard deviations
+    d = FlightConditions(noise_scale=1.0).disturbance(500.0, seed=4)
+    assert d.noise_std == NOISE_STD and d.delay_steps == 0 and d.seed == 4
+    # its delay condition (one control period) is --delay 0.002 at 500 Hz
+    assert FlightConditions(delay=0.002).disturbance(500.0).delay_steps == 1
+    assert FlightConditions(delay=0.004).delay_steps(500.0) == 2
+    assert FlightConditions().disturbance(500.0) is None and FlightConditions().nominal
+
+
+def test_perturbation_of_the_options():
+    params = MujocoPlant().params
+    p = FlightConditions(mass_scale=1.3, inertia_scale=0.7, weak_rotors=((4, 0.8), (2, 0.5)),
+                         motor_tau=0.03).perturbation(params)
+    assert (p.mass_scale, p.inertia_scale, p.thrust_scale) == (1.3, 0.7, (1.0, 0.5, 1.0, 0.8))
+    assert p.motor_tau_scale == pytest.approx(0.03 / params.motor_tau)
+    assert FlightConditions().perturbation(params) is None
+
+
+def test_motor_tau_sets_the_lag_that_mujoco_integrates_and_perturber_restores_it():
+    plant = MujocoPlant()
+    tau0 = plant.params.motor_tau
+    w0 = plant.params.hover_speed
+    def first_step_act():
+        plant.reset()
+        plant.step(np.full(4, 1.2 * w0), 1)
+        return plant.rotor_speeds ** 2
+    lo, hi = w0 ** 2, (1.2 * w0) ** 2
+    dt = plant.timestep
+    pert = Perturber(plant)      # remembers the nominal model
+    for tau in (0.03, 0.01):
+        pert.apply([FlightConditions(motor_tau=tau).perturbation(plant.params)])
+        # filterexact: act_1 = ctrl + (act_0 - ctrl) exp(-dt / tau)
+        np.testing.assert_allclose(first_step_act(), hi + (lo - hi) * math.exp(-dt / tau), rtol=1e-9)
+    pert.apply([None])
+    np.testing.assert_allclose(first_step_act(), hi + (lo - hi) * math.exp(-dt / tau0), rtol=1e-9)
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    ({"mass_scale": 0.0}, "--mass-scale"), ({"inertia_scale": float("nan")}, "--inertia-scale"),
+    ({"weak_rotors": ((0, 0.8),)}, "1, 2, 3 or 4"), ({"weak_rotors": ((1, 1.5),)}, "(0, 1]"),
+    ({"weak_rotors": ((1, 0.8), (1, 0.9))}, "twice"), ({"delay": -0.002}, "--delay"),
+    ({"motor_tau": 0.0}, "--motor-tau"), ({"noise_scale": -1.0}, "--noise"),
+    ({"gusts": Gusts(count=0)}, "count"), ({"gusts": Gusts(peak=-1.0)}, "peak"),
+])
+def test_bad_conditions_are_input_errors(kwargs, words):
+    with pytest.raises(InputError) as e:
+        FlightConditions(**kwargs)
+    assert words in str(e.value)
+
+
+def test_delay_must_be_whole_control_periods_and_motor_tau_needs_a_lag():
+    with pytest.raises(InputError, match="whole number of control periods"):
+        FlightConditions(delay=0.001).delay_steps(500.0)
+    with pytest.raises(InputError, match="motor lag"):
+        FlightConditions(motor_tau=0.03).perturbation(MujocoPlant().params, ideal=True)
+
+
+def _fly(tmp_path, *args, out="run"):
+    out_dir = tmp_path / out
+    code = fly_main([*args, "--out", str(out_dir), "--no-video"])
+    return code, out_dir
+
+
+def test_fly_with_a_2ms_delay_loses_the_roll_step_of_the_nominal_ga_gains(tmp_path):
+    """The study's delay loss, reproduced from the command line (and the nominal flight is kept)."""
+    args = ("--gains", str(GA), "--scenario", "step-roll")
+    code, out = _fly(tmp_path, *args, "--delay", "0.002", out="late")
+    s = json.loads((out / "summary.json").read_text())
+    assert code == 1 and s["status"] == "diverged"
+    assert s["config"]["conditions"]["delay_s"] == 0.002 and s["config"]["conditions"]["delay_steps"] == 1
+    code, out = _fly(tmp_path, *args, out="on-time")
+    s = json.loads((out / "summary.json").read_text())
+    assert code == 0 and s["config"]["conditions"]["delay_steps"] == 0
+
+
+def test_fly_records_the_perturbation_and_flies_it(tmp_path):
+    code, out = _fly(tmp_path, "--scenario", "hover", "--duration", "3", "--mass-scale", "1.3",
+                     "--weak-rotor", "2:0.9", "--motor-tau", "0.03", "--gusts", "2:0.5:0.5", "--noise", "0.5",
+                     "--seed", "7")
+    s = json.loads((out / "summary.json").read_text())
+    c = s["config"]["conditions"]
+    assert code == 0
+    assert c["mass_scale"] == 1.3 and c["weak_rotors"] == [{"rotor": 2, "fraction": 0.9}]
+    assert c["motor_tau_s"] == 0.03 and c["gusts"] == {"count": 2, "peak": 0.5, "length": 0.5}
+    assert c["noise_std"][0] == pytest.approx(0.005)
+    # the controller is the nominal one, so the 30 % heavier vehicle hovers below its reference
+    assert s["metrics"]["z"]["max_abs"] > 0.05
+    with np.load(out / "flight.npz") as z:
+        assert z["state"][-1, 6] < 1.0
+
+
+@pytest.mark.parametrize("args, words", [
+    (["--delay", "0.003"], "whole number of control periods"),
+    (["--weak-rotor", "7:0.8"], "1, 2, 3 or 4"),
+    (["--weak-rotor", "2"], "I:F"),
+    (["--mass-scale", "-1"], "--mass-scale"),
+    (["--gusts", "1:2"], "COUNT:PEAK:LENGTH"),
+    (["--ideal", "--motor-tau", "0.03"], "motor lag"),
+])
+def test_fly_bad_conditions_exit_2_one_line_nothing_written(tmp_path, capsys, args, words):
+    try:
+        code = fly_main([*args, "--out", str(tmp_path / "x"), "--no-video"])
+    except SystemExit as e:     # argparse's own type errors
+        code = e.code
+    err = capsys.readouterr().err
+    assert code == 2 and words in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "x").exists()
