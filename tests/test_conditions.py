@@ -1,5 +1,6 @@
 """The robustness conditions as options (issue 13 item 5): FlightConditions, the perturbations they make,
 and fly.py / tune.py / compare.py taking them (recorded in the summary, bad values exit 2)."""
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -126,3 +127,38 @@ def test_fly_bad_conditions_exit_2_one_line_nothing_written(tmp_path, capsys, ar
     err = capsys.readouterr().err
     assert code == 2 and words in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "x").exists()
+
+
+def test_compare_flies_the_papers_comparisons_on_the_perturbed_vehicle():
+    from mjquad.study.study import StudyConfig, robust_jobs, step_jobs, sweep_jobs
+    cond = FlightConditions(mass_scale=1.3, delay=0.002, motor_tau=0.03)
+    cfg = StudyConfig(k=tuple(json.loads(GA.read_text())["k"]), vehicle=cond, runs=1)
+    for job in step_jobs(cfg) + sweep_jobs(cfg):
+        v = job.vehicles[0]
+        if job.plant == "analytic-ideal":
+            assert v.perturbation is None and v.disturbance is None
+            continue
+        ideal = job.plant == "ideal"
+        assert v.perturbation.mass_scale == 1.3
+        assert v.perturbation.motor_tau_scale == (1.0 if ideal else pytest.approx(1.5))
+        assert v.disturbance.delay_steps == (2 if ideal else 1)     # 2 ms at 1 kHz and at 500 Hz
+    nominal = robust_jobs(dataclasses.replace(cfg, vehicle=FlightConditions()))
+    assert [j.vehicles for j in robust_jobs(cfg)] == [j.vehicles for j in nominal]
+
+
+@pytest.mark.parametrize("command, args, words", [
+    ("compare", ["--delay", "0.0015"], "whole number of control periods"),
+    ("tune", ["--robust", "--mass-scale", "1.3"], "own plant set"),
+    ("tune", ["--risk", "cvar"], "apply to --robust"),
+    ("tune", ["--robust", "--plant", "analytic"], "mujoco"),
+    ("tune", ["--mass-scale", "0.7", "--plant", "analytic"], "mujoco"),
+    ("tune", ["--robust", "--cvar-alpha", "0"], "alpha"),
+])
+def test_compare_and_tune_refuse_bad_conditions(tmp_path, capsys, command, args, words):
+    import importlib
+    main = importlib.import_module(f"mjquad.apps.{command}").main
+    out = tmp_path / ("c" if command == "compare" else "t.json")
+    code = main([*args, "--out", str(out)] + (["--no-progress"] if command == "tune" else ["--no-video"]))
+    err = capsys.readouterr().err
+    assert code == 2 and words in err and len(err.strip().splitlines()) == 1
+    assert not out.exists() and not list(tmp_path.iterdir())

@@ -25,6 +25,7 @@ from mjquad.controllers.gains import DEFAULT_POSITION, load_gains_file
 from mjquad.errors import InputError, MjquadError
 from mjquad.factory import check_model_path
 from mjquad.io import OutputSet, check_writable_folder, command_line, provenance
+from mjquad.plant import conditions as flight_conditions
 from mjquad.study import figures, report
 from mjquad.study.study import StudyConfig, run_study
 from mjquad.study.verdict import verdicts
@@ -59,6 +60,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_seed(0, "seed of every random draw")
     p.add_argument("--no-video", action="store_true", help="skip the side-by-side video")
     p.add_argument("--model", help="vehicle MJCF (default assets/quadrotor.xml)")
+    flight_conditions.add_arguments(p, what="the paper's comparisons (steps and sweep; the robustness "
+                                    "Monte-Carlo keeps its own conditions)")
     return p
 
 
@@ -78,7 +81,12 @@ def config(ns) -> tuple[StudyConfig, dict]:
     if ns.runs is not None:
         size["runs"] = ns.runs
     model = None if ns.model is None else str(check_model_path(ns.model))
-    cfg = StudyConfig(k=tuple(float(x) for x in g["k"]), position=position, seed=ns.seed, model=model, **size)
+    vehicle = flight_conditions.from_args(ns)
+    cfg = StudyConfig(k=tuple(float(x) for x in g["k"]), position=position, seed=ns.seed, model=model,
+                      vehicle=vehicle, **size)
+    from mjquad.study.study import vehicle_conditions
+    for plant in ("ideal", "default"):
+        vehicle_conditions(cfg, plant)      # bad values (e.g. a delay off the control grid): exit 2 now
     raw = g["raw"]
     try:
         shown = str(path.resolve().relative_to(DEFAULT_MODEL.parent.parent))   # relative to the repository
@@ -129,7 +137,8 @@ def run(ns, argv) -> dict:
                         "provenance": provenance(model=cfg.model, gains=ns.gains, seed=cfg.seed,
                                                  command=command_line("compare.py", argv)),
                         "config": {k: v for k, v in dataclasses.asdict(cfg).items()
-                                   if k not in ("k", "position", "conditions", "sets")},
+                                   if k not in ("k", "position", "conditions", "sets", "vehicle")},
+                        "vehicle_conditions": cfg.vehicle.describe(),
                         "figures": list(FIGURES), "video": video}}
         res["verdicts"] = verdicts(res)
         res["meta"]["wall_time_s"] = time.perf_counter() - t0

@@ -2,6 +2,14 @@
 
     python scripts/tune.py --method ga [--population N] [--generations G] [--seed S] [--workers N]
                            [--scheduler ADDRESS] [--plant mujoco|analytic] [--out FILE.json] [--resume]
+                           [--robust [--risk worst|cvar] [--cvar-alpha A] [--sigma-min S]]
+                           [--mass-scale F] [--inertia-scale F] [--weak-rotor I:F] [--delay S] [--motor-tau S]
+                           [--gusts [C:P:L]] [--noise [F]]
+
+--robust flies every candidate on the plant set of mjquad/tuning/robust.py (nominal, mass and inertia x0.7
+and x1.3, a 2 ms delay, each rotor at 80 %, motor lag x1.5) and scores the worst plant (or the CVaR) plus
+a stability-margin term; ``tune.py --method ga --robust --out assets/gains/ga_robust.json`` is the shipped
+file. The perturbation options instead tune for that one perturbed vehicle.
 
 Writes FILE.json ({"k", "cost", "history", "per_channel_ise", "interior", "meta", ...}), a checkpoint
 FILE.ckpt.json after every generation and the convergence plot FILE.convergence.png. FILE.json and its
@@ -22,11 +30,15 @@ from mjquad.apps.cli import ArgumentParser, Interrupted, path_arg, run_command
 from mjquad.errors import InputError
 from mjquad.factory import check_model_path
 from mjquad.io import OutputSet, check_writable_file
+from mjquad.plant import conditions as flight_conditions
 from mjquad.tuning.cost import PLANTS, TuningProblem
 from mjquad.tuning.ga import GAConfig, TuningInterrupted, checkpoint_path, convergence_path, tune
+from mjquad.tuning.robust import RISKS, SIGMA_MIN, RobustProblem
 
 DEFAULTS = GAConfig()
 DEFAULT_PROBLEM = TuningProblem()
+#: Generations of the robust GA by default (measured: see mjquad/tuning/robust.py).
+ROBUST_GENERATIONS = 30
 
 
 def parser() -> argparse.ArgumentParser:
@@ -34,8 +46,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--method", default="ga", choices=["ga"], help="tuning method (only ga)")
     p.add_argument("--population", type=int, default=DEFAULTS.population,
                    help=f"candidates per generation (default {DEFAULTS.population})")
-    p.add_argument("--generations", type=int, default=DEFAULTS.generations,
-                   help=f"generations after the initial population (default {DEFAULTS.generations})")
+    p.add_argument("--generations", type=int, help=f"generations after the initial population (default "
+                   f"{DEFAULTS.generations}; {ROBUST_GENERATIONS} with --robust, whose generation flies nine "
+                   "plants)")
     p.add_seed(DEFAULTS.seed, "seed of the GA's one random stream")
     p.add_argument("--workers", type=int, default=os.cpu_count() or 1,
                    help="local worker processes (default: the number of CPUs; 1: evaluate in this process)")
@@ -44,7 +57,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--plant", default=DEFAULT_PROBLEM.plant, choices=PLANTS,
                    help="plant the candidates fly on (default mujoco; analytic: the exact numpy model)")
     p.add_argument("--ideal", action="store_true", help="the paper's plant: no motor lag, control at every "
-                   "physics step")
+                   "physics step (its optimum is interior too: MODEL_AND_CONTROL.md §6)")
     p.add_argument("--model", help="vehicle MJCF the candidates fly (default assets/quadrotor.xml)")
     p.add_argument("--horizon", type=float, default=DEFAULT_PROBLEM.horizon,
                    help=f"simulated length of each step run, s (default {DEFAULT_PROBLEM.horizon:g}; the ISE "
@@ -62,6 +75,16 @@ def parser() -> argparse.ArgumentParser:
     again.add_argument("--overwrite", action="store_true", help="start a new run over an earlier run's "
                        "checkpoint next to --out (without it, an existing checkpoint is refused)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    r = p.add_argument_group("robust cost (mjquad/tuning/robust.py)")
+    r.add_argument("--robust", action="store_true", help="score each candidate on the plant set (nominal, "
+                   "mass/inertia x0.7 and x1.3, 2 ms delay, each rotor at 80 %%, motor lag x1.5) by --risk, "
+                   "plus the stability-margin term")
+    r.add_argument("--risk", choices=RISKS, default="worst", help="risk measure over the plants: worst (the "
+                   "largest plant cost) or cvar (the mean of the largest --cvar-alpha fraction)")
+    r.add_argument("--cvar-alpha", type=float, default=RobustProblem.alpha, help="CVaR fraction in (0, 1]")
+    r.add_argument("--sigma-min", type=float, help=f"1/s: every linearised hold's slowest rate must be below "
+                   f"-SIGMA_MIN (default {SIGMA_MIN:g} with --robust, 0 = no margin term otherwise)")
+    flight_conditions.add_arguments(p, what="every candidate")
     return p
 
 
@@ -83,13 +106,37 @@ def _interrupted(ckpt: Path, command: str, resume: bool, generations: int) -> In
                        f"(valid); resume with: {again}")
 
 
+def robust_problem(a, problem: TuningProblem, seed: int):
+    """The problem the options ask for: the nominal TuningProblem, the robust plant set (--robust), or the one
+    perturbed vehicle of the perturbation options (a RobustProblem of that one case). Raises InputError."""
+    cond = flight_conditions.from_args(a)
+    robust_only = [f"--{n}" for n, v in (("risk", a.risk != "worst"), ("cvar-alpha", a.cvar_alpha != RobustProblem.alpha))
+                   if v]
+    if not a.robust and not cond.nominal:
+        if robust_only:
+            raise InputError(f"{', '.join(robust_only)} apply to --robust")
+        return RobustProblem(problem, cases=(("perturbed", cond),), sigma_min=a.sigma_min or 0.0, seed=seed)
+    if not a.robust:
+        if robust_only or a.sigma_min is not None:
+            raise InputError(f"{', '.join(robust_only) or '--sigma-min'} apply to --robust or a perturbed vehicle")
+        return problem
+    if not cond.nominal:
+        raise InputError("--robust flies its own plant set; drop the perturbation options (or tune for one "
+                         "perturbed vehicle without --robust)")
+    return RobustProblem(problem, risk=a.risk, alpha=a.cvar_alpha,
+                         sigma_min=SIGMA_MIN if a.sigma_min is None else a.sigma_min, seed=seed)
+
+
 def _run(argv: list) -> int:
     a = parser().parse_args(argv)
     command = "python scripts/tune.py " + " ".join(shlex.quote(x) for x in argv)
+    if a.generations is None:
+        a.generations = ROBUST_GENERATIONS if a.robust else DEFAULTS.generations
     config = GAConfig(population=a.population, generations=a.generations, seed=a.seed)
     model = None if a.model is None else str(check_model_path(a.model))
     problem = TuningProblem(plant=a.plant, ideal=a.ideal, horizon=a.horizon, tail=not a.no_tail,
                             sat_scale=None if a.no_tail else DEFAULT_PROBLEM.sat_scale, model=model)
+    problem = robust_problem(a, problem, config.seed)
     if a.workers < 1:
         raise InputError(f"--workers must be >= 1, got {a.workers}")
     out = check_writable_file(a.out, "--out", suffix=".json")
@@ -115,7 +162,8 @@ def _run(argv: list) -> int:
                 bar.close()
                 bar = None
             from mjquad.viz.plots import save_convergence
-            title = f"GA on the {problem.plant} plant, population {config.population}, seed {config.seed}"
+            title = (f"GA on the {problem.plant} plant{' set (robust)' if a.robust else ''}, population "
+                     f"{config.population}, seed {config.seed}")
             outputs.stage(convergence_path(out), lambda p: save_convergence(
                 result["history"], p, reference=result["reference"]["cost"], title=title))
             outputs.commit()
@@ -136,5 +184,8 @@ def _run(argv: list) -> int:
     print(f"inside the bounds [0.1, 100]: {', '.join(result['interior']) or 'none'}")
     print("step ISE (unit^2 s)  " + "  ".join(f"{c}: {v:.4f} (defaults {ref['per_channel_ise'][c]:.4f})"
                                              for c, v in result["per_channel_ise"].items()))
+    if "plant_cost" in result:
+        print("plant costs: " + ", ".join(f"{n} {v:.4g}" for n, v in result["plant_cost"].items())
+              + f"; margin penalty {result['margin_penalty']:.4g}")
     print(f"wrote {out}, {convergence_path(out)}; checkpoint {checkpoint_path(out)}")
     return 0

@@ -137,6 +137,24 @@ def _robust(res: dict, sset: str) -> list[str]:
                   + ["fuzzy vs GA: win rate · median ratio", "GA vs IOFL: win rate · median ratio"], rows)
 
 
+def _vehicle_line(c: dict | None) -> list[str]:
+    """The perturbed vehicle of compare.py's --mass-scale, ... options, if any (a list of 0 or 1 line)."""
+    if not c:
+        return []
+    parts = [f"mass ×{fmt(c['mass_scale'])}" if c["mass_scale"] != 1 else "",
+             f"inertia ×{fmt(c['inertia_scale'])}" if c["inertia_scale"] != 1 else "",
+             *(f"rotor {w['rotor']} at {fmt(w['fraction'])}" for w in c["weak_rotors"]),
+             f"delay {fmt(c['delay_s'])} s" if c["delay_s"] else "",
+             f"motor τ {fmt(c['motor_tau_s'])} s (default plant)" if c["motor_tau_s"] is not None else "",
+             f"gusts {c['gusts']}" if c["gusts"] else "",
+             f"sensor noise ×{fmt(c['noise_scale'])}" if c["noise_scale"] else ""]
+    parts = [x for x in parts if x]
+    if not parts:
+        return []
+    return [f"- The paper's comparisons (steps and sweep) fly a perturbed vehicle: {', '.join(parts)} "
+            "(the controllers keep the nominal model; the robustness Monte-Carlo keeps its own conditions)."]
+
+
 def _setup(m: dict, v: dict) -> list[str]:
     g, r, j = m["gains"], m["rates"], m["jobs"]
     return [
@@ -147,6 +165,7 @@ def _setup(m: dict, v: dict) -> list[str]:
         (f"- Ideal plant (the paper's): MuJoCo, no motor lag, control every physics step "
          f"({fmt(r['ideal'])} Hz). Default plant: MuJoCo, first-order motor lag τ = {fmt(m['motor_tau'])} s, "
          f"control at {fmt(r['default'])} Hz, physics step {fmt(m['physics_dt'])} s."),
+        *_vehicle_line(m.get("vehicle_conditions")),
         (f"- Unit steps of 1 rad or 1 m from hover at 1 m, {fmt(m['step_horizon'])} s; helix "
          f"{fmt(m['helix_horizon'])} s. Robustness: {m['runs']} seeded runs per random condition, "
          f"seed {m['seed']}."),

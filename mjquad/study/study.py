@@ -20,6 +20,7 @@ import numpy as np
 
 from mjquad.controllers.gains import DEFAULT_BACKSTEPPING, DEFAULT_POSITION
 from mjquad.errors import InputError, check_seed
+from mjquad.plant.conditions import FlightConditions
 from mjquad.study import robust
 from mjquad.study.jobs import INNER, FlightJob, Vehicle, run_jobs
 
@@ -38,7 +39,10 @@ class StudyConfig:
     """k, position: the GA gains (8,) and position gains (4,).  runs: Monte-Carlo runs of each random
     condition.  step_horizon, helix_horizon: s.  sweep_k: the (k, k) pairs of the sweep.  seed: of every
     draw.  chunk: vehicles per batch.  conditions, sets: subsets of the robustness study.  model: MJCF
-    file (None: assets/quadrotor.xml)."""
+    file (None: assets/quadrotor.xml).  vehicle: the perturbations and disturbances the paper's comparisons
+    (the steps and the sweep, on the MuJoCo plants) fly with (compare.py's --mass-scale, ... options; the
+    ideal plant keeps no motor lag whatever --motor-tau says, the analytic identity check and the
+    robustness Monte-Carlo, which has its own conditions, fly without them)."""
 
     k: tuple
     position: tuple = DEFAULT_POSITION
@@ -51,6 +55,7 @@ class StudyConfig:
     conditions: tuple = robust.CONDITION_NAMES
     sets: tuple = tuple(robust.SETS)
     model: str | None = None
+    vehicle: FlightConditions = FlightConditions()
 
     def __post_init__(self):
         if len(self.k) != 8 or len(self.position) != 4:
@@ -71,11 +76,27 @@ class StudyConfig:
 
 
 # ------------------------------------------------------------------------------------------------- plans
+def vehicle_conditions(cfg: StudyConfig, plant: str) -> tuple:
+    """(perturbation, disturbance) of cfg.vehicle on a MuJoCo plant preset ("ideal" or "default")."""
+    from mjquad.factory import PLANT_PRESETS
+    from mjquad.plant.mujoco import MujocoPlant
+    cond = cfg.vehicle
+    if cond.nominal:
+        return None, None
+    ideal = PLANT_PRESETS[plant].ideal
+    if ideal:
+        cond = dataclasses.replace(cond, motor_tau=None)
+    probe = MujocoPlant(cfg.model)
+    rate = 1.0 / probe.timestep if ideal else 500.0
+    return cond.perturbation(probe.params, ideal=ideal), cond.disturbance(rate, cfg.seed)
+
+
 def step_jobs(cfg: StudyConfig) -> list[FlightJob]:
     jobs = []
     for plant in STEP_PLANTS:
+        pert, dist = vehicle_conditions(cfg, plant)
         for label, (method, which) in STEP_METHODS.items():
-            veh = tuple(Vehicle(s, cfg.gains(which)) for s in STEPS)
+            veh = tuple(Vehicle(s, cfg.gains(which), pert, dist) for s in STEPS)
             jobs.append(FlightJob(f"steps/{plant}/{label}", method, plant, veh, cfg.position_gains(which),
                                   cfg.step_horizon, keep_logs=True, detail=True, chunk=len(STEPS), model=cfg.model))
     for label in ("ga", "iofl-mapped"):
@@ -94,9 +115,14 @@ def sweep_gains(k_ga, channel: int, k: float) -> tuple:
 
 
 def sweep_jobs(cfg: StudyConfig) -> list[FlightJob]:
-    veh = tuple(Vehicle(STEPS[c], sweep_gains(cfg.k, c, k)) for c in range(len(STEPS)) for k in cfg.sweep_k)
-    return [FlightJob(f"sweep/{plant}/{m}", m, plant, veh, tuple(cfg.position), cfg.step_horizon,
-                      chunk=len(cfg.sweep_k), model=cfg.model) for plant in STEP_PLANTS for m in SWEEP_METHODS]
+    jobs = []
+    for plant in STEP_PLANTS:
+        pert, dist = vehicle_conditions(cfg, plant)
+        veh = tuple(Vehicle(STEPS[c], sweep_gains(cfg.k, c, k), pert, dist) for c in range(len(STEPS))
+                    for k in cfg.sweep_k)
+        jobs += [FlightJob(f"sweep/{plant}/{m}", m, plant, veh, tuple(cfg.position), cfg.step_horizon,
+                           chunk=len(cfg.sweep_k), model=cfg.model) for m in SWEEP_METHODS]
+    return jobs
 
 
 def robust_jobs(cfg: StudyConfig) -> list[FlightJob]:

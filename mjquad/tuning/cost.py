@@ -121,6 +121,14 @@ class TuningProblem:
         object.__setattr__(self, "weights", tuple(float(w) for w in self.weights))
         object.__setattr__(self, "scenarios", tuple(self.scenarios))
 
+    def make_evaluator(self, chunk: int) -> BatchEvaluator:
+        """The evaluator of this problem for batches of ``chunk`` candidates (the executor's entry)."""
+        return BatchEvaluator(self, chunk)
+
+    @property
+    def default_chunk(self) -> int:
+        return DEFAULT_CHUNK[self.plant]
+
     def plant_spec(self):
         from mjquad.factory import PlantSpec
         return PlantSpec(self.plant, model=self.model, ideal=self.ideal, analytic_model=self.analytic_model)
@@ -165,7 +173,7 @@ class CostBreakdown:
     growth: np.ndarray
 
     def __getitem__(self, index) -> CostBreakdown:
-        return CostBreakdown(**{f.name: getattr(self, f.name)[index] for f in dataclasses.fields(self)})
+        return type(self)(**{f.name: getattr(self, f.name)[index] for f in dataclasses.fields(self)})
 
     @classmethod
     def concat(cls, parts: list[CostBreakdown]) -> CostBreakdown:
@@ -279,8 +287,11 @@ class HoldLinearisation:
     at rest, where Omega_r = 0.)
     """
 
-    def __init__(self, problem: TuningProblem, rate: float):
-        self.n = len(_HOLD) + 4
+    def __init__(self, problem: TuningProblem, rate: float, *, delay: int = 0):
+        if delay not in (0, 1):
+            raise InputError(f"a hold is linearised with a delay of 0 or 1 control period, got {delay}")
+        self.delay = delay
+        self.n = len(_HOLD) + 4 + 4 * delay
         self.plant = problem.make_plant(2 * self.n)
         self.params = self.plant.params
         self.mixer = Mixer(self.params)
@@ -293,27 +304,32 @@ class HoldLinearisation:
         U1 = p.mass * p.g / (np.cos(X_hold[S.PHI]) * np.cos(X_hold[S.THETA]))
         return self.mixer.speeds(np.array([U1, 0.0, 0.0, 0.0])).omegas
 
-    def matrix(self, k: np.ndarray, X_hold: np.ndarray) -> np.ndarray:
-        """A (12, 12): ds_{k+1} = A ds_k about the hold X_hold (12,), for gains k (8,)."""
-        n = self.n
-        s0 = np.concatenate([X_hold[_HOLD], self.trim(X_hold) ** 2])
+    def map_about(self, k: np.ndarray, X_ref: np.ndarray, s0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(A (n, n), drift b (n,) = F(s0) - s0 to second order) of the one-period map s -> F(s) about any
+        point s0 = (X[_HOLD], Omega^2[, the pending command Omega^2 with a delay]) (n,), on the constant
+        reference X_ref (12,) (also the state's x, y entries), for gains k (8,)."""
+        n, h0 = self.n, len(_HOLD)
         h = _EPS * np.maximum(1.0, np.abs(s0))
         D = np.concatenate([np.diag(h), -np.diag(h)])
-        X = np.tile(X_hold, (2 * n, 1))
-        X[:, _HOLD] = s0[:len(_HOLD)] + D[:, :len(_HOLD)]
-        self.plant.reset(X, np.sqrt(s0[len(_HOLD):] + D[:, len(_HOLD):]))
+        X = np.tile(X_ref, (2 * n, 1))
+        X[:, _HOLD] = s0[:h0] + D[:, :h0]
+        self.plant.reset(X, np.sqrt(np.maximum(s0[h0:h0 + 4] + D[:, h0:h0 + 4], 0.0)))
         ref = np.zeros((2 * n, 6, 3))
-        ref[:, :, 0] = X_hold[S.CHANNEL_INDEX]
+        ref[:, :, 0] = X_ref[S.CHANNEL_INDEX]
         ctrl = _controller(self.params, np.tile(np.asarray(k, dtype=float), (2 * n, 1)))
         ctrl.reset(2 * n, dt=self.dt, position_loop=False)
         Xn, W = np.empty((2 * n, 12)), np.empty((2 * n, 4))
         self.plant.read_state(Xn)
-        cmd = ctrl.compute(0.0, Xn, ref)
-        self.plant.step(self.mixer.rotor_speeds(cmd.wrench), self.n_sub)
+        u = self.mixer.rotor_speeds(ctrl.compute(0.0, Xn, ref).wrench)
+        self.plant.step(np.sqrt(np.maximum(s0[h0 + 4:] + D[:, h0 + 4:], 0.0)) if self.delay else u, self.n_sub)
         self.plant.read_state(Xn)
         self.plant.read_rotor_speeds(W)
-        s1 = np.concatenate([Xn[:, _HOLD], W ** 2], axis=1)
-        return ((s1[:n] - s1[n:]) / (2.0 * h[:, None])).T
+        s1 = np.concatenate([Xn[:, _HOLD], W ** 2] + ([u ** 2] if self.delay else []), axis=1)
+        return ((s1[:n] - s1[n:]) / (2.0 * h[:, None])).T, 0.5 * (s1[:n] + s1[n:]).mean(axis=0) - s0
+
+    def matrix(self, k: np.ndarray, X_hold: np.ndarray) -> np.ndarray:
+        """A (12, 12): ds_{k+1} = A ds_k about the hold X_hold (12,), for gains k (8,) (no delay)."""
+        return self.map_about(k, X_hold, np.concatenate([X_hold[_HOLD], self.trim(X_hold) ** 2]))[0]
 
     def tail(self, k, X_hold, X_end, w_end) -> tuple[np.ndarray, float]:
         """(ISE after the sample X_end (12,), w_end (4,) rad/s per channel (4,), growth rate 1/s).

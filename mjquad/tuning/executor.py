@@ -30,7 +30,7 @@ from concurrent.futures import Executor, ProcessPoolExecutor
 import numpy as np
 
 from mjquad.errors import InputError
-from mjquad.tuning.cost import DEFAULT_CHUNK, BatchEvaluator, CostBreakdown, TuningProblem
+from mjquad.tuning.cost import BatchEvaluator, CostBreakdown, TuningProblem
 
 # Per-thread cache of evaluators in a worker (a cache, not configuration: each entry is fully determined by
 # its key). Thread-local because a Dask worker may run several tasks at once in threads.
@@ -38,11 +38,13 @@ _LOCAL = threading.local()
 
 
 def _evaluator(problem: TuningProblem, chunk: int) -> BatchEvaluator:
+    """The worker's evaluator of (problem, chunk): ``problem.make_evaluator(chunk)`` (a BatchEvaluator for a
+    TuningProblem, a RobustEvaluator for mjquad.tuning.robust.RobustProblem), built once."""
     cache = _LOCAL.__dict__.setdefault("evaluators", {})
     key = (problem, chunk)
     if key not in cache:
         cache.clear()   # one plant per worker thread at a time
-        cache[key] = BatchEvaluator(problem, chunk)
+        cache[key] = problem.make_evaluator(chunk)
     return cache[key]
 
 
@@ -76,7 +78,7 @@ def _init_worker(problem: TuningProblem | None, chunk: int, parent: int) -> None
 
 def chunk_size(problem: TuningProblem, chunk: int | None = None) -> int:
     """Candidates per task: ``chunk`` or the plant's default (DEFAULT_CHUNK)."""
-    c = DEFAULT_CHUNK[problem.plant] if chunk is None else int(chunk)
+    c = problem.default_chunk if chunk is None else int(chunk)
     if c < 1:
         raise InputError(f"chunk must be >= 1 candidate, got {chunk}")
     return c
@@ -92,7 +94,7 @@ def evaluate_population(k, problem: TuningProblem, *, executor: Executor | None 
         parts = [_evaluate_chunk(problem, c, p) for p in pieces]
     else:
         parts = list(executor.map(_evaluate_chunk, [problem] * len(pieces), [c] * len(pieces), pieces))
-    return CostBreakdown.concat(parts)
+    return type(parts[0]).concat(parts)
 
 
 def _context():

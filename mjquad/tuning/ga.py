@@ -411,11 +411,13 @@ def tune(problem, config: GAConfig, *, out: str | Path, workers: int = 1, schedu
             raise TuningInterrupted(generation, ckpt) from None
         k_best = 10.0 ** final.best_x
         b = evaluate_population(np.array([k_best, DEFAULT_BACKSTEPPING]), problem, executor=ex, chunk=c)
-    best, ref = _summary(b[0:1], problem.scenarios), _summary(b[1:2], problem.scenarios)
+    summarize = getattr(problem, "summary", None) or (lambda row: _summary(row, problem.scenarios))
+    best, ref = summarize(b[0:1]), summarize(b[1:2])
+    extra = {key: best[key] for key in ("plant_cost", "margin_penalty") if key in best}
     result = {
         "k": [float(v) for v in k_best], "cost": final.best_cost, "history": list(final.history),
         "per_channel_ise": best["per_channel_ise"], "interior": interior_gains(k_best, config.bounds),
-        "run_cost": best["run_cost"], "saturation_s": best["saturation_s"],
+        **extra, "run_cost": best["run_cost"], "saturation_s": best["saturation_s"],
         "hold_growth_per_s": best["hold_growth_per_s"],
         "reference": {"k": list(DEFAULT_BACKSTEPPING), "name": "DEFAULT_BACKSTEPPING (hand-tuned)", **ref},
         "meta": {"seed": config.seed, "population": config.population, "generations": config.generations,
@@ -424,7 +426,7 @@ def tune(problem, config: GAConfig, *, out: str | Path, workers: int = 1, schedu
                  "wall_time_s": round(prior + time.perf_counter() - t0, 3), "workers": workers,
                  "scheduler": scheduler, "chunk": c, "version": mjquad.__version__, "command": command,
                  "provenance": provenance(model=problem.model, seed=config.seed, command=command),
-                 "cost": _COST_TEXT if problem.tail else _COST_TEXT_FINITE},
+                 "cost": getattr(problem, "cost_text", None) or (_COST_TEXT if problem.tail else _COST_TEXT_FINITE)},
     }
     if best["cost"] != final.best_cost:   # batching is exact: only a heterogeneous cluster can cause this
         result["meta"]["rescored_cost"] = best["cost"]
