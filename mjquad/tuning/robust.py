@@ -55,6 +55,7 @@ from mjquad.tuning.cost import (
     _gramian,
     run_costs,
 )
+from mjquad.vehicle import state as S
 
 #: The margin: every linearised hold's slowest rate must be below -SIGMA_MIN, 1/s.
 SIGMA_MIN = 1.0
@@ -93,6 +94,7 @@ class RobustProblem:
     sigma_min: float = SIGMA_MIN
     margin_cost: float = MARGIN_COST
     seed: int = 0
+    offset_horizon: float = 0.0
 
     def __post_init__(self):
         if self.base.plant != "mujoco":
@@ -157,7 +159,8 @@ class RobustProblem:
     def describe(self) -> dict:
         return {"robust": True, "base": self.base.describe(), "risk": self.risk,
                 "alpha": self.alpha if self.risk == "cvar" else None, "sigma_min_per_s": self.sigma_min,
-                "margin_cost": self.margin_cost, "seed": self.seed,
+                "margin_cost": self.margin_cost, "seed": self.seed, **({"offset_horizon_s": self.offset_horizon}
+                                                                       if self.offset_horizon else {}),
                 "cases": {n: c.describe() for n, c in self.cases}}
 
     def summary(self, b: RobustBreakdown) -> dict:
@@ -198,17 +201,26 @@ class CaseLinearisation(HoldLinearisation):
         super().__init__(problem, rate, delay=delay)
         Perturber(self.plant).apply([conditions.perturbation(self.params, ideal=problem.ideal)] * (2 * self.n))
 
-    def tail_about(self, k, X_ref, s_end) -> tuple[np.ndarray, float]:
-        """(ISE (4,) of the decay from s_end (n,) to the plant's equilibrium, growth rate 1/s)."""
+    def tail_about(self, k, X_ref, s_end, offset_time: float = 0.0) -> tuple[np.ndarray, float]:
+        """(ISE (4,) after s_end (n,), growth rate 1/s): of the decay to the plant's equilibrium, plus, over
+        offset_time s, the error e = delta + o of the decay delta and the equilibrium's offset o from the
+        reference (o^2 offset_time + 2 o sum(delta) dt)."""
         A, b = self.map_about(k, X_ref, s_end)
         rho = float(np.max(np.abs(np.linalg.eigvals(A))))
         growth = float(np.log(rho) / self.dt) if rho > 0 else -np.inf
         if not rho < 1.0:
             return np.full(4, np.nan), max(growth, 0.0)
-        ds = -np.linalg.solve(np.eye(self.n) - A, b)        # s_end - s_eq
+        I_A = np.eye(self.n) - A
+        ds = -np.linalg.solve(I_A, b)        # s_end - s_eq
         G = _gramian(A, np.outer(ds, ds))
         idx = list(_HOLD_CHANNELS)
-        return (np.diag(G)[idx] - 0.5 * ds[idx] ** 2) * self.dt, growth
+        tail = (np.diag(G)[idx] - 0.5 * ds[idx] ** 2) * self.dt
+        if offset_time > 0:
+            o = s_end[idx] - ds[idx] - X_ref[_HOLD][idx]
+            o[2] = S.wrap_angle(o[2])
+            total = np.linalg.solve(I_A, ds)[idx] - 0.5 * ds[idx]      # sum_j A^j ds, trapezoid's first half
+            tail = tail + o ** 2 * offset_time + 2.0 * o * total * self.dt
+        return tail, growth
 
 
 class _Group:
@@ -252,6 +264,7 @@ class RobustEvaluator:
         self._runs = runs
         self._holds = [state_at(sc.reference, base.horizon) for sc in runs]
         self._limits = base.limits()
+        self._offset_time = max(0.0, problem.offset_horizon - base.horizon)
         self._lin = {}
         if base.tail:
             for q, (name, cond) in enumerate(problem.cases):
@@ -294,7 +307,7 @@ class RobustEvaluator:
                     if isinstance(lin, CaseLinearisation):
                         s_end = np.concatenate([state[v, -1, _HOLD], w[v, -1] ** 2]
                                                + ([cmd[v, -2] ** 2] if lin.delay else []))
-                        tl[v], gr[v] = lin.tail_about(gains[v], self._holds[r], s_end)
+                        tl[v], gr[v] = lin.tail_about(gains[v], self._holds[r], s_end, self._offset_time)
                     else:
                         tl[v], gr[v] = lin.tail(gains[v], self._holds[r], state[v, -1], w[v, -1])
                 tf[gr >= 0.0] = log.time[-1]
