@@ -15,7 +15,9 @@ settle on the reference (no integral action: a mass error leaves an altitude off
 attitude offset), so the ISE to infinity would be infinite; there the hold is linearised about the run's
 own end state (X(T), Omega(T) and, with a delay, the command still pending), its drift b = F(s_T) - s_T gives
 the plant's own equilibrium s_eq = s_T + (I - A)^-1 b, and the tail is the ISE of the decay to s_eq. The
-offset from the reference is counted over the flown horizon only. A delayed plant's hold is linearised with
+offset from the reference is counted over the flown horizon only (``offset_horizon`` H > T, off by
+default: also over [T, H], as o^2 (H - T) + 2 o sum(decay) dt, o the equilibrium's offset, so that J_q
+approximates the ISE of a flight of H s). A delayed plant's hold is linearised with
 the pending rotor command as four more states (16 in all), so its poles are those of the delayed loop.
 
 **Risk measure** (``risk``): ``"worst"`` (the default): J = max_q J_q, the worst plant of the set;
@@ -85,6 +87,7 @@ class RobustProblem:
     base: the per-plant problem (plant "mujoco").  cases: ((name, FlightConditions), ...) (None: robust_cases
     of the model).  risk: "worst" or "cvar"; alpha: the CVaR fraction in (0, 1].  sigma_min: 1/s (0: no
     margin term).  margin_cost: see the module doc.  seed: of the cases' noise and gusts, if any.
+    offset_horizon: s (0: off; module doc).
     """
 
     base: TuningProblem = TuningProblem()
