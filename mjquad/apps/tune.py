@@ -101,7 +101,8 @@ def _interrupted(ckpt: Path, command: str, resume: bool, generations: int) -> In
         generation = load_checkpoint(ckpt)[0].generation
     except InputError:
         return Interrupted("before the first generation was scored; nothing to resume")
-    again = command if resume else command + " --resume"
+    # --resume and --overwrite exclude each other: the hint of an --overwrite run resumes without it
+    again = command if resume else command.replace(" --overwrite", "") + " --resume"
     return Interrupted(f"after generation {generation}/{generations}; checkpoint saved to {ckpt} "
                        f"(valid); resume with: {again}")
 

@@ -25,6 +25,9 @@ from mjquad.plant.perturbations import Disturbance, Gusts, Perturbation
 NOISE_STD = (0.01, 0.05, 0.01, 0.05, 0.01, 0.05, 0.01, 0.05, 0.01, 0.05, 0.01, 0.05)
 #: The study's gusts: 3 pulses of 1 N peak (0.16 of the weight), 1 s each.
 GUSTS = Gusts(count=3, peak=1.0, length=1.0)
+#: The study's mass and inertia box (its light and heavy corners) and its weak rotor's thrust fraction.
+SCALE_RANGE = (0.7, 1.3)
+WEAK_THRUST = 0.8
 
 
 def _positive(value, what: str) -> float:

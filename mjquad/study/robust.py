@@ -33,11 +33,9 @@ import dataclasses
 import numpy as np
 
 from mjquad.plant import Perturbation
-from mjquad.plant.conditions import GUSTS, NOISE_STD
+from mjquad.plant.conditions import GUSTS, NOISE_STD, SCALE_RANGE, WEAK_THRUST
 from mjquad.plant.perturbations import Disturbance
 
-SCALE_RANGE = (0.7, 1.3)
-WEAK_THRUST = 0.8
 HELIX_TOLERANCE = 1.0     # m, max position error of a successful helix
 STEP_TOLERANCE = 0.1      # rad or m, final error of a stepped channel (10 % of the unit step)
 STEP_SET = ("step-roll", "step-pitch", "step-yaw", "step-z")

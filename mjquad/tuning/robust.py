@@ -41,7 +41,7 @@ import math
 import numpy as np
 
 from mjquad.errors import InputError, check_seed
-from mjquad.plant.conditions import FlightConditions
+from mjquad.plant.conditions import SCALE_RANGE, WEAK_THRUST, FlightConditions
 from mjquad.plant.perturbations import Perturber, VehicleDisturbances
 from mjquad.references import get_scenario, state_at
 from mjquad.sim import simulate
@@ -70,11 +70,13 @@ DEFAULT_CHUNK = 2
 
 def robust_cases(motor_tau: float) -> tuple:
     """The plant set of the robust cost: ((name, FlightConditions), ...); motor_tau: the model's, s."""
+    lo, hi = SCALE_RANGE
     cases = [("nominal", FlightConditions()),
-             ("light", FlightConditions(mass_scale=0.7, inertia_scale=0.7)),
-             ("heavy", FlightConditions(mass_scale=1.3, inertia_scale=1.3)),
+             ("light", FlightConditions(mass_scale=lo, inertia_scale=lo)),
+             ("heavy", FlightConditions(mass_scale=hi, inertia_scale=hi)),
              ("delay", FlightConditions(delay=0.002))]
-    cases += [(f"rotor{i}-80%", FlightConditions(weak_rotors=((i, 0.8),))) for i in range(1, 5)]
+    cases += [(f"rotor{i}-{WEAK_THRUST:.0%}", FlightConditions(weak_rotors=((i, WEAK_THRUST),)))
+              for i in range(1, 5)]
     if motor_tau > 0:
         cases.append(("motor-tau-x1.5", FlightConditions(motor_tau=1.5 * motor_tau)))
     return tuple(cases)
