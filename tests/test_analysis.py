@@ -86,3 +86,15 @@ def test_margins_are_finite_and_named(analyses):
         assert m["phase_margin_deg"] > 0 and m["delay_margin_s"] > 0.002 and m["gain_margin"] > 1
         assert m["gain_margin_db"] == pytest.approx(20 * np.log10(m["gain_margin"]))
     assert len(r["poles_per_s"]) == 12 and r["poles_per_s"][0][0] == pytest.approx(r["slowest_rate_per_s"]["0"])
+
+
+def test_any_controller_through_the_factory_iofl_mapped_is_backstepping(plant):
+    """IOFL with the mapped gains is algebraically back-stepping (§5): the same loop to rounding; IOFL with
+    the GA numbers as (c1, c0) holds 1 rad of roll unstably even without delay."""
+    X = L.hold_state("roll 1 rad")
+    k = GAINS["ga"]
+    bs = L.closed_loop(plant, L.controller_factory("backstepping", plant.params, k), X)
+    mapped = L.closed_loop(plant, L.controller_factory("iofl", plant.params, k, mapped=True), X)
+    np.testing.assert_allclose(mapped.K, bs.K, rtol=1e-7, atol=1e-9)
+    same = L.closed_loop(plant, L.controller_factory("iofl", plant.params, k), X)
+    assert same.slowest_rate > 0 > bs.slowest_rate

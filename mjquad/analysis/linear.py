@@ -226,6 +226,17 @@ def backstepping_factory(params, k) -> callable:
     return lambda n: BacksteppingController(params, np.tile(k, (n, 1)), filter_omega=None)
 
 
+def controller_factory(name: str, params, gains=None, **options) -> callable:
+    """make_controller(n) for any controller of the registry (or 'module:Class') through
+    :func:`mjquad.factory.make_controller`; gains (8,) in the controller's own form, one row per vehicle."""
+    from mjquad.factory import make_controller
+
+    def make(n):
+        g = None if gains is None else np.tile(np.asarray(gains, dtype=float), (n, 1))
+        return make_controller(name, params, gains=g, **options)
+    return make
+
+
 def analyse(make_controller, plant, *, control_rate: float = 500.0, holds=tuple(HOLD_SCENARIOS),
             delays=(0, 1)) -> dict:
     """Poles and margins of a controller at each hold: {hold: {"slowest_rate_per_s": {delay: rate},
