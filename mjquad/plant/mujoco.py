@@ -180,6 +180,34 @@ class MujocoPlant(_PlantBase):
         self._spin_up()
         mujoco.mj_forward(self.model, self.data)
 
+    def reset_vehicles(self, mask: np.ndarray, X: np.ndarray, omegas: np.ndarray | None = None) -> None:
+        """Set the state X (M, 12) and actual rotor speeds omegas (M, 4) rad/s (default: hover speed) of the M
+        vehicles selected by mask (N,) bool, and clear their external force; the other vehicles and the time
+        go on untouched (an environment's per-vehicle episode reset)."""
+        mask = np.asarray(mask, dtype=bool).reshape(self.n_vehicles)
+        M = int(mask.sum())
+        X = np.asarray(X, dtype=float).reshape(M, S.SIZE)
+        om = np.broadcast_to(self.params.hover_speeds if omegas is None else np.asarray(omegas, float), (M, 4))
+        qpos, qvel = S.to_mujoco(X)
+        if self._shifted:
+            dp, dv = _com_shift(qpos, qvel, self._com)
+            qpos[:, :3] -= dp
+            qvel[:, :3] -= dv
+        m, d, N = self.model, self.data, self.n_vehicles
+        # the whole of each vehicle's blocks as mj_resetData leaves them (rotor hinge angles included: the
+        # next episode must not depend on how far the rotors turned in the last one)
+        d.qpos.reshape(N, -1)[mask] = m.qpos0.reshape(N, -1)[mask]
+        for a in (d.qvel, d.qacc_warmstart):
+            a.reshape(N, -1)[mask] = 0.0
+        self._qpos[mask] = qpos
+        self._qvel[mask] = qvel
+        w = np.minimum(np.square(np.maximum(om, 0.0)), self._w_max)
+        self._ctrl[mask] = w
+        self._act[mask] = w
+        d.xfrc_applied[self._xfrc_ids[mask]] = 0.0
+        self._spin_up()
+        mujoco.mj_forward(self.model, self.data)
+
     def _spin_up(self) -> None:
         _prepare(None, self._ctrl, self._act, self._spin, self._signs, self._w_max, False, self.gyro)
 

@@ -23,14 +23,19 @@ class Perturbation:
     mass_scale, inertia_scale: factors on the mass and the inertia of the airframe and rotor bodies.
     thrust_scale: (4,) factors on each rotor's thrust and drag coefficients (e.g. (1, 1, 1, 0.8): rotor 4
     gives 80 % of its thrust at a given speed).
+    motor_tau_scale: factor on the motors' time constant (the actuators' filter parameter; no effect on a
+    vehicle without motor lag). A plant built with a perturbation reads its lag mode from the nominal
+    vehicle, so scale the lag of a lagged vehicle only.
     """
 
     mass_scale: float = 1.0
     inertia_scale: float = 1.0
     thrust_scale: tuple = (1.0, 1.0, 1.0, 1.0)
+    motor_tau_scale: float = 1.0
 
     def apply(self, model: mujoco.MjModel, prefixes: list[str]) -> None:
-        if self.mass_scale <= 0 or self.inertia_scale <= 0 or min(self.thrust_scale) < 0:
+        if (self.mass_scale <= 0 or self.inertia_scale <= 0 or min(self.thrust_scale) < 0
+                or not self.motor_tau_scale > 0):
             raise InputError(f"perturbation scales must be positive, got {self}")
         for p in prefixes:
             v = find_vehicle(model, prefix=p)
@@ -40,6 +45,8 @@ class Perturbation:
                     model.body_inertia[b] *= self.inertia_scale
             for a, s in zip(v.actuators, self.thrust_scale):
                 model.actuator_gear[a, [2, 5]] *= s
+                if model.actuator_dyntype[a] != mujoco.mjtDyn.mjDYN_NONE:
+                    model.actuator_dynprm[a, 0] *= self.motor_tau_scale
         mujoco.mj_setConst(model, mujoco.MjData(model))
 
 
@@ -120,7 +127,8 @@ class Perturber:
         self.plant = plant
         m = getattr(plant, "model", None)
         self.nominal = (None if m is None else
-                        (m.body_mass.copy(), m.body_inertia.copy(), m.actuator_gear.copy()))
+                        (m.body_mass.copy(), m.body_inertia.copy(), m.actuator_gear.copy(),
+                         m.actuator_dynprm.copy()))
         self.perturbed = False
 
     def apply(self, perturbations: list[Perturbation | None]) -> None:
@@ -130,9 +138,11 @@ class Perturber:
             raise InputError("plant perturbations need a MuJoCo plant")
         self.perturbed = any(p is not None for p in perturbations)
         m = self.plant.model
-        m.body_mass[:], m.body_inertia[:], m.actuator_gear[:] = self.nominal
+        m.body_mass[:], m.body_inertia[:], m.actuator_gear[:], m.actuator_dynprm[:] = self.nominal
         n = self.plant.n_vehicles
         for i, p in enumerate(perturbations):
             if p is not None:
                 p.apply(m, [""] if n == 1 else [f"v{i}/"])
-        mujoco.mj_setConst(m, self.plant.data)
+        # a scratch MjData: mj_setConst overwrites the qpos of the data it is given (an environment
+        # re-perturbs one vehicle of a batch while the others fly on)
+        mujoco.mj_setConst(m, mujoco.MjData(m))

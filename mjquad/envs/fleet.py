@@ -1,0 +1,290 @@
+"""The batched core of every environment: N vehicles of one MuJoCo model (``MujocoPlant(n_vehicles=N)``),
+each in its own episode of one task. The dm_control suite drives a fleet of one, the vector environment a
+fleet of N; both therefore fly the same arithmetic, vehicle by vehicle.
+
+One agent step (``advance``) holds the agent's action for ``control period / physics step`` physics steps
+(default 100 Hz agent, the model's 1 kHz physics), split into inner control periods at the plant's control
+rate (:func:`mjquad.factory.default_control_rate`: 500 Hz at 1 ms steps). Every inner period: the measured
+state (true state + the episode's sensor noise) goes to the action map, whose rotor speeds pass the
+episode's control delay, the episode's gust force is applied, and the plant holds the speeds
+(``MujocoPlant.step``). After the step the failure rules of the flight loop (:mod:`mjquad.sim.failure`)
+and the reward (:mod:`mjquad.envs.tasks`) are evaluated on the true state.
+"""
+from __future__ import annotations
+
+import numpy as np
+from dm_control.utils import rewards
+
+from mjquad.envs.actions import RotorAction, make_action
+from mjquad.envs.randomize import check_randomize, draw
+from mjquad.envs.tasks import (
+    CRASH_PENALTY,
+    LEVEL_TOLERANCE,
+    POSITION_TOLERANCE,
+    RATE_TOLERANCE,
+    TRACKING_TOLERANCE,
+    TaskSpec,
+    get_task,
+)
+from mjquad.errors import InputError
+from mjquad.factory import default_control_rate, make_plant
+from mjquad.plant.perturbations import Perturber
+from mjquad.sim.failure import _CODES, Limits, _check, _reason
+from mjquad.sim.loop import control_substeps
+from mjquad.study.robust import CONDITIONS
+from mjquad.vehicle import state as S
+from mjquad.vehicle.mixer import Mixer
+
+ORIENTATIONS = ("matrix", "quaternion")
+#: Longest control delay of any randomisation, inner control periods.
+MAX_DELAY = max(c.delay for c in CONDITIONS)
+_POS, _VEL = [S.X, S.Y, S.Z], [S.DX, S.DY, S.DZ]
+_REF_POS = [4, 5, 3]                       # x, y, z channels of a reference (6, 3)
+
+
+def episode_seed(seed: int, episode: int) -> int:
+    """The uint32 seed of episode ``episode`` of an environment seeded ``seed``."""
+    return int(np.random.SeedSequence([int(seed), int(episode)]).generate_state(1)[0])
+
+
+class Fleet:
+    """N vehicles, each in its own episode of ``task``. Options as :func:`mjquad.envs.load`."""
+
+    def __init__(self, task: str | TaskSpec, *, n: int = 1, model=None, action: str = "rotors",
+                 randomize: str | None = None, time_limit: float | None = None, control_rate: float = 100.0,
+                 orientation: str = "matrix", start_scale: float = 1.0):
+        self.spec = get_task(task) if isinstance(task, str) else task
+        self.randomize = check_randomize(randomize)
+        if orientation not in ORIENTATIONS:
+            raise InputError(f"orientation must be one of {', '.join(ORIENTATIONS)}, got {orientation!r}")
+        if not (np.isfinite(start_scale) and start_scale >= 0):
+            raise InputError(f"start_scale must be a number >= 0, got {start_scale!r}")
+        self.orientation, self.start_scale = orientation, float(start_scale)
+        self.plant = plant = make_plant("mujoco", model=model, n_vehicles=n)
+        self.n, self.params = plant.n_vehicles, plant.params
+        self.mixer = Mixer(plant.params)
+        self.n_sub = control_substeps(plant.timestep, control_rate)
+        self.dt = self.n_sub * plant.timestep
+        self.n_inner = control_substeps(plant.timestep, default_control_rate(plant, False))
+        if self.n_sub % self.n_inner:
+            raise InputError(f"the agent's control period {self.dt * 1e3:g} ms must be a whole number of the "
+                             f"plant's control periods ({self.n_inner * plant.timestep * 1e3:g} ms)")
+        self.inner = self.n_sub // self.n_inner
+        self.inner_dt = self.n_inner * plant.timestep
+        limit = self.spec.time_limit if time_limit is None else time_limit
+        if not (isinstance(limit, (int, float)) and np.isfinite(limit) and limit >= self.dt):
+            raise InputError(f"time_limit must be a finite number of seconds >= one control period "
+                             f"({self.dt:g} s), got {limit!r}")
+        self.steps = int(round(limit / self.dt))
+        self.time_limit = self.steps * self.dt
+        self.lead = []
+        for s in self.spec.lookahead:
+            k = int(round(s / self.dt))
+            if k < 1 or abs(k * self.dt - s) > 1e-9:
+                raise InputError(f"task {self.spec.name!r}: lookahead {s:g} s is not a whole number of control "
+                                 f"periods ({self.dt:g} s)")
+            self.lead.append(k)
+        self.lead = np.array(self.lead, dtype=int)
+        self.action_map = make_action(action, self.mixer, self.n, self.inner_dt)
+        self.action_name = action
+        self.perturber = Perturber(plant)
+        self.perturbations = [None] * self.n
+        self.limits = Limits().vector()
+        N, T = self.n, self.steps
+        self.k = np.zeros(N, dtype=int)
+        self.refs = np.zeros((N, T + 1 + (int(self.lead.max()) if len(self.lead) else 0), 6, 3))
+        self.noise: np.ndarray | None = None
+        self.wind: np.ndarray | None = None
+        self.delay = np.zeros(N, dtype=int)
+        self.history = np.tile(self.params.hover_speeds, (N, MAX_DELAY + 1, 1))
+        self.codes = np.zeros(N, dtype=np.int64)
+        self.values = np.zeros(N)
+        self.action = np.tile(self.hover_action(), (N, 1))
+        self.previous = self.action.copy()
+        self.reward = np.zeros(N)
+        self.err_sum = np.zeros(N)
+        self.err = np.zeros(N)
+        self.X = np.zeros((N, S.SIZE))
+        self.omegas = np.zeros((N, 4))
+        self._rows = np.arange(N)
+        self.weights = np.asarray(self.spec.weights, dtype=float)
+        self.seeds = np.zeros(N, dtype=np.int64)
+
+    # --- episodes -------------------------------------------------------------------------------------
+    def hover_action(self) -> np.ndarray:
+        """(4,) the action that holds the nominal vehicle level (rotors: its hover commands; wrench and
+        attitude: its weight as thrust, no torque or rates)."""
+        if isinstance(self.action_map, RotorAction):
+            return self.action_map.hover_action()
+        a = np.zeros(4)
+        a[0] = self.action_map.thrust_action(self.params.hover_thrust)
+        return a
+
+    def reset(self, mask: np.ndarray, seeds) -> None:
+        """Start a new episode for the vehicles of mask (N,) bool, each from its episode seed (uint32)."""
+        mask = np.asarray(mask, dtype=bool)
+        idx = np.flatnonzero(mask)
+        seeds = np.broadcast_to(np.asarray(seeds, dtype=np.int64), (len(idx),))
+        X0 = np.empty((len(idx), S.SIZE))
+        n_inner = self.steps * self.inner + 1
+        t_inner = np.arange(n_inner) * self.inner_dt
+        t_agent = np.arange(self.refs.shape[1]) * self.dt
+        changed = False
+        for j, (i, s) in enumerate(zip(idx, seeds)):
+            rng = np.random.default_rng(np.random.SeedSequence([int(s), 0]))
+            X0[j], ref = self.spec.start(rng, self.start_scale)
+            self.refs[i] = ref(t_agent)
+            pert, dist = draw(self.randomize, int(s))
+            changed |= pert != self.perturbations[i]
+            self.perturbations[i] = pert
+            noise, wind = dist.draw(t_inner, 1) if dist is not None else (None, None)
+            if noise is not None and self.noise is None:
+                self.noise = np.zeros((self.n, n_inner, S.SIZE))
+            if self.noise is not None:
+                self.noise[i] = 0.0 if noise is None else noise[0]
+            if wind is not None and self.wind is None:
+                self.wind = np.zeros((self.n, n_inner, 3))
+            if self.wind is not None:
+                self.wind[i] = 0.0 if wind is None else wind[0]
+            self.delay[i] = 0 if dist is None else dist.delay_steps
+            self.seeds[i] = s
+        if changed:
+            self.perturber.apply(self.perturbations)
+        self.plant.reset_vehicles(mask, X0)
+        self.k[mask] = 0
+        self.codes[mask] = 0
+        self.values[mask] = 0.0
+        self.history[mask] = self.params.hover_speeds
+        self.action[mask] = self.hover_action()
+        self.previous[mask] = self.action[mask]
+        self.reward[mask] = 0.0
+        self.err_sum[mask] = 0.0
+        self.plant.read_state(self.X)
+        self.err[mask] = self._position_error()[mask]
+        self.action_map.reset(mask, self.measured_state())
+
+    # --- stepping -------------------------------------------------------------------------------------
+    def set_action(self, action) -> None:
+        """The agent's action (N, 4) (or (4,) for N = 1), each entry in [-1, 1] (clipped)."""
+        a = np.asarray(action, dtype=float)
+        if a.shape == (4,) and self.n == 1:
+            a = a[None]
+        if a.shape != (self.n, 4):
+            raise InputError(f"an action has shape ({self.n}, 4){' or (4,)' if self.n == 1 else ''}, got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise InputError("the action is not finite (NaN or infinite)")
+        self.previous[:] = self.action
+        self.action[:] = np.clip(a, -1.0, 1.0)
+
+    def advance(self) -> None:
+        """One agent step of every vehicle (module docstring); then the failure rules and the reward."""
+        plant, rows = self.plant, self._rows
+        for j in range(self.inner):
+            kin = np.minimum(self.k * self.inner + j, self.steps * self.inner)
+            plant.read_state(self.X)
+            Xm = self.X if self.noise is None else self.X + self.noise[rows, kin]
+            om = self.action_map.speeds(self.action, Xm)
+            if self.delay.any():
+                self.history[:, :-1] = self.history[:, 1:]
+                self.history[:, -1] = om
+                om = self.history[rows, MAX_DELAY - self.delay]
+            if self.wind is not None:
+                plant.apply_force(self.wind[rows, kin])
+            plant.step(om, self.n_inner)
+        self.k += 1
+        plant.read_state(self.X)
+        k = np.minimum(self.k, self.steps)
+        _check(self.X, self.refs[rows, k, 3, 0], self.limits, self.codes, self.values)
+        self.err = self._position_error()
+        self.err_sum += self.err
+        R = S.rotation(self.X[:, S.PHI], self.X[:, S.THETA], self.X[:, S.PSI])
+        rates = np.linalg.norm(self._body_rates(self.X), axis=1)
+        smooth = np.mean(np.abs(self.action - self.previous), axis=1)
+        w = self.weights
+        r = (w[0] * rewards.tolerance(self.err, (0.0, 0.05), margin=1.0)
+             + w[1] * 0.5 * (1.0 + R[:, 2, 2])
+             + w[2] * rewards.tolerance(rates, (0.0, 0.1), margin=3.0)
+             + w[3] * rewards.tolerance(smooth, (0.0, 0.05), margin=1.0))
+        self.reward = np.where(self.codes != 0, -CRASH_PENALTY, np.nan_to_num(r))
+
+    # --- what the agent sees ------------------------------------------------------------------------
+    def _position_error(self) -> np.ndarray:
+        ref = self.refs[self._rows, np.minimum(self.k, self.steps)]
+        return np.linalg.norm(self.X[:, _POS] - ref[:, _REF_POS, 0], axis=1)
+
+    @staticmethod
+    def _body_rates(X: np.ndarray) -> np.ndarray:
+        """Body rates omega = W eta_dot (N, 3), rad/s."""
+        W = S.euler_rate_matrix(X[:, S.PHI], X[:, S.THETA])
+        return np.einsum("nij,nj->ni", W, X[:, [S.DPHI, S.DTHETA, S.DPSI]])
+
+    def measured_state(self) -> np.ndarray:
+        """(N, 12) the state as measured now: the true state plus the episode's sensor noise."""
+        X = self.plant.state.reshape(self.n, S.SIZE)
+        if self.noise is None:
+            return X
+        return X + self.noise[self._rows, np.minimum(self.k * self.inner, self.steps * self.inner)]
+
+    def reference_now(self) -> np.ndarray:
+        """(N, 6, 3) each vehicle's reference at its episode time."""
+        return self.refs[self._rows, np.minimum(self.k, self.steps)].copy()
+
+    @property
+    def time(self) -> np.ndarray:
+        """(N,) episode time of each vehicle, s."""
+        return self.k * self.dt
+
+    def observation_shapes(self) -> dict[str, tuple]:
+        shapes = {"position_error": (3,), "velocity": (3,),
+                  "orientation": (9,) if self.orientation == "matrix" else (4,),
+                  "body_rates": (3,), "previous_action": (4,)}
+        if len(self.lead):
+            shapes["lookahead"] = (len(self.lead), 6)
+        return shapes
+
+    def observation(self) -> dict[str, np.ndarray]:
+        """Each observation (N, ...) from the measured state (see mjquad.envs for the names and units)."""
+        X = self.measured_state()
+        k = np.minimum(self.k, self.steps)
+        ref = self.refs[self._rows, k]
+        pos = X[:, _POS]
+        obs = {"position_error": pos - ref[:, _REF_POS, 0], "velocity": X[:, _VEL]}
+        if self.orientation == "matrix":
+            obs["orientation"] = S.rotation(X[:, S.PHI], X[:, S.THETA], X[:, S.PSI]).reshape(self.n, 9)
+        else:
+            obs["orientation"] = S.to_mujoco(X)[0][:, 3:7]
+        obs["body_rates"] = self._body_rates(X)
+        obs["previous_action"] = self.action.copy()
+        if len(self.lead):
+            ahead = self.refs[self._rows[:, None], k[:, None] + self.lead[None, :]]      # (N, L, 6, 3)
+            la = np.empty((self.n, len(self.lead), 6))
+            la[:, :, :3] = ahead[:, :, _REF_POS, 0] - pos[:, None, :]
+            la[:, :, 3:] = ahead[:, :, _REF_POS, 1]
+            obs["lookahead"] = la
+        return obs
+
+    # --- outcomes -------------------------------------------------------------------------------------
+    @property
+    def failed(self) -> np.ndarray:
+        return self.codes != 0
+
+    @property
+    def truncated(self) -> np.ndarray:
+        return (self.k >= self.steps) & ~self.failed
+
+    def status(self, i: int) -> tuple[str, str]:
+        """(status "ok" | "diverged" | "crashed", one-line reason) of vehicle i's episode so far."""
+        c = int(self.codes[i])
+        return _CODES[c], _reason(c, float(self.values[i]), float(self.k[i] * self.dt), Limits())
+
+    def success(self) -> np.ndarray:
+        """(N,) bool: each episode so far meets its task's success rule (mjquad.envs.tasks)."""
+        ok = ~self.failed
+        kind = self.spec.success
+        if kind == "position":
+            return ok & (self.err <= POSITION_TOLERANCE)
+        if kind == "tracking":
+            return ok & (self.err_sum / np.maximum(self.k, 1) <= TRACKING_TOLERANCE)
+        tilt = np.arccos(np.clip(np.cos(self.X[:, S.PHI]) * np.cos(self.X[:, S.THETA]), -1.0, 1.0))
+        rates = np.linalg.norm(self._body_rates(self.X), axis=1)
+        return ok & (tilt <= LEVEL_TOLERANCE) & (rates <= RATE_TOLERANCE)
