@@ -20,7 +20,7 @@ def _main(argv) -> int:
     p = ArgumentParser(prog="bench.py", description="Performance figures as ratios measured in one run.")
     p.add_argument("--json", type=path_arg, help="write the figures to this JSON file")
     p.add_argument("--quick", action="store_true", help="fewer repeats, shorter runs")
-    p.add_argument("--only", help="comma-separated sections (closed_loop,fuzzy,ga,render)")
+    p.add_argument("--only", help="comma-separated sections (closed_loop,fuzzy,ga,render,env)")
     a = p.parse_args(argv)
     sections = bench.SECTIONS
     only = sections if not a.only else {k: sections[k] for k in a.only.split(",") if k in sections}

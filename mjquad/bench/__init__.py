@@ -51,5 +51,10 @@ def _render(quick: bool) -> dict:
     return render_bench(quick=quick)
 
 
+def _env(quick: bool) -> dict:
+    from mjquad.bench.envs import env_bench
+    return env_bench(steps=200 if quick else 500, vector_steps=30 if quick else 100, repeats=1 if quick else 3)
+
+
 #: The sections of scripts/bench.py, in order.
-SECTIONS = {"closed_loop": _closed_loop, "fuzzy": _fuzzy, "ga": _ga, "render": _render}
+SECTIONS = {"closed_loop": _closed_loop, "fuzzy": _fuzzy, "ga": _ga, "render": _render, "env": _env}

@@ -35,6 +35,7 @@ class RotorAction:
     """a (N, 4) -> w = (a + 1) / 2 w_max -> rotor speeds sqrt(w)."""
 
     name = "rotors"
+    constant = True        # the speeds depend on the action only (not on the measured state)
 
     def __init__(self, mixer: Mixer, n: int, inner_dt: float):
         self.mixer = mixer
@@ -59,6 +60,7 @@ class WrenchAction:
     """a (N, 4) -> body wrench (scaled by the rotors' limits) -> Mixer.mix (saturation) -> rotor speeds."""
 
     name = "wrench"
+    constant = True
 
     def __init__(self, mixer: Mixer, n: int, inner_dt: float):
         self.mixer = mixer
@@ -93,6 +95,7 @@ class AttitudeAction(WrenchAction):
     """a (N, 4) -> [T, phi_d, theta_d, r_d] -> the back-stepping attitude channels -> mixed wrench."""
 
     name = "attitude"
+    constant = False
     yaw_gain = 4.0     # 1/s, the expert's heading loop: r_d = psi_ref' + yaw_gain wrap(psi_ref - psi)
 
     def __init__(self, mixer: Mixer, n: int, inner_dt: float):

@@ -12,6 +12,7 @@ and the reward (:mod:`mjquad.envs.tasks`) are evaluated on the true state.
 """
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 from dm_control.utils import rewards
 
@@ -109,6 +110,7 @@ class Fleet:
         self._rows = np.arange(N)
         self.weights = np.asarray(self.spec.weights, dtype=float)
         self.seeds = np.zeros(N, dtype=np.int64)
+        self._true: tuple | None = None
 
     # --- episodes -------------------------------------------------------------------------------------
     def hover_action(self) -> np.ndarray:
@@ -160,6 +162,7 @@ class Fleet:
         self.reward[mask] = 0.0
         self.err_sum[mask] = 0.0
         self.plant.read_state(self.X)
+        self._true = None
         self.err[mask] = self._position_error()[mask]
         self.action_map.reset(mask, self.measured_state())
 
@@ -179,6 +182,12 @@ class Fleet:
     def advance(self) -> None:
         """One agent step of every vehicle (module docstring); then the failure rules and the reward."""
         plant, rows = self.plant, self._rows
+        if self.action_map.constant and self.wind is None and not self.delay.any():
+            # the speeds do not change over the agent's period: one hold, the same arithmetic as inner ones
+            plant.read_state(self.X)
+            plant.step(self.action_map.speeds(self.action, self.X), self.n_sub)
+            self._after_step()
+            return
         for j in range(self.inner):
             kin = np.minimum(self.k * self.inner + j, self.steps * self.inner)
             plant.read_state(self.X)
@@ -191,21 +200,25 @@ class Fleet:
             if self.wind is not None:
                 plant.apply_force(self.wind[rows, kin])
             plant.step(om, self.n_inner)
+        self._after_step()
+
+    def _after_step(self) -> None:
+        plant, rows = self.plant, self._rows
         self.k += 1
         plant.read_state(self.X)
         k = np.minimum(self.k, self.steps)
         _check(self.X, self.refs[rows, k, 3, 0], self.limits, self.codes, self.values)
         self.err = self._position_error()
         self.err_sum += self.err
-        R = S.rotation(self.X[:, S.PHI], self.X[:, S.THETA], self.X[:, S.PSI])
-        rates = np.linalg.norm(self._body_rates(self.X), axis=1)
+        R, omega, q = self._true = self._attitude(self.X)      # what observation() reuses while the measured state is the true one
+        rates = np.linalg.norm(omega, axis=1)
         smooth = np.mean(np.abs(self.action - self.previous), axis=1)
         w = self.weights
         r = (w[0] * rewards.tolerance(self.err, (0.0, 0.05), margin=1.0)
              + w[1] * 0.5 * (1.0 + R[:, 2, 2])
              + w[2] * rewards.tolerance(rates, (0.0, 0.1), margin=3.0)
              + w[3] * rewards.tolerance(smooth, (0.0, 0.05), margin=1.0))
-        self.reward = np.where(self.codes != 0, -CRASH_PENALTY, np.nan_to_num(r))
+        self.reward = np.where(self.codes != 0, -CRASH_PENALTY, r)   # a NaN state is a failure
 
     # --- what the agent sees ------------------------------------------------------------------------
     def _position_error(self) -> np.ndarray:
@@ -213,10 +226,15 @@ class Fleet:
         return np.linalg.norm(self.X[:, _POS] - ref[:, _REF_POS, 0], axis=1)
 
     @staticmethod
-    def _body_rates(X: np.ndarray) -> np.ndarray:
-        """Body rates omega = W eta_dot (N, 3), rad/s."""
-        W = S.euler_rate_matrix(X[:, S.PHI], X[:, S.THETA])
-        return np.einsum("nij,nj->ni", W, X[:, [S.DPHI, S.DTHETA, S.DPSI]])
+    def _attitude(X: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(R (N, 3, 3) body-to-world, omega (N, 3) body rates rad/s, q (N, 4) quaternion) of states X (N, 12),
+        through the state module's conversion and MuJoCo's quaternion-to-matrix."""
+        qpos, qvel = S.to_mujoco(X)
+        R = np.empty((len(X), 9))
+        for i in range(len(X)):
+            mujoco.mju_quat2Mat(R[i], qpos[i, 3:7])
+        return R.reshape(-1, 3, 3), qvel[:, 3:6], qpos[:, 3:7]
+
 
     def measured_state(self) -> np.ndarray:
         """(N, 12) the state as measured now: the true state plus the episode's sensor noise."""
@@ -249,11 +267,9 @@ class Fleet:
         ref = self.refs[self._rows, k]
         pos = X[:, _POS]
         obs = {"position_error": pos - ref[:, _REF_POS, 0], "velocity": X[:, _VEL]}
-        if self.orientation == "matrix":
-            obs["orientation"] = S.rotation(X[:, S.PHI], X[:, S.THETA], X[:, S.PSI]).reshape(self.n, 9)
-        else:
-            obs["orientation"] = S.to_mujoco(X)[0][:, 3:7]
-        obs["body_rates"] = self._body_rates(X)
+        R, omega, q = self._true if (self.noise is None and self._true is not None) else self._attitude(X)
+        obs["orientation"] = R.reshape(self.n, 9).copy() if self.orientation == "matrix" else q.copy()
+        obs["body_rates"] = omega.copy()
         obs["previous_action"] = self.action.copy()
         if len(self.lead):
             ahead = self.refs[self._rows[:, None], k[:, None] + self.lead[None, :]]      # (N, L, 6, 3)
@@ -286,5 +302,5 @@ class Fleet:
         if kind == "tracking":
             return ok & (self.err_sum / np.maximum(self.k, 1) <= TRACKING_TOLERANCE)
         tilt = np.arccos(np.clip(np.cos(self.X[:, S.PHI]) * np.cos(self.X[:, S.THETA]), -1.0, 1.0))
-        rates = np.linalg.norm(self._body_rates(self.X), axis=1)
+        rates = np.linalg.norm(self._attitude(self.X)[1], axis=1)
         return ok & (tilt <= LEVEL_TOLERANCE) & (rates <= RATE_TOLERANCE)
