@@ -215,7 +215,7 @@ class Fleet:
         smooth = np.mean(np.abs(self.action - self.previous), axis=1)
         w = self.weights
         r = (w[0] * rewards.tolerance(self.err, (0.0, 0.05), margin=1.0)
-             + w[1] * 0.5 * (1.0 + R[:, 2, 2])
+             + w[1] * rewards.tolerance(np.arccos(np.clip(R[:, 2, 2], -1.0, 1.0)), (0.0, 0.05), margin=1.0)
              + w[2] * rewards.tolerance(rates, (0.0, 0.1), margin=3.0)
              + w[3] * rewards.tolerance(smooth, (0.0, 0.05), margin=1.0))
         self.reward = np.where(self.codes != 0, -CRASH_PENALTY, r)   # a NaN state is a failure

@@ -20,10 +20,11 @@ recover        from (0, 0, 2) m with a random attitude tilted up to 60 deg, a ra
 **Reward** of a step (in [0, 1]; dm_control's ``rewards.tolerance``, Gaussian, value 0.1 at the margin),
 from the true state after the step::
 
-    r = w_p tol(|p - p_ref|; 0.05 m, margin 1 m) + w_u (1 + R_zz) / 2 + w_w tol(|omega|; 0.1 rad/s, margin 3)
-        + w_a tol(mean |a - a_prev|; 0.05, margin 1)
+    r = w_p tol(|p - p_ref|; 0.05 m, margin 1 m) + w_u tol(tilt; 0.05 rad, margin 1 rad)
+        + w_w tol(|omega|; 0.1 rad/s, margin 3 rad/s) + w_a tol(mean |a - a_prev|; 0.05, margin 1)
 
-(R_zz: the body z axis's vertical component, cos of the tilt; omega: body rates; a: the normalised action).
+(tilt = arccos R_zz, the angle between the body z axis and the vertical; omega: body rates; a: the
+normalised action).
 Weights (w_p, w_u, w_w, w_a) = (0.6, 0.2, 0.1, 0.1), and (0.2, 0.5, 0.2, 0.1) for ``recover``. A step that
 ends in a failure (the flight loop's rules, :mod:`mjquad.sim.failure`) earns ``-CRASH_PENALTY`` instead and
 ends the episode (discount 0).
