@@ -184,3 +184,25 @@ def test_vector_env_through_gymnasium_make_vec():
     assert obs["velocity"].shape == (3, 3) and v.unwrapped.num_envs == 3
     obs, r, term, trunc, _ = v.step(np.zeros((3, 4)))
     assert r.shape == (3,) and term.dtype == bool and trunc.dtype == bool
+
+
+def test_a_failure_on_the_last_step_is_terminated_in_both_gymnasium_envs():
+    """Find the step a seeded random flight crashes at, then end the episode exactly there: dm_control's
+    Environment reports the time limit (discount 1), QuadEnv and VectorEnv both say terminated."""
+    actions = np.random.default_rng(2).uniform(-1.0, 1.0, (200, 4))
+    probe = envs.QuadEnv("hover", seed=0)
+    probe.reset(seed=0)
+    k = next(i for i, a in enumerate(actions, 1) if probe.step(a)[2])
+    limit = k * probe.fleet.dt
+    single = envs.QuadEnv("hover", time_limit=limit)
+    vector = envs.VectorEnv("hover", num_envs=1, time_limit=limit)
+    dm = envs.load("hover", seed=0, time_limit=limit)
+    single.reset(seed=0)
+    vector.reset(seed=0)
+    dm.reset()
+    for a in actions[:k]:
+        s = single.step(a)
+        v = vector.step(a[None])
+        ts = dm.step(a)
+    assert s[2] and not s[3] and v[2][0] and not v[3][0] and s[1] == v[1][0] == ts.reward
+    assert ts.last() and ts.discount == 1.0

@@ -2,7 +2,8 @@
 
 ``QuadEnv`` wraps the dm_env environment of :func:`mjquad.envs.load`: the spaces come from its specs (a
 ``Dict`` of float64 ``Box`` observations, a ``Box(-1, 1, (4,))`` action), ``terminated`` is a failure
-(discount 0), ``truncated`` the time limit; ``reset(seed=s)`` reseeds the task (episode e after it draws from
+(discount 0; also on the last step of the time limit, where dm_control reports the limit), ``truncated``
+the time limit otherwise; ``reset(seed=s)`` reseeds the task (episode e after it draws from
 ``episode_seed(s, e)``), ``reset()`` goes on to the next episode. ``info``: ``time`` (s), ``success`` (the
 task's rule, so far), ``status`` ("ok" | "diverged" | "crashed") and ``reason``.
 
@@ -71,7 +72,9 @@ class QuadEnv(gymnasium.Env):
 
     def step(self, action):
         ts = self.env.step(np.asarray(action, dtype=np.float64))
-        terminated = bool(ts.last() and ts.discount == 0.0)
+        # a failure on the time limit's last step is terminated too (dm_control's Environment reports the
+        # limit, discount 1, there): the same rule as the vector environment's
+        terminated = bool(ts.last() and self.fleet.failed[0])
         truncated = bool(ts.last() and not terminated)
         return dict(ts.observation), float(ts.reward), terminated, truncated, self._info()
 
