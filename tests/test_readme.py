@@ -1,6 +1,6 @@
 """The README's Python examples run as written and fly: the built-in controller and the plain-numpy
 controller of the contract section (helix position RMS under 5 cm, every metric of the tracked channels
-present)."""
+present), and the Environments example (the expert's hover episode succeeds)."""
 import re
 from pathlib import Path
 
@@ -18,6 +18,10 @@ def test_the_readme_has_both_examples():
 def test_readme_python_example_runs(capsys, i):
     namespace = {}
     exec(compile(BLOCKS[i], f"README.md block {i}", "exec"), namespace)  # noqa: S102 - the README's own code
+    if "from mjquad import envs" in BLOCKS[i]:    # the Environments example: the expert's episode, to its end
+        assert namespace["ts"].last() and namespace["env"].task.success
+        assert namespace["g"].unwrapped.fleet.spec.name == "track-helix" and namespace["v"].num_envs == 64
+        return
     status, rms = capsys.readouterr().out.split("#")[0].split()
     assert status == "ok" and float(rms) < 0.05
     log = namespace["log"]
