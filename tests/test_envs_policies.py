@@ -101,6 +101,14 @@ def test_expert_beats_random_by_half_the_best_return(task, action):
     assert r["success_rate"] == 0.0
 
 
+@pytest.mark.parametrize("model", ["xframe.xml", "crazyflie.xml"])
+@pytest.mark.parametrize("task, action", [("track-figure8", "attitude"), ("recover", "rotors")])
+def test_the_expert_flies_the_other_airframes(model, task, action):
+    env = envs.load(task, model=AIRFRAMES / model, action=action, seed=1, time_limit=3.0)
+    e = evaluate(env, "expert", episodes=1, seed=1)
+    assert e["success_rate"] == 1.0 and e["mean_return"] > 0.8 * env.physics.fleet.steps, e
+
+
 # -------------------------------------------------------------------------------------- randomisation
 def test_draws_are_the_robustness_studys():
     for s in (0, 7):
