@@ -38,7 +38,7 @@ class ExpertPolicy:
     def __init__(self, env):
         self.fleet = fleet = fleet_of(env)
         self.controllers = [BacksteppingController(fleet.params) for _ in range(fleet.n)]
-        self.seen = np.full((fleet.n, 2), -1, dtype=np.int64)      # (seed, start step) of the episode followed
+        self.seen = np.full(fleet.n, -1, dtype=np.int64)      # the episode seed each controller follows
         self.batched = _batched(env)
 
     def __call__(self, observation=None) -> np.ndarray:
@@ -48,9 +48,9 @@ class ExpertPolicy:
         att = np.empty((f.n, 2, 3))
         speeds = f.plant.rotor_speeds.reshape(f.n, 4)
         for i, c in enumerate(self.controllers):
-            if f.k[i] == 0 or self.seen[i, 0] != f.seeds[i]:
+            if f.k[i] == 0 or self.seen[i] != f.seeds[i]:      # a new episode: start the controller afresh
                 c.reset(1, dt=f.dt, position_loop=True)
-                self.seen[i, 0] = f.seeds[i]
+                self.seen[i] = f.seeds[i]
             else:
                 c.observe(Applied(0.0, speeds[i:i + 1], f.mixer.wrench(speeds[i:i + 1]), np.zeros(1, bool)))
             cmd = c.compute(float(f.time[i]), X[i:i + 1], ref[i:i + 1])
