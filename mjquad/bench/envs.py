@@ -2,32 +2,33 @@
 (N vehicles in one model), each against a bare mj_step loop on the same model in the same run.
 
 Both fly ``hover`` with the ``rotors`` action held at the hover command from the nominal start (no episode
-ends, so no reset is timed), agent at 100 Hz over the default model's 1 kHz physics.
+ends, so no reset is timed), agent at 100 Hz over the model's physics (1 kHz for the default vehicle).
 """
 from __future__ import annotations
 
 import mujoco
 import numpy as np
 
-from mjquad.bench import _best
+from mjquad.bench import _best, reset_data
 
 
 def _bare(model: mujoco.MjModel, n_steps: int, repeats: int) -> float:
     d = mujoco.MjData(model)
 
     def run():
-        mujoco.mj_resetData(model, d)
-        d.ctrl[:] = 0.5 * model.actuator_ctrlrange[:, 1]
+        reset_data(model, d)
         for _ in range(n_steps):
             mujoco.mj_step(model, d)
     return _best(run, repeats)
 
 
-def env_bench(*, steps: int = 500, vector_steps: int = 100, n_vector: int = 64, repeats: int = 3) -> dict:
-    """steps: agent steps of the single environment per repeat; vector_steps: of the vector environment."""
+def env_bench(*, steps: int = 500, vector_steps: int = 100, n_vector: int = 64, repeats: int = 3,
+              model=None) -> dict:
+    """steps: agent steps of the single environment per repeat; vector_steps: of the vector environment;
+    model: the vehicle MJCF (None: assets/quadrotor.xml)."""
     from mjquad.envs import QuadEnv, VectorEnv
 
-    env = QuadEnv("hover", start_scale=0.0, time_limit=3600.0, seed=0)
+    env = QuadEnv("hover", model=model, start_scale=0.0, time_limit=3600.0, seed=0)
     a = env.fleet.hover_action()
     env.reset(seed=0)
     for _ in range(10):
@@ -41,7 +42,7 @@ def env_bench(*, steps: int = 500, vector_steps: int = 100, n_vector: int = 64, 
     bare = _bare(env.fleet.plant.model, steps * n_sub, repeats)
     dt = env.fleet.dt
 
-    venv = VectorEnv("hover", num_envs=n_vector, start_scale=0.0, time_limit=3600.0, seed=0)
+    venv = VectorEnv("hover", num_envs=n_vector, model=model, start_scale=0.0, time_limit=3600.0, seed=0)
     A = np.tile(a, (n_vector, 1))
     venv.reset(seed=0)
     for _ in range(5):
