@@ -62,5 +62,11 @@ def _render(quick: bool, model=None) -> dict:
     return render_bench(quick=quick, model=model)
 
 
+def _env(quick: bool, model=None) -> dict:
+    from mjquad.bench.envs import env_bench
+    return env_bench(steps=200 if quick else 500, vector_steps=30 if quick else 100, repeats=1 if quick else 3,
+                     model=model)
+
+
 #: The sections of scripts/bench.py, in order.
-SECTIONS = {"closed_loop": _closed_loop, "fuzzy": _fuzzy, "ga": _ga, "render": _render}
+SECTIONS = {"closed_loop": _closed_loop, "fuzzy": _fuzzy, "ga": _ga, "render": _render, "env": _env}
