@@ -734,7 +734,8 @@ def _gains(kind, n):
 def test_compiled_fast_path_flies_the_contract_path_bit_for_bit(scenario, tuner, n):
     opts = {"scheduler": scheduler()} if tuner == "fuzzy" else {}
     p = params()
-    plain = simulate(plant(n), BacksteppingController(p, **opts), get_scenario(scenario), duration=SHORT)
+    plain = simulate(plant(n), BacksteppingController(p, **opts), get_scenario(scenario), duration=SHORT,
+                     path="per-step")
     sub = simulate(plant(n), ContractPathBackstepping(p, **opts), get_scenario(scenario), duration=SHORT)
     assert plain.meta["path"] == "compiled"
     assert sub.meta["path"] == "contract"
@@ -746,7 +747,8 @@ def test_compiled_fast_path_flies_the_contract_path_bit_for_bit(scenario, tuner,
 def test_fast_path_with_per_vehicle_gains(tuner):
     opts = {"scheduler": scheduler()} if tuner == "fuzzy" else {}
     p, g = params(), _gains("per-vehicle", 3)
-    plain = simulate(plant(3), BacksteppingController(p, g, **opts), get_scenario("step-roll"), duration=SHORT)
+    plain = simulate(plant(3), BacksteppingController(p, g, **opts), get_scenario("step-roll"), duration=SHORT,
+                     path="per-step")
     sub = simulate(plant(3), ContractPathBackstepping(p, g, **opts), get_scenario("step-roll"), duration=SHORT)
     assert plain.meta["path"] == "compiled" and sub.meta["path"] == "contract"
     assert_logs_identical(plain, sub)
@@ -764,7 +766,7 @@ def test_every_builtin_fast_path_matches_its_contract_path(name, scenario):
     base = type(CONTROLLERS[name](p))
     sub_cls = type(f"ContractPath_{base.__name__}", (base,),
                    {"compute": lambda self, t, X, ref: super(sub_cls, self).compute(t, X, ref)})
-    plain = simulate(plant(1), CONTROLLERS[name](p), get_scenario(scenario), duration=SHORT)
+    plain = simulate(plant(1), CONTROLLERS[name](p), get_scenario(scenario), duration=SHORT, path="per-step")
     sub = simulate(plant(1), sub_cls(p), get_scenario(scenario), duration=SHORT)
     assert plain.meta["path"] == "compiled" and sub.meta["path"] == "contract"
     assert_logs_identical(plain, sub)

@@ -121,13 +121,18 @@ class CompiledController:
         """The fast step bound to this reset's arrays and the flight's mixer: step(X, ref, out). Valid until
         the next reset (simulate binds it after resetting)."""
         step = K.control_step
-        args = (self._gains, self._pv, mixer.allocation_inverse, mixer.allocation, mixer.wlim, mixer.priority,
-                self._cfg, self._Phi, self._Gam, self._table, self._sched, self._cs)
-        g, pv, ai, a, wl, pr, cfg, phi, gam, tab, sch, cs = args
+        g, pv, ai, a, wl, pr, cfg, phi, gam, tab, sch, cs = self._kernel_args(mixer)
 
         def fast(X, ref, out):
             step(X, ref, g, pv, ai, a, wl, pr, cfg, phi, gam, tab, sch, cs, out)
         return fast
+
+    def _kernel_args(self, mixer: Mixer) -> tuple:
+        """The arrays of :func:`mjquad.controllers.kernel.control_step` after X and ref, for this reset and the
+        flight's mixer: (gains, pv, Ainv, A, wlim, priority, cfg, Phi, Gam, table, sched, cs) (the fast path and
+        the C-side loop of :mod:`mjquad.sim.cloop` share them)."""
+        return (self._gains, self._pv, mixer.allocation_inverse, mixer.allocation, mixer.wlim, mixer.priority,
+                self._cfg, self._Phi, self._Gam, self._table, self._sched, self._cs)
 
     def compute(self, t: float, X: np.ndarray, ref: np.ndarray) -> Command:
         """The Command for state X (N, 12) and reference ref (N, 6, 3) at control time t (s): the body wrench

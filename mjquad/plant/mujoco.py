@@ -117,7 +117,9 @@ class MujocoPlant(_PlantBase):
             s0 = sp[0][0]
             self._spin = d.qvel.reshape(N, vs)[:, s0:s0 + 4]
         else:   # no rotor bodies: nothing spins (Jr = 0), the hinge speeds are kept in a scratch array
+            s0 = 0
             self._spin = np.zeros((N, 4))
+        self._spin_offset = int(s0)     # the first rotor hinge's dof within a vehicle's block of qvel
         self.rotor_bodies = rotors
         self._ctrl = d.ctrl.reshape(N, 4)
         self._act = d.act.reshape(N, 4) if self._lagged else self._ctrl

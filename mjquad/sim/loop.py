@@ -18,6 +18,7 @@ and at rest) and its rows after the failure are NaN.
 """
 from __future__ import annotations
 
+import contextlib
 import time as _time
 from collections.abc import Callable, Sequence
 
@@ -28,6 +29,7 @@ from mjquad.controllers.contract import Applied, Command, as_command, check_cont
 from mjquad.errors import InputError
 from mjquad.plant import hover_state
 from mjquad.plant.perturbations import Disturbance
+from mjquad.sim import cloop as _cloop
 from mjquad.sim.failure import _CODES, CODE_COMMAND, Limits, _check, _reason
 from mjquad.sim.log import FlightLog
 from mjquad.vehicle.mixer import Mixer, mix_into
@@ -184,7 +186,7 @@ MAX_LOG_ROWS = 1 << 18
 def simulate(plant, controller, reference, *, duration: float | None = None, control_rate: float = 500.0,
              initial_state: np.ndarray | None = None, position_loop=None, limits: Limits = Limits(),
              disturbance: Disturbance | None = None, mixer: Mixer | None = None, log_every: int | None = None,
-             progress: Callable[[int, int], None] | None = None) -> FlightLog:
+             progress: Callable[[int, int], None] | None = None, path: str = "auto") -> FlightLog:
     """Fly the closed loop and return its log.
 
     plant: a Plant (MujocoPlant or AnalyticPlant, N vehicles).  controller: any object of the controller
@@ -200,8 +202,17 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
     bounded on long flights; ``log.meta["log_every"]`` says which; a single flight's failure is always
     recorded as its last row).  progress: called as progress(k, n_steps) every 500 control steps.
 
+    path: "auto" flies the built-in controllers on a MujocoPlant on the C-side loop (:mod:`mjquad.sim.cloop`:
+    the whole control step inside MuJoCo's step) when it can, else per step; "c-loop" insists (InputError
+    naming the reason when it cannot); "per-step" never takes it. The flights are the same bit for bit;
+    ``log.meta["path"]`` says which flew ("c-loop", "compiled": the built-ins' compiled step called from
+    Python, "contract": any controller through its public compute) and ``log.meta["path_reason"]`` why a
+    built-in controller did not get the C-side loop (None otherwise).
+
     The reference is evaluated on the control grid in chunks of MAX_LOG_ROWS steps.
     """
+    if path not in ("auto", "c-loop", "per-step"):
+        raise InputError(f"path must be 'auto', 'c-loop' or 'per-step', got {path!r}")
     check_controller(controller)
     N = plant.n_vehicles
     refs = list(reference) if isinstance(reference, Sequence) else [reference]
@@ -262,7 +273,7 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
 
     noise, wind = disturbance.draw(t, N) if disturbance is not None else (None, None)
     delay = disturbance.delay_steps if disturbance is not None else 0
-    pending = [np.tile(plant.params.hover_speeds, (N, 1)) for _ in range(delay)]
+    pend = np.tile(plant.params.hover_speeds, (delay, N, 1)) if delay else None
     measured = np.empty((N, 12)) if noise is not None else None
     fast = _fast_path(controller)
     reset_kw = {"position_loop": position_loop} if (fast is not None or takes_keyword(controller.reset,
@@ -306,12 +317,19 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
     read_state, read_speeds = plant.read_state, plant.read_rotor_speeds
     hold = plant._bound_hold() if hasattr(plant, "_bound_hold") else plant.step   # MujocoPlant: arrays bound
     c0, c_end = 0, chunk
-    t0 = _time.perf_counter()
-    j_end = T_log
-    for k in range(T):
-        if k == c_end:                # the next chunk of the reference
-            c0, c_end = k, k + chunk
-            R = reference_chunk(c0)
+    cl, why = None, None
+    if fast is not None and path != "per-step":
+        cl = _cloop.prepare(plant, controller, mixer, N=N, rows=rows, every=every, scratch=scratch, X=X, OUT=OUT,
+                            OMA=OMA, REF=REF, R=R, noise=noise, wind=wind, codes=codes, values=values, lim=lim,
+                            pend=pend, n_sub=n_sub)
+        if isinstance(cl, str):
+            cl, why = None, cl
+    if path == "c-loop" and cl is None:
+        raise InputError(f"path='c-loop' is not possible for this flight: {why or 'not a built-in controller'}")
+
+    def per_step(k: int) -> bool:
+        """Control step k on the per-step path (hold included); True when the flight ends at k."""
+        nonlocal failed_any, j_end
         j = k if every == 1 else (k // every if k % every == 0 else scratch)
         xk = X[:, j]
         read_state(xk)
@@ -346,7 +364,7 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
                     time_log[j] = t[k]
                 n_valid[0] = j + 1
                 j_end = j + 1
-                break
+                return True
             new = (codes != 0) & (before == 0)
             if new.any():
                 k_fail[new] = k
@@ -355,19 +373,51 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
                 plant.park(new)
             if (codes != 0).all():
                 j_end = k // every + 1
-                break
+                return True
             out[codes != 0, K.OUT_OMEGA:K.OUT_OMEGA + 4] = plant.params.hover_speeds
         if k == T - 1:
-            break
+            return True
         command = out[:, K.OUT_OMEGA:K.OUT_OMEGA + 4]
-        if delay:
-            pending.append(command.copy())
-            command = pending.pop(0)
+        if delay:                     # a ring of the last `delay` commands: apply the oldest, keep this one
+            slot = k % delay
+            command, pend[slot] = pend[slot].copy(), command
         if wind is not None:
             plant.apply_force(wind[:, k])
         hold(command, n_sub)
         if progress is not None and k % 500 == 0:
             progress(k, T)
+        return False
+
+    t0 = _time.perf_counter()
+    j_end = T_log
+    k, replay_until = 0, 0
+    with contextlib.ExitStack() as stack:
+        if cl is not None and not stack.enter_context(cl.installed()):
+            cl, why = None, _cloop.BUSY
+        while True:
+            if k == c_end:            # the next chunk of the reference
+                c0, c_end = k, k + chunk
+                R = reference_chunk(c0)
+            if cl is not None and k < T - 1 and k >= replay_until:
+                k1 = min(c_end, T - 1, k + cl.chunk)
+                if progress is not None:          # stop where the per-step path reports progress
+                    k1 = min(k1, -(-k // 500) * 500 + 1)
+                saved = cl.checkpoint(failed_any, k_fail, n_valid)
+                k_next = cl.run(k, k1, R, c0, failed_any)
+                if k_next < 0:        # MuJoCo reset a bad state inside the chunk: fly it again per step
+                    failed_any = cl.rollback(saved, k_fail, n_valid)
+                    replay_until = k1
+                    continue
+                if progress is not None:
+                    for kk in range(k, k_next):
+                        if kk % 500 == 0:
+                            progress(kk, T)
+                k = k_next
+                if k == k1 and k < T - 1:
+                    continue
+            if per_step(k):
+                break
+            k += 1
     wall = _time.perf_counter() - t0
     if failed_any:   # rows after a vehicle's failure carry no information
         for i in range(N):
@@ -398,6 +448,7 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
               "hover_speed": plant.params.hover_speed,
               "hover_speeds": [float(w) for w in plant.params.hover_speeds], "n_substeps": n_sub,
               "omega_unit": plant.params.omega_unit, "actuator": plant.params.actuator,
-              "path": "compiled" if fast is not None else "contract", "log_every": every,
+              "path": "c-loop" if cl is not None else ("compiled" if fast is not None else "contract"),
+              "path_reason": why, "log_every": every,
               "control_steps": int(k_fail.max() + 1 if single and codes[0] else min(T, k + 1))})
     return log.vehicle(0) if single else log

@@ -1,0 +1,460 @@
+"""The C-side closed loop: the built-in controllers' whole control step inside MuJoCo's own step.
+
+``simulate`` flies a built-in controller on a MujocoPlant by installing one compiled hook for the run and
+advancing long chunks with ``mujoco.mj_step(m, d, nstep)``: no Python between physics steps. At the first
+physics step of every control period the hook reads the state, applies the failure rules, runs the compiled
+control step (law with the outer loop and its command filter, fuzzy schedule, mixer with saturation,
+Omega_r), writes the control sample into the log's preallocated rows, adds the flight's sensor noise, control
+delay and gust force, and sets ctrl (and act, ideal motors); at every physics step it sets the rotor hinges to
+the actual speeds. The numbers are those of the per-step path bit for bit (tests): the same compiled
+functions, in the same order, on the same arrays.
+
+Which MuJoCo hook, and why. ``mjcb_control`` runs after the velocity stage, but the rotor hinge speeds
+(the gyroscopic torque) must be set before the bias forces are computed; re-running the velocity stage from
+the control callback cost about 30 % of a physics step (measured). ``mjcb_passive`` (same signature,
+``void(const mjModel*, mjData*)``) runs inside the velocity stage after ``mj_comVel`` and before the RNE, so
+the hook sets the hinge speeds there, recomputes ``mj_comVel`` (about 3 % of a step) and writes ctrl, act
+and the applied force, which are read only later in the step. Nothing computed before the hook depends on
+the hinge speeds for the models this path accepts (:func:`unsupported` lists what it refuses).
+
+Events the hook does not handle: a vehicle that fails (a single flight ends, a batch parks the vehicle, which
+changes qpos after the position stage) makes the hook stop acting and save the integration state; simulate
+restores it and flies that control step on the per-step path, then resumes. A chunk in which MuJoCo reported
+a bad state (its automatic reset) is flown again on the per-step path from the chunk's start.
+
+Safety of a process-global hook: installed only inside :meth:`CLoop.installed` (restored in a ``finally``,
+also on exceptions and KeyboardInterrupt), only if no passive callback is installed, one flight at a time in
+a process (a second flight in another thread gets the per-step path with that reason). The hook acts only on
+the mjData of its flight and only while simulate steps it; every other mjData (a second plant, the renderer,
+dm_control physics) passes through untouched.
+"""
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import glob
+import os
+import threading
+
+import mujoco
+import numba
+import numpy as np
+from numba import types as nbt
+from numba.core import cgutils
+from numba.extending import intrinsic
+
+from mjquad.controllers import kernel as K
+from mjquad.plant.mujoco import MujocoPlant, _prepare
+from mjquad.sim.failure import _check
+from mjquad.vehicle.state import _from_mujoco
+
+# --- the context: one int64 array; slots below, then (address, 3 dims) per array --------------------------
+ACTIVE, DATA, STATUS, KSTEP, SUB, NSUB, ABORT_K, NV_, ROWS, EVERY, SCRATCH, C0 = range(12)
+REFSEP, IDEAL, LAGGED, GYRO, ROTORS, QS, VS, S0, DELAY, FAILED, NOISE, WIND, PRIORITY, NQ, NA, NU = range(12, 28)
+NVEL, NBODY, CALLS = 28, 29, 30
+_ARRAYS = ("qpos", "qvel", "act_raw", "ctrl", "warm", "xfrc", "X", "OUT", "OMA", "REF", "R", "noise", "wind",
+           "ids", "codes", "values", "lim", "pend", "meas", "cmd", "snap", "signs", "hover", "fp", "spin",
+           "tcodes", "tvals", "gains", "pv", "Ainv", "A", "wlim", "cfg", "Phi", "Gam", "table", "sched", "cs")
+(A_QPOS, A_QVEL, A_ACT, A_CTRL, A_WARM, A_XFRC, A_X, A_OUT, A_OMA, A_REF, A_R, A_NOISE, A_WIND, A_IDS, A_CODES,
+ A_VALUES, A_LIM, A_PEND, A_MEAS, A_CMD, A_SNAP, A_SIGNS, A_HOVER, A_FP, A_SPIN, A_TCODES, A_TVALS, A_GAINS, A_PV,
+ A_AINV, A_A, A_WLIM, A_CFG, A_PHI, A_GAM, A_TABLE, A_SCHED, A_CS) = range(len(_ARRAYS))
+A_BASE = 32
+CI_SIZE = A_BASE + 4 * len(_ARRAYS)
+#: Control steps per chunk of mj_step(nstep=...) (longest; shorter after a failure, see CLoop.run).
+CHUNK_MAX = 2048
+
+
+@intrinsic
+def _as_ptr(typingctx, addr):
+    """int64 address -> void*."""
+    def codegen(context, builder, signature, args):
+        return builder.inttoptr(args[0], cgutils.voidptr_t)
+    return nbt.voidptr(nbt.int64), codegen
+
+
+@intrinsic
+def _as_int(typingctx, ptr):
+    """void* -> int64 address."""
+    def codegen(context, builder, signature, args):
+        return builder.ptrtoint(args[0], cgutils.intp_t)
+    return nbt.int64(nbt.voidptr), codegen
+
+
+@numba.njit(cache=True, inline="always")
+def _f1(ci, s):
+    b = A_BASE + 4 * s
+    return numba.carray(_as_ptr(ci[b]), (ci[b + 1],), np.float64)
+
+
+@numba.njit(cache=True, inline="always")
+def _f2(ci, s):
+    b = A_BASE + 4 * s
+    return numba.carray(_as_ptr(ci[b]), (ci[b + 1], ci[b + 2]), np.float64)
+
+
+@numba.njit(cache=True, inline="always")
+def _f3(ci, s):
+    b = A_BASE + 4 * s
+    return numba.carray(_as_ptr(ci[b]), (ci[b + 1], ci[b + 2], ci[b + 3]), np.float64)
+
+
+@numba.njit(cache=True, inline="always")
+def _i1(ci, s):
+    b = A_BASE + 4 * s
+    return numba.carray(_as_ptr(ci[b]), (ci[b + 1],), np.int64)
+
+
+@numba.njit(cache=True)
+def _control(ci, qpos2, qvel2, ctrl, act, spin):
+    """The control step at ci[KSTEP] (see the module doc); False when it stops for simulate (a failure)."""
+    N, k = ci[NV_], ci[KSTEP]
+    ideal, lagged, gyro = ci[IDEAL] != 0, ci[LAGGED] != 0, ci[GYRO] != 0
+    if ideal and lagged:          # the previous hold ends with act = ctrl (MujocoPlant._bound_hold)
+        act[:, :] = ctrl
+    every = ci[EVERY]
+    j = k if every == 1 else (k // every if k % every == 0 else ci[SCRATCH])
+    X, OUT, OMA = _f3(ci, A_X), _f3(ci, A_OUT), _f3(ci, A_OMA)
+    xk = X[:, j]
+    _from_mujoco(qpos2[:, :7], qvel2[:, :6], xk)
+    codes, values = _i1(ci, A_CODES), _f1(ci, A_VALUES)
+    if ci[FAILED] != 0:
+        for n in range(N):
+            if codes[n] != 0:
+                xk[n, :] = np.nan
+    R4 = numba.carray(_as_ptr(ci[A_BASE + 4 * A_R]), (N, ci[A_BASE + 4 * A_R + 2], 6, 3), np.float64)
+    rk = R4[:, k - ci[C0]]
+    tcodes, tvals = _i1(ci, A_TCODES), _f1(ci, A_TVALS)
+    tcodes[:] = codes
+    tvals[:] = values
+    if _check(xk, rk[:, 3, 0], _f1(ci, A_LIM), tcodes, tvals):
+        for n in range(N):
+            if tcodes[n] != 0 and codes[n] == 0:      # a new failure: simulate takes this step
+                snap = _f1(ci, A_SNAP)
+                i = 0
+                xfrc = _f2(ci, A_XFRC)
+                for a in (_f1(ci, A_QPOS), _f1(ci, A_QVEL), _f1(ci, A_ACT), _f1(ci, A_CTRL), _f1(ci, A_WARM),
+                          xfrc.reshape(xfrc.size)):
+                    snap[i:i + a.size] = a
+                    i += a.size
+                ci[STATUS] = 1
+                ci[ABORT_K] = k
+                return False
+    xin = xk
+    if ci[NOISE] != 0:
+        meas = _f2(ci, A_MEAS)
+        noise = _f3(ci, A_NOISE)
+        for n in range(N):
+            for i in range(12):
+                meas[n, i] = xk[n, i] + noise[n, k, i]
+        xin = meas
+    if ci[REFSEP] != 0 and j != ci[SCRATCH]:
+        REF = numba.carray(_as_ptr(ci[A_BASE + 4 * A_REF]), (N, ci[ROWS], 6, 3), np.float64)
+        REF[:, j] = rk
+    out = OUT[:, j]
+    K.control_step(xin, rk, _f2(ci, A_GAINS), _f1(ci, A_PV), _f2(ci, A_AINV), _f2(ci, A_A), _f1(ci, A_WLIM),
+                   ci[PRIORITY] != 0, _f1(ci, A_CFG), _f2(ci, A_PHI), _f1(ci, A_GAM), _f2(ci, A_TABLE),
+                   _f1(ci, A_SCHED), _f2(ci, A_CS), out)
+    oma = OMA[:, j]
+    for n in range(N):
+        for i in range(4):
+            oma[n, i] = np.sqrt(act[n, i])
+    if ci[FAILED] != 0:
+        hover = _f1(ci, A_HOVER)
+        for n in range(N):
+            if codes[n] != 0:
+                for i in range(4):
+                    out[n, K.OUT_OMEGA + i] = hover[i]
+    cmd = _f2(ci, A_CMD)
+    for n in range(N):
+        for i in range(4):
+            cmd[n, i] = out[n, K.OUT_OMEGA + i]
+    if ci[DELAY] != 0:
+        pend = _f3(ci, A_PEND)
+        slot = k % ci[DELAY]
+        for n in range(N):
+            for i in range(4):
+                c = cmd[n, i]
+                cmd[n, i] = pend[slot, n, i]
+                pend[slot, n, i] = c
+    if ci[WIND] != 0:
+        wind, xfrc, ids = _f3(ci, A_WIND), _f2(ci, A_XFRC), _i1(ci, A_IDS)
+        for n in range(N):
+            for i in range(3):
+                xfrc[ids[n], i] = wind[n, k, i]
+    _prepare(cmd, ctrl, act, spin, _f1(ci, A_SIGNS), _f1(ci, A_FP)[0], ideal, gyro)
+    return True
+
+
+@numba.njit(cache=True)
+def _hook_body(dptr, ctx):
+    """One physics step of the flight in ci = the context at address ctx; True when the rotor hinge speeds were
+    written (the caller then recomputes mj_comVel)."""
+    ci = numba.carray(_as_ptr(ctx), (CI_SIZE,), np.int64)
+    if ci[ACTIVE] == 0 or _as_int(dptr) != ci[DATA]:
+        return False
+    if ci[STATUS] != 0:           # stopped: hold the rest of the chunk one step from the saved state
+        snap, i = _f1(ci, A_SNAP), 0
+        for a in (_f1(ci, A_QPOS), _f1(ci, A_QVEL), _f1(ci, A_ACT)):
+            a[:] = snap[i:i + a.size]
+            i += a.size
+        return False
+    ci[CALLS] += 1
+    N = ci[NV_]
+    qpos2 = _f1(ci, A_QPOS).reshape((N, ci[QS]))
+    qvel2 = _f1(ci, A_QVEL).reshape((N, ci[VS]))
+    ctrl = _f1(ci, A_CTRL).reshape((N, 4))
+    act = _f1(ci, A_ACT).reshape((N, 4)) if ci[LAGGED] != 0 else ctrl
+    s0 = ci[S0]
+    spin = qvel2[:, s0:s0 + 4] if ci[ROTORS] != 0 else _f2(ci, A_SPIN)[:, 0:4]
+    sub = ci[SUB]
+    wrote = False
+    if sub == 0:
+        if not _control(ci, qpos2, qvel2, ctrl, act, spin):
+            return False
+        wrote = True
+    elif ci[IDEAL] == 0:          # the lagged speeds move: the hinges follow at every physics step
+        _prepare(None, ctrl, act, spin, _f1(ci, A_SIGNS), 0.0, False, ci[GYRO] != 0)
+        wrote = True
+    sub += 1
+    if sub == ci[NSUB]:
+        sub = 0
+        ci[KSTEP] += 1
+    ci[SUB] = sub
+    return wrote and ci[ROTORS] != 0
+
+
+class _Hook:
+    """The process's compiled hook: a numba cfunc for ``mjcb_passive`` bound to one context array (its
+    address and that of ``mj_comVel`` are constants of the compiled code, so it is built once per process)."""
+
+    def __init__(self):
+        libs = sorted(glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco.so*")))
+        if not libs:
+            raise RuntimeError("the MuJoCo shared library was not found next to the mujoco package")
+        comvel = ctypes.CDLL(libs[0]).mj_comVel
+        comvel.argtypes, comvel.restype = [ctypes.c_void_p, ctypes.c_void_p], None
+        self.ci = np.zeros(CI_SIZE, dtype=np.int64)
+        ctx = int(self.ci.ctypes.data)
+        body = _hook_body
+
+        @numba.cfunc(nbt.void(nbt.voidptr, nbt.voidptr))
+        def hook(m, d):
+            if body(d, ctx):
+                comvel(m, d)
+        self.cfunc = hook
+        self.lock = threading.Lock()
+
+
+#: Why a flight did not get the hook that another flight of the process holds.
+BUSY = "another flight of this process is on the C-side loop (threads): this one flies per step"
+_HOOK: list = []          # the process's one _Hook (built on first use), or the reason it cannot be built
+
+
+def _hook() -> _Hook | str:
+    if not _HOOK:
+        try:
+            _HOOK.append(_Hook())
+        except Exception as exc:      # no shared library, no cfunc support: the per-step path, with why
+            _HOOK.append(f"the C-side hook could not be built ({type(exc).__name__}: {exc})")
+    return _HOOK[0]
+
+
+def unsupported(plant) -> str | None:
+    """Why a flight on ``plant`` cannot take the C-side loop (None: it can)."""
+    if not isinstance(plant, MujocoPlant):
+        return f"the plant is a {type(plant).__name__}, not a MujocoPlant"
+    cls = type(plant)
+    for name in ("read_state", "read_rotor_speeds", "park", "_bound_hold", "apply_force", "step", "_hold"):
+        if getattr(cls, name) is not getattr(MujocoPlant, name):
+            return f"{cls.__name__} overrides MujocoPlant.{name}"
+    m = plant.model
+    if plant._shifted:
+        return "the vehicle's centre of mass is off its body origin (the state's COM shift is not in the hook)"
+    if m.opt.integrator == mujoco.mjtIntegrator.mjINT_RK4:
+        return "the RK4 integrator runs the velocity stage four times a step"
+    if m.nplugin or m.ntendon or m.nflex:
+        return "the model has plugins, tendons or flexes"
+    if m.opt.density > 0 or m.opt.viscosity > 0:
+        return "the model has fluid forces (density or viscosity > 0), computed before the hook"
+    if plant.rotor_bodies:
+        N, vs = plant.n_vehicles, m.nv // plant.n_vehicles
+        s0 = plant._spin_offset
+        dofs = (np.arange(N)[:, None] * vs + s0 + np.arange(4)).ravel()
+        if np.any(m.dof_damping[dofs] != 0):
+            return "the rotor hinges have damping, computed before the hook"
+    off = [getattr(mujoco.mjtDisableBit, f, None) for f in ("mjDSBL_PASSIVE", "mjDSBL_SPRING", "mjDSBL_DAMPER")]
+    if any(f is not None and m.opt.disableflags & int(f) for f in off):
+        return "passive forces are disabled in the model (MuJoCo might not call the hook)"
+    if hasattr(mujoco.mjtEnableBit, "mjENBL_SLEEP") and m.opt.enableflags & int(mujoco.mjtEnableBit.mjENBL_SLEEP):
+        return "the model enables sleeping"
+    return None
+
+
+class CLoop:
+    """The C-side loop of one flight: the context filled from the flight's arrays (kept alive here).
+
+    Build with :func:`prepare`; then ``with loop.installed():`` and ``loop.run(k0, k1, R, c0, failed_any)``
+    flies the control steps k0..k1-1 (their holds included) and returns the first step it did not fly (k1, or
+    the step a new failure stopped it at, restored to the state before that step)."""
+
+    def __init__(self, hook: _Hook, plant, arrays: dict, ints: dict):
+        self.hook, self.plant, self.arrays = hook, plant, arrays
+        self.ci = hook.ci
+        self.ints = ints
+        self.n_sub = ints["n_sub"]
+        self.chunk = CHUNK_MAX
+        self._warn = [mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                      mujoco.mjtWarning.mjWARN_BADQACC]
+        self._spec = mujoco.mjtState.mjSTATE_INTEGRATION
+
+    def _fill(self) -> None:
+        ci, a, i = self.ci, self.arrays, self.ints
+        ci[:] = 0
+        for s, name in enumerate(_ARRAYS):
+            self._set(s, a[name])
+        for slot, key in ((DATA, "data"), (NSUB, "n_sub"), (NV_, "N"), (ROWS, "rows"), (EVERY, "every"),
+                          (SCRATCH, "scratch"), (REFSEP, "refsep"), (IDEAL, "ideal"), (LAGGED, "lagged"),
+                          (GYRO, "gyro"), (ROTORS, "rotors"), (QS, "qs"), (VS, "vs"), (S0, "s0"), (DELAY, "delay"),
+                          (NOISE, "noise"), (WIND, "wind"), (PRIORITY, "priority")):
+            ci[slot] = int(i[key])
+
+    def _set(self, s: int, arr: np.ndarray) -> None:
+        if not arr.flags.c_contiguous:
+            raise RuntimeError(f"C-loop array {_ARRAYS[s]} is not contiguous")
+        b = A_BASE + 4 * s
+        self.ci[b] = arr.ctypes.data
+        dims = arr.shape[:3] if arr.ndim <= 3 else (arr.shape[0], arr.shape[1], -1)
+        self.ci[b + 1:b + 4] = 1
+        for q, n in enumerate(dims):
+            self.ci[b + 1 + q] = n
+
+    @contextlib.contextmanager
+    def installed(self):
+        """Install the hook for the flight (yields True), or yield False when another flight of this process
+        holds it; always restore the previous passive callback, also on exceptions and KeyboardInterrupt."""
+        lock = self.hook.lock
+        if not lock.acquire(blocking=False):
+            yield False
+            return
+        previous = mujoco.get_mjcb_passive()
+        try:
+            self._fill()
+            mujoco.set_mjcb_passive(self.hook.cfunc.ctypes)
+            yield True
+        finally:
+            self.ci[ACTIVE] = 0
+            mujoco.set_mjcb_passive(previous)
+            lock.release()
+
+    def checkpoint(self, failed_any: bool, k_fail: np.ndarray, n_valid: np.ndarray) -> tuple:
+        """What a chunk changes besides the log rows it rewrites: MuJoCo's integration state, the controller
+        state, the failure arrays and the delay ring (for :meth:`rollback`)."""
+        m, d, a = self.plant.model, self.plant.data, self.arrays
+        state = np.empty(mujoco.mj_stateSize(m, self._spec))
+        mujoco.mj_getState(m, d, state, self._spec)
+        return (state, a["cs"].copy(), a["codes"].copy(), a["values"].copy(), a["pend"].copy(), k_fail.copy(),
+                n_valid.copy(), failed_any, self.warnings())
+
+    def rollback(self, saved: tuple, k_fail: np.ndarray, n_valid: np.ndarray) -> bool:
+        """Back to a checkpoint (in place); returns its failed_any."""
+        state, cs, codes, values, pend, kf, nv, failed_any, _ = saved
+        a = self.arrays
+        mujoco.mj_setState(self.plant.model, self.plant.data, state, self._spec)
+        a["cs"][:], a["codes"][:], a["values"][:], a["pend"][:] = cs, codes, values, pend
+        k_fail[:], n_valid[:] = kf, nv
+        return failed_any
+
+    def warnings(self) -> tuple:
+        d = self.plant.data
+        return tuple(int(d.warning[w].number) for w in self._warn)
+
+    def _set_warnings(self, counts) -> None:
+        d = self.plant.data
+        for w, c in zip(self._warn, counts):
+            d.warning[w].number = c
+
+    def run(self, k0: int, k1: int, R: np.ndarray, c0: int, failed_any: bool) -> int:
+        """Fly control steps k0..k1-1 in C; the first step not flown (see the class doc), or -1 when MuJoCo
+        reported a bad state inside the chunk (simulate rolls back to its checkpoint and flies it per step)."""
+        ci, plant = self.ci, self.plant
+        m, d = plant.model, plant.data
+        self.arrays["R"] = R
+        self._set(A_R, R)
+        ci[C0], ci[FAILED] = c0, int(failed_any)
+        ci[KSTEP], ci[SUB], ci[STATUS], ci[CALLS] = k0, 0, 0, 0
+        t_start = d.time
+        # MuJoCo counts a bad state it resets (and its reset clears the counts): counted from 0 over the chunk
+        warned = self.warnings()
+        self._set_warnings((0, 0, 0))
+        n = (k1 - k0) * self.n_sub
+        ci[ACTIVE] = 1
+        try:
+            mujoco.mj_step(m, d, n)
+        finally:
+            ci[ACTIVE] = 0
+            reset = any(self.warnings())
+            self._set_warnings(warned)
+        if reset:
+            return -1
+        if ci[STATUS] == 1:
+            k = int(ci[ABORT_K])
+            self._restore(t_start, (k - k0) * self.n_sub)
+            self.chunk = max(16, self.chunk // 8)        # failures come in bursts: waste less on the next
+        else:
+            k = k1
+            if ci[KSTEP] != k1 or ci[CALLS] != n:
+                raise RuntimeError(f"the C-side hook ran {ci[CALLS]} of {n} physics steps")
+            self.chunk = min(CHUNK_MAX, 2 * self.chunk)
+        if self.ints["ideal"] and self.ints["lagged"]:
+            plant._act[:] = plant._ctrl
+        return k
+
+    def _restore(self, t_start: float, steps: int) -> None:
+        d, snap = self.plant.data, self.arrays["snap"]
+        i = 0
+        for a in (d.qpos, d.qvel, d.act, d.ctrl, d.qacc_warmstart, d.xfrc_applied.reshape(-1)):
+            a[:] = snap[i:i + a.size].reshape(a.shape)
+            i += a.size
+        t, h = t_start, self.plant.model.opt.timestep
+        for _ in range(steps):     # MuJoCo adds the timestep once per step: the same sum, bit for bit
+            t += h
+        d.time = t
+
+
+def prepare(plant, controller, mixer, *, N: int, rows: int, every: int, scratch: int, X, OUT, OMA, REF, R,
+            noise, wind, codes, values, lim, pend, n_sub: int) -> CLoop | str:
+    """The flight's C-side loop, or the reason it cannot fly on it (a string)."""
+    why = unsupported(plant)
+    if why is not None:
+        return why
+    hook = _hook()
+    if isinstance(hook, str):
+        return hook
+    if hook.lock.locked():
+        return BUSY
+    if mujoco.get_mjcb_passive() is not None:
+        return "a MuJoCo passive-force callback is already installed (mujoco.get_mjcb_passive())"
+    d, m = plant.data, plant.model
+    gains, pv, Ainv, A, wlim, priority, cfg, Phi, Gam, table, sched, cs = controller._kernel_args(mixer)
+    c = np.ascontiguousarray
+    size = m.nq + 2 * m.nv + m.na + m.nu + m.nbody * 6
+    arrays = dict(
+        qpos=d.qpos, qvel=d.qvel, act_raw=d.act, ctrl=d.ctrl, warm=d.qacc_warmstart, xfrc=d.xfrc_applied,
+        X=X, OUT=OUT, OMA=OMA, REF=REF, R=R,
+        noise=noise if noise is not None else np.zeros((1, 1, 12)),
+        wind=wind if wind is not None else np.zeros((1, 1, 3)),
+        ids=c(plant._xfrc_ids, dtype=np.int64), codes=codes, values=values, lim=c(lim, dtype=float),
+        pend=pend if pend is not None else np.zeros((1, N, 4)), meas=np.empty((N, 12)), cmd=np.empty((N, 4)),
+        snap=np.empty(size), signs=c(plant._signs, dtype=float), hover=c(plant.params.hover_speeds, dtype=float),
+        fp=np.array([plant._w_max]), spin=np.zeros((N, 4)) if not plant.rotor_bodies else np.zeros((1, 4)),
+        tcodes=np.zeros(N, dtype=np.int64), tvals=np.zeros(N),
+        gains=gains, pv=pv, Ainv=Ainv, A=A, wlim=wlim, cfg=cfg, Phi=Phi, Gam=Gam, table=table, sched=sched, cs=cs)
+    for name, a in arrays.items():
+        if not (isinstance(a, np.ndarray) and a.flags.c_contiguous):
+            return f"internal: the array {name} is not contiguous"
+    ints = dict(data=d._address, n_sub=n_sub, N=N, rows=rows, every=every, scratch=scratch,
+                refsep=REF is not R, ideal=plant.ideal, lagged=plant._lagged, gyro=plant.gyro,
+                rotors=plant.rotor_bodies, qs=m.nq // N, vs=m.nv // N, s0=plant._spin_offset,
+                delay=0 if pend is None else len(pend), noise=noise is not None, wind=wind is not None,
+                priority=priority)
+    return CLoop(hook, plant, arrays, ints)
