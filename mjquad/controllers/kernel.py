@@ -31,7 +31,7 @@ import numpy as np
 
 from mjquad.controllers.position import attitude_command
 from mjquad.controllers.schedule import channel_inputs, lut_eval, smooth, smooth_rate, y_to_mu
-from mjquad.vehicle.mixer import mix_into
+from mjquad.vehicle.mixer import mix_row
 
 # controller state columns
 CS_PHI_F, CS_DPHI_F, CS_TH_F, CS_DTH_F, CS_OMEGA_R = 0, 1, 2, 3, 4
@@ -89,22 +89,27 @@ def observe_speeds(cs, om, pv):
 
 @numba.njit(cache=True)
 def control_step(X, ref, gains, pv, Ainv, A, wlim, priority, cfg, Phi, Gam, table, sched, cs, out):
-    """The fast path: control_law, then mixing (mix_into with the given allocation) and Omega_r."""
+    """The fast path: control_law, then mixing (the mixer's mix_row with the given allocation, reading and
+    writing the columns of out) and Omega_r."""
     control_law(X, ref, gains, pv, cfg, Phi, Gam, table, sched, cs, out)
-    N = X.shape[0]
-    W = np.empty((N, 4))
-    for n in range(N):
-        for i in range(4):
-            W[n, i] = out[n, OUT_U + i]
-    om = np.empty((N, 4))
-    ua = np.empty((N, 4))
-    sat = mix_into(W, Ainv, A, wlim[0], wlim[1], priority, om, ua)
-    for n in range(N):
-        for i in range(4):
-            out[n, OUT_UA + i] = ua[n, i]
-            out[n, OUT_OMEGA + i] = om[n, i]
-        out[n, OUT_SAT] = 1.0 if sat[n] else 0.0
+    om = out[:, OUT_OMEGA:OUT_OMEGA + 4]
+    w = np.empty(4)
+    for n in range(X.shape[0]):
+        sat = mix_row(out[n, OUT_U:OUT_U + 4], Ainv, A, wlim[0], wlim[1], priority, om[n],
+                      out[n, OUT_UA:OUT_UA + 4], w)
+        out[n, OUT_SAT] = 1.0 if sat else 0.0
     observe_speeds(cs, om, pv)
+
+
+@numba.njit(cache=True)
+def _channel(cs_n, col, first, fuzzy, compensate, table, e, ed, rdd, g_a, g_b, E, D, error_mode, dt, tau, form):
+    """(v, ka, kb, V) of one channel: its multiplier (fuzzy) or 1, the gains it scales, the law."""
+    mu, kdot = 1.0, 0.0
+    if fuzzy:
+        mu, kdot = _schedule(cs_n, col, first, table, e, ed, E, D, error_mode, dt, tau)
+    ka, kb = mu * g_a, mu * g_b
+    v, V = _virtual(form, ka, kb, e, ed, rdd, kdot * g_a if compensate else 0.0)
+    return v, ka, kb, V
 
 
 @numba.njit(cache=True)
@@ -116,27 +121,17 @@ def control_law(X, ref, gains, pv, cfg, Phi, Gam, table, sched, cs, out):
     wf, zf = cfg[9], cfg[10]
     m, g = pv[0], pv[1]
     a1, a2, a3, a4, a5, b1, b2, b3 = pv[2], pv[3], pv[4], pv[5], pv[6], pv[7], pv[8], pv[9]
-    N = X.shape[0]
-    U = np.empty((N, 4))
-    mu = np.ones(4)
-    kdot = np.zeros(4)
-    e = np.empty(3)
-    ed = np.empty(3)
-    rdd = np.empty(3)
-    v = np.empty(3)
-    for n in range(N):
+    arm = pv[14]
+    for n in range(X.shape[0]):
         x = X[n]
         first = cs[n, CS_INIT] < 0.5
         # errors of psi and z (their references are given)
         e_psi = _wrap(ref[n, 2, 0] - x[4])
         e_z = ref[n, 3, 0] - x[6]
-        # altitude multiplier first: the outer loop needs v4
-        if fuzzy:
-            mu[3], kdot[3] = _schedule(cs[n], CS_MU + 3, first, table, e_z, ref[n, 3, 1] - x[7], sched[3],
-                                       sched[7], error_mode, dt, tau_k)
-        ka, kb = mu[3] * gains[n, 6], mu[3] * gains[n, 7]
-        kd_a = kdot[3] * gains[n, 6] if compensate else 0.0
-        v4, V4 = _virtual(form, ka, kb, e_z, ref[n, 3, 1] - x[7], ref[n, 3, 2], kd_a)
+        # altitude first: the outer loop needs v4
+        v4, ka, kb, V4 = _channel(cs[n], CS_MU + 3, first, fuzzy, compensate, table, e_z, ref[n, 3, 1] - x[7],
+                                  ref[n, 3, 2], gains[n, 6], gains[n, 7], sched[3], sched[7], error_mode, dt, tau_k,
+                                  form)
         out[n, OUT_GAINS + 6], out[n, OUT_GAINS + 7], out[n, OUT_V + 3] = ka, kb, V4
         # attitude references: given, or from the outer loop through the command filter
         r_phi0, r_phi1, r_phi2 = ref[n, 0, 0], ref[n, 0, 1], ref[n, 0, 2]
@@ -168,26 +163,23 @@ def control_law(X, ref, gains, pv, cfg, Phi, Gam, table, sched, cs, out):
         out[n, OUT_REF + 0], out[n, OUT_REF + 1], out[n, OUT_REF + 2] = r_phi0, r_phi1, r_phi2
         out[n, OUT_REF + 3], out[n, OUT_REF + 4], out[n, OUT_REF + 5] = r_th0, r_th1, r_th2
         # roll, pitch, yaw
-        e[0], ed[0], rdd[0] = r_phi0 - x[0], r_phi1 - x[1], r_phi2
-        e[1], ed[1], rdd[1] = r_th0 - x[2], r_th1 - x[3], r_th2
-        e[2], ed[2], rdd[2] = e_psi, ref[n, 2, 1] - x[5], ref[n, 2, 2]
-        for c in range(3):
-            if fuzzy:
-                mu[c], kdot[c] = _schedule(cs[n], CS_MU + c, first, table, e[c], ed[c], sched[c], sched[4 + c],
-                                           error_mode, dt, tau_k)
-            ka, kb = mu[c] * gains[n, 2 * c], mu[c] * gains[n, 2 * c + 1]
-            kd_a = kdot[c] * gains[n, 2 * c] if compensate else 0.0
-            v[c], Vc = _virtual(form, ka, kb, e[c], ed[c], rdd[c], kd_a)
-            out[n, OUT_GAINS + 2 * c], out[n, OUT_GAINS + 2 * c + 1], out[n, OUT_V + c] = ka, kb, Vc
+        v0, ka, kb, V = _channel(cs[n], CS_MU + 0, first, fuzzy, compensate, table, r_phi0 - x[0], r_phi1 - x[1],
+                                 r_phi2, gains[n, 0], gains[n, 1], sched[0], sched[4], error_mode, dt, tau_k, form)
+        out[n, OUT_GAINS + 0], out[n, OUT_GAINS + 1], out[n, OUT_V + 0] = ka, kb, V
+        v1, ka, kb, V = _channel(cs[n], CS_MU + 1, first, fuzzy, compensate, table, r_th0 - x[2], r_th1 - x[3],
+                                 r_th2, gains[n, 2], gains[n, 3], sched[1], sched[5], error_mode, dt, tau_k, form)
+        out[n, OUT_GAINS + 2], out[n, OUT_GAINS + 3], out[n, OUT_V + 1] = ka, kb, V
+        v2, ka, kb, V = _channel(cs[n], CS_MU + 2, first, fuzzy, compensate, table, e_psi, ref[n, 2, 1] - x[5],
+                                 ref[n, 2, 2], gains[n, 4], gains[n, 5], sched[2], sched[6], error_mode, dt, tau_k,
+                                 form)
+        out[n, OUT_GAINS + 4], out[n, OUT_GAINS + 5], out[n, OUT_V + 2] = ka, kb, V
         Wr = cs[n, CS_OMEGA_R]
-        U[n, 1] = (v[0] - a1 * x[3] * x[5] + a2 * x[3] * Wr) / b1
-        U[n, 2] = (v[1] - a3 * x[1] * x[5] - a4 * x[1] * Wr) / b2
-        U[n, 3] = (v[2] - a5 * x[1] * x[3]) / b3
-        U[n, 0] = m * (g + v4) / max(np.cos(x[0]) * np.cos(x[2]), min_cos)
+        U1 = (v0 - a1 * x[3] * x[5] + a2 * x[3] * Wr) / b1
+        U2 = (v1 - a3 * x[1] * x[5] - a4 * x[1] * Wr) / b2
+        U3 = (v2 - a5 * x[1] * x[3]) / b3
+        U0 = m * (g + v4) / max(np.cos(x[0]) * np.cos(x[2]), min_cos)
         cs[n, CS_INIT] = 1.0
-    arm = pv[14]
-    for n in range(N):
-        out[n, OUT_U + 0] = U[n, 0]
-        out[n, OUT_U + 1] = arm * U[n, 1]
-        out[n, OUT_U + 2] = arm * U[n, 2]
-        out[n, OUT_U + 3] = U[n, 3]
+        out[n, OUT_U + 0] = U0
+        out[n, OUT_U + 1] = arm * U1
+        out[n, OUT_U + 2] = arm * U2
+        out[n, OUT_U + 3] = U3

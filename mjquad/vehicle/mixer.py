@@ -88,6 +88,43 @@ def _max_scale(base, extra, lo, hi):
 
 
 @numba.njit(cache=True)
+def mix_row(U, Minv, M, w_lo, w_hi, priority, omegas, applied, w):
+    """Mix one vehicle: U (4,) -> omegas (4,) rad/s and applied U (4,); w: (4,) scratch. Returns whether a
+    rotor was clipped (or, in the priority mode, a term scaled down)."""
+    sat = False
+    if priority:
+        base = np.empty(4)
+        yaw = np.empty(4)
+        att = np.empty(4)
+        for i in range(4):
+            base[i] = Minv[i, 0] * U[0]
+            yaw[i] = Minv[i, 3] * U[3]
+            att[i] = Minv[i, 1] * U[1] + Minv[i, 2] * U[2]
+        alpha = _max_scale(base, yaw, w_lo, w_hi)
+        for i in range(4):
+            base[i] += alpha * yaw[i]
+        beta = _max_scale(base, att, w_lo, w_hi)
+        for i in range(4):
+            w[i] = base[i] + beta * att[i]
+        if alpha < 1.0 or beta < 1.0:
+            sat = True
+    else:
+        for i in range(4):
+            w[i] = Minv[i, 0] * U[0] + Minv[i, 1] * U[1] + Minv[i, 2] * U[2] + Minv[i, 3] * U[3]
+    for i in range(4):
+        if w[i] < w_lo:
+            w[i] = w_lo
+            sat = True
+        elif w[i] > w_hi:
+            w[i] = w_hi
+            sat = True
+        omegas[i] = np.sqrt(w[i])
+    for j in range(4):
+        applied[j] = M[j, 0] * w[0] + M[j, 1] * w[1] + M[j, 2] * w[2] + M[j, 3] * w[3]
+    return sat
+
+
+@numba.njit(cache=True)
 def mix_into(U, Minv, M, w_lo, w_hi, priority, omegas, applied):
     """Mix a batch: U (N, 4) -> omegas (N, 4) rad/s and applied U (N, 4). Returns saturated flags (N,).
 
@@ -97,35 +134,7 @@ def mix_into(U, Minv, M, w_lo, w_hi, priority, omegas, applied):
     sat = np.zeros(n, dtype=np.bool_)
     w = np.empty(4)
     for k in range(n):
-        if priority:
-            base = np.empty(4)
-            yaw = np.empty(4)
-            att = np.empty(4)
-            for i in range(4):
-                base[i] = Minv[i, 0] * U[k, 0]
-                yaw[i] = Minv[i, 3] * U[k, 3]
-                att[i] = Minv[i, 1] * U[k, 1] + Minv[i, 2] * U[k, 2]
-            alpha = _max_scale(base, yaw, w_lo, w_hi)
-            for i in range(4):
-                base[i] += alpha * yaw[i]
-            beta = _max_scale(base, att, w_lo, w_hi)
-            for i in range(4):
-                w[i] = base[i] + beta * att[i]
-            if alpha < 1.0 or beta < 1.0:
-                sat[k] = True
-        else:
-            for i in range(4):
-                w[i] = Minv[i, 0] * U[k, 0] + Minv[i, 1] * U[k, 1] + Minv[i, 2] * U[k, 2] + Minv[i, 3] * U[k, 3]
-        for i in range(4):
-            if w[i] < w_lo:
-                w[i] = w_lo
-                sat[k] = True
-            elif w[i] > w_hi:
-                w[i] = w_hi
-                sat[k] = True
-            omegas[k, i] = np.sqrt(w[i])
-        for j in range(4):
-            applied[k, j] = M[j, 0] * w[0] + M[j, 1] * w[1] + M[j, 2] * w[2] + M[j, 3] * w[3]
+        sat[k] = mix_row(U[k], Minv, M, w_lo, w_hi, priority, omegas[k], applied[k], w)
     return sat
 
 
