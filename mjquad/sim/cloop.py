@@ -51,7 +51,7 @@ from mjquad.vehicle.state import _from_mujoco
 # --- the context: one int64 array; slots below, then (address, 3 dims) per array --------------------------
 ACTIVE, DATA, STATUS, KSTEP, SUB, NSUB, ABORT_K, NV_, ROWS, EVERY, SCRATCH, C0 = range(12)
 REFSEP, IDEAL, LAGGED, GYRO, ROTORS, QS, VS, S0, DELAY, FAILED, NOISE, WIND, PRIORITY, NQ, NA, NU = range(12, 28)
-NVEL, NBODY, CALLS = 28, 29, 30
+KSTOP, CALLS = 28, 30
 _ARRAYS = ("qpos", "qvel", "act_raw", "ctrl", "warm", "xfrc", "X", "OUT", "OMA", "REF", "R", "noise", "wind",
            "ids", "codes", "values", "lim", "pend", "meas", "cmd", "snap", "signs", "hover", "fp", "spin",
            "tcodes", "tvals", "gains", "pv", "Ainv", "A", "wlim", "cfg", "Phi", "Gam", "table", "sched", "cs")
@@ -185,7 +185,6 @@ def _control(ci, qpos2, qvel2, ctrl, act, spin):
     return True
 
 
-@numba.njit(cache=True)
 def _hook_body(dptr, ctx):
     """One physics step of the flight in ci = the context at address ctx; True when the rotor hinge speeds were
     written (the caller then recomputes mj_comVel)."""
@@ -199,6 +198,8 @@ def _hook_body(dptr, ctx):
             i += a.size
         return False
     ci[CALLS] += 1
+    if ci[KSTEP] >= ci[KSTOP]:    # never past the chunk (MuJoCo's reset of a bad state runs mj_forward again)
+        return False
     N = ci[NV_]
     qpos2 = _f1(ci, A_QPOS).reshape((N, ci[QS]))
     qvel2 = _f1(ci, A_QVEL).reshape((N, ci[VS]))
@@ -235,7 +236,10 @@ class _Hook:
         comvel.argtypes, comvel.restype = [ctypes.c_void_p, ctypes.c_void_p], None
         self.ci = np.zeros(CI_SIZE, dtype=np.int64)
         ctx = int(self.ci.ctypes.data)
-        body = _hook_body
+        # the body is a cached C function of its own; the hook calls it through its address, so building the
+        # hook compiles a few lines, not the body again (3 s)
+        self.body = numba.cfunc(nbt.boolean(nbt.voidptr, nbt.int64), cache=True)(_hook_body)
+        body = ctypes.CFUNCTYPE(ctypes.c_bool, ctypes.c_void_p, ctypes.c_int64)(self.body.address)
 
         @numba.cfunc(nbt.void(nbt.voidptr, nbt.voidptr))
         def hook(m, d):
@@ -381,7 +385,7 @@ class CLoop:
         self.arrays["R"] = R
         self._set(A_R, R)
         ci[C0], ci[FAILED] = c0, int(failed_any)
-        ci[KSTEP], ci[SUB], ci[STATUS], ci[CALLS] = k0, 0, 0, 0
+        ci[KSTEP], ci[KSTOP], ci[SUB], ci[STATUS], ci[CALLS] = k0, k1, 0, 0, 0
         t_start = d.time
         # MuJoCo counts a bad state it resets (and its reset clears the counts): counted from 0 over the chunk
         warned = self.warnings()

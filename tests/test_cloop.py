@@ -1,0 +1,285 @@
+"""The C-side loop (mjquad.sim.cloop): the built-in controllers fly the same flights bit for bit as on the
+per-step path, and the process-global MuJoCo hook leaves everything else in the process alone."""
+from __future__ import annotations
+
+import ctypes
+import threading
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from mjquad.bench.closed_loop import CascadedPD
+from mjquad.controllers import CONTROLLERS, BacksteppingController
+from mjquad.errors import InputError
+from mjquad.plant import AnalyticPlant, MujocoPlant
+from mjquad.plant.perturbations import Disturbance, Gusts, VehicleDisturbances
+from mjquad.references import get_scenario
+from mjquad.references.scenarios import SCENARIOS
+from mjquad.sim import cloop, loop, simulate
+from mjquad.tuning.fuzzy import FuzzyGainScheduler
+from mjquad.vehicle.mixer import Mixer
+
+SHORT = 1.0
+CRAZYFLIE = Path(__file__).parent / "airframes" / "crazyflie.xml"
+ARRAYS = ("time",) + loop.FlightLog.ARRAYS
+
+
+@pytest.fixture(scope="module")
+def sched():
+    return FuzzyGainScheduler()
+
+
+def identical(a, b):
+    """Every array, the status and reason, and the counts of two logs are the same, bit for bit."""
+    for name in ARRAYS:
+        x, y = np.asarray(getattr(a, name)), np.asarray(getattr(b, name))
+        assert x.shape == y.shape, (name, x.shape, y.shape)
+        assert np.array_equal(x, y, equal_nan=x.dtype.kind == "f"), name
+    assert a.status == b.status and a.reason == b.reason
+    assert np.array_equal(a.t_fail, b.t_fail, equal_nan=True)
+    assert a.meta["control_steps"] == b.meta["control_steps"]
+    assert np.array_equal(a.meta.get("n_valid", 0), b.meta.get("n_valid", 0))
+
+
+def same_plant_state(p, q):
+    for f in ("qpos", "qvel", "act", "ctrl", "qacc_warmstart", "xfrc_applied"):
+        assert np.array_equal(getattr(p.data, f), getattr(q.data, f)), f
+    assert p.data.time == q.data.time
+
+
+def both(make_plant, make_ctrl, ref, **kw):
+    """The flight on the C-side loop and on the per-step path (fresh plants and controllers); checks them."""
+    pa, pb = make_plant(), make_plant()
+    a = simulate(pa, make_ctrl(pa.params), ref, path="c-loop", **kw)
+    b = simulate(pb, make_ctrl(pb.params), ref, path="per-step", **kw)
+    assert a.meta["path"] == "c-loop" and a.meta["path_reason"] is None
+    assert b.meta["path"] == "compiled"
+    identical(a, b)
+    same_plant_state(pa, pb)          # the plant ends where the per-step path leaves it (also after a failure)
+    return a
+
+
+# ------------------------------------------------------------------------------------------ bit for bit
+@pytest.mark.parametrize("tuner", ["fixed", "fuzzy"])
+@pytest.mark.parametrize("name", sorted(CONTROLLERS))
+def test_every_scenario_single_and_batch(name, tuner, sched):
+    kw = {"scheduler": sched} if tuner == "fuzzy" else {}
+    make = lambda p: CONTROLLERS[name](p, **kw)              # noqa: E731
+    for s in SCENARIOS:
+        both(MujocoPlant, make, get_scenario(s), duration=SHORT)
+    batch = both(lambda: MujocoPlant(n_vehicles=len(SCENARIOS)), make, [get_scenario(s) for s in SCENARIOS],
+                 duration=SHORT)
+    assert batch.state.shape[0] == len(SCENARIOS)
+
+
+def _gains(n):
+    g = np.array([6.0, 6.0, 6.0, 6.0, 3.0, 3.0, 2.0, 2.0]) * np.linspace(0.3, 2.0, n)[:, None]
+    g[1, :2] *= 60.0                  # vehicles 1 and 4 diverge early, at different times
+    g[4, 2:4] *= 25.0
+    return g
+
+
+def test_a_batch_with_failures_gusts_noise_and_delay():
+    dist = Disturbance(noise_std=0.002, gusts=Gusts(count=2, peak=0.8, length=0.2), delay_steps=2, seed=5)
+    log = both(lambda: MujocoPlant(n_vehicles=6), lambda p: BacksteppingController(p, _gains(6)),
+               get_scenario("helix"), duration=SHORT, disturbance=dist)
+    assert log.status.count("diverged") >= 2 and "ok" in log.status      # the stop-and-park branch was taken
+
+
+def test_per_vehicle_disturbances_and_fuzzy_iofl(sched):
+    dist = VehicleDisturbances([Disturbance(noise_std=0.001, seed=1), None,
+                                Disturbance(gusts=Gusts(count=1, peak=1.0, length=0.3), seed=2)])
+    both(lambda: MujocoPlant(n_vehicles=3), lambda p: CONTROLLERS["iofl"](p, scheduler=sched),
+         get_scenario("figure8"), duration=SHORT, disturbance=dist)
+
+
+def test_a_single_flight_that_fails_ends_on_the_same_row_and_plant_state():
+    log = both(MujocoPlant, lambda p: BacksteppingController(p, _gains(6)[1]), get_scenario("step-roll"),
+               duration=SHORT)
+    assert log.status == "diverged" and log.t_fail < SHORT
+
+
+@pytest.mark.parametrize("case", ["ideal", "no-gyro", "priority", "log-every", "crazyflie"])
+def test_plant_and_flight_options(case):
+    make_plant, kw = MujocoPlant, {}
+    if case == "ideal":
+        make_plant = lambda: MujocoPlant(ideal=True, n_vehicles=2)      # noqa: E731
+    elif case == "no-gyro":
+        make_plant = lambda: MujocoPlant(gyro=False)                    # noqa: E731
+    elif case == "priority":
+        kw["mixer"] = Mixer(MujocoPlant().params, priority=True)
+    elif case == "log-every":
+        kw["log_every"] = 3
+    else:
+        make_plant = lambda: MujocoPlant(CRAZYFLIE)                     # noqa: E731 (no rotor bodies, thrust)
+    both(make_plant, BacksteppingController, get_scenario("helix"), duration=SHORT, **kw)
+
+
+def test_reference_chunks_and_progress_calls(monkeypatch):
+    monkeypatch.setattr(loop, "MAX_LOG_ROWS", 96)      # several reference chunks and a log of every 3rd step
+    calls = {"c-loop": [], "per-step": []}
+    logs = {}
+    for path in calls:
+        logs[path] = simulate(MujocoPlant(), BacksteppingController(MujocoPlant().params), get_scenario("circle"),
+                              duration=2.2, path=path, progress=lambda k, n, c=calls[path]: c.append((k, n)))
+    identical(logs["c-loop"], logs["per-step"])
+    assert logs["c-loop"].meta["log_every"] > 1
+    assert calls["c-loop"] == calls["per-step"] == [(k, 1101) for k in (0, 500, 1000)]
+
+
+def test_a_state_mujoco_resets_is_flown_again_per_step(monkeypatch):
+    """A gust of 1e20 N makes MuJoCo reset the data inside a chunk (its bad-acceleration check): the chunk
+    is rolled back and flown per step, so the flight is still the per-step one."""
+    rollbacks = []
+    original = cloop.CLoop.rollback
+    monkeypatch.setattr(cloop.CLoop, "rollback", lambda self, *a: rollbacks.append(1) or original(self, *a))
+    dist = Disturbance(gusts=Gusts(count=1, peak=1e20, length=0.1), seed=0)
+    log = both(MujocoPlant, BacksteppingController, get_scenario("hover"), duration=SHORT, disturbance=dist)
+    assert log.meta["path"] == "c-loop" and len(rollbacks) == 1
+
+
+# ------------------------------------------------------------------------------------------ the paths
+def test_which_path_and_why():
+    p = MujocoPlant()
+    assert simulate(p, BacksteppingController(p.params), get_scenario("hover"), duration=0.1).meta["path"] == "c-loop"
+    user = simulate(p, CascadedPD(p.params), get_scenario("hover"), duration=0.1)
+    assert user.meta["path"] == "contract"
+    rk4 = MujocoPlant(integrator="rk4")
+    log = simulate(rk4, BacksteppingController(rk4.params), get_scenario("hover"), duration=0.1)
+    assert log.meta["path"] == "compiled" and "RK4" in log.meta["path_reason"]
+    an = AnalyticPlant()
+    assert "AnalyticPlant" in cloop.unsupported(an)
+    with pytest.raises(InputError, match="c-loop.*AnalyticPlant"):
+        simulate(an, BacksteppingController(an.params), get_scenario("hover"), duration=0.1, path="c-loop")
+    with pytest.raises(InputError, match="c-loop.*not a built-in"):
+        simulate(p, CascadedPD(p.params), get_scenario("hover"), duration=0.1, path="c-loop")
+    with pytest.raises(InputError, match="path must be"):
+        simulate(p, BacksteppingController(p.params), get_scenario("hover"), duration=0.1, path="fast")
+
+
+# ------------------------------------------------------------------------------------------ hook safety
+def test_the_hook_is_installed_only_for_the_run_and_restored_on_interrupt(monkeypatch):
+    assert mujoco.get_mjcb_passive() is None and mujoco.get_mjcb_control() is None
+    p = MujocoPlant()
+    seen = []
+
+    def progress(k, n):
+        seen.append(mujoco.get_mjcb_passive())
+        if k == 500:
+            raise KeyboardInterrupt
+    with pytest.raises(KeyboardInterrupt):
+        simulate(p, BacksteppingController(p.params), get_scenario("helix"), duration=2.0, progress=progress)
+    assert seen[0] is not None and len(seen) == 2          # installed while flying
+    assert mujoco.get_mjcb_passive() is None and mujoco.get_mjcb_control() is None
+    # released: the next flight takes the C-side loop again; an error raised mid-flight (a reference that turns
+    # NaN in its second chunk) restores it too
+    assert simulate(p, BacksteppingController(p.params), get_scenario("hover"), duration=0.1).meta["path"] == "c-loop"
+    monkeypatch.setattr(loop, "MAX_LOG_ROWS", 100)
+    hover = get_scenario("hover").reference
+
+    def turns_nan(t):
+        r = hover(t)
+        r[t > 0.5] = np.nan
+        return r
+    with pytest.raises(InputError, match="not finite"):
+        simulate(p, BacksteppingController(p.params), turns_nan, duration=1.0)
+    assert mujoco.get_mjcb_passive() is None
+    assert simulate(p, BacksteppingController(p.params), get_scenario("hover"), duration=0.1).meta["path"] == "c-loop"
+
+
+def test_a_users_passive_callback_is_kept_and_the_flight_goes_per_step():
+    calls = []
+    user_cb = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)(lambda m, d: calls.append(1))
+    mujoco.set_mjcb_passive(user_cb)
+    try:
+        p = MujocoPlant()
+        log = simulate(p, BacksteppingController(p.params), get_scenario("hover"), duration=0.1)
+        assert log.meta["path"] == "compiled" and "passive" in log.meta["path_reason"]
+        assert mujoco.get_mjcb_passive() is user_cb and len(calls) >= 100      # it ran at every step
+    finally:
+        mujoco.set_mjcb_passive(None)
+
+
+def _second_world():
+    """Things that share the process with a flight: another plant stepped by hand, dm_control physics."""
+    from dm_control import mujoco as dm_mujoco
+    other = MujocoPlant(n_vehicles=2)
+    other.reset(omegas=np.array([230.0, 220.0, 230.0, 220.0]))
+    physics = dm_mujoco.Physics.from_xml_path(str(MujocoPlant().model_path))
+    return other, physics
+
+
+def _advance(other, physics):
+    other.step(np.array([240.0, 215.0, 230.0, 225.0]), 7)
+    physics.step()
+    return other.state.copy(), other.data.qacc.copy(), physics.data.qpos.copy(), physics.data.qvel.copy()
+
+
+def test_everything_else_in_the_process_is_unaffected_during_a_flight():
+    """Inside a C-side flight (its progress callback): a second plant stepped by hand, dm_control physics,
+    a user's Python controller, a nested built-in flight (which gets the per-step path: the hook is busy)
+    and the renderer give what they give with no flight running."""
+    def work():
+        other, physics = _second_world()
+        r = [_advance(other, physics) for _ in range(3)]
+        q = MujocoPlant()
+        user = simulate(q, CascadedPD(q.params), get_scenario("circle"), duration=0.2)
+        nested = simulate(q, BacksteppingController(q.params), get_scenario("circle"), duration=0.2)
+        with mujoco.Renderer(other.model, 64, 48) as renderer:
+            renderer.update_scene(other.data)
+            pixels = renderer.render().copy()
+        return r, user, nested, pixels
+
+    alone = work()
+    during = []
+    p = MujocoPlant()
+    log = simulate(p, BacksteppingController(p.params), get_scenario("helix"), duration=1.2,
+                   progress=lambda k, n: during.append(work()) if k == 500 else None)
+    assert log.meta["path"] == "c-loop" and len(during) == 1
+    r, user, nested, pixels = during[0]
+    for x, y in zip(np.concatenate([np.ravel(a) for step in alone[0] for a in step]),
+                    np.concatenate([np.ravel(a) for step in r for a in step])):
+        assert x == y
+    identical(user, alone[1])
+    assert nested.meta["path"] == "compiled" and nested.meta["path_reason"] == cloop.BUSY
+    identical(nested, alone[2])
+    assert np.array_equal(pixels, alone[3])
+    # and the flight itself is the one flown without company
+    q = MujocoPlant()
+    identical(log, simulate(q, BacksteppingController(q.params), get_scenario("helix"), duration=1.2))
+
+
+def test_concurrent_flights_in_threads():
+    """A flight in another thread while one holds the hook flies per step (with the reason), the same flight."""
+    started, release = threading.Event(), threading.Event()
+    out = {}
+
+    def holder():
+        p = MujocoPlant()
+
+        def progress(k, n):
+            if k == 500:
+                started.set()
+                release.wait(60)
+        out["a"] = simulate(p, BacksteppingController(p.params), get_scenario("helix"), duration=1.2,
+                            progress=progress)
+
+    def other():
+        p = MujocoPlant()
+        out["b"] = simulate(p, BacksteppingController(p.params), get_scenario("circle"), duration=0.5)
+
+    t = threading.Thread(target=holder)
+    t.start()
+    assert started.wait(60)
+    u = threading.Thread(target=other)
+    u.start()
+    u.join(60)
+    release.set()
+    t.join(60)
+    assert out["a"].meta["path"] == "c-loop"
+    assert out["b"].meta["path"] == "compiled" and out["b"].meta["path_reason"] == cloop.BUSY
+    p = MujocoPlant()
+    identical(out["b"], simulate(p, BacksteppingController(p.params), get_scenario("circle"), duration=0.5))
+    assert mujoco.get_mjcb_passive() is None
