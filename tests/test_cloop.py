@@ -283,3 +283,38 @@ def test_concurrent_flights_in_threads():
     p = MujocoPlant()
     identical(out["b"], simulate(p, BacksteppingController(p.params), get_scenario("circle"), duration=0.5))
     assert mujoco.get_mjcb_passive() is None
+
+
+# ------------------------------------------------------------------------------------------ where it is used
+def test_the_ga_batch_evaluation_flies_the_c_loop_with_the_per_step_costs(monkeypatch):
+    from mjquad.controllers.gains import DEFAULT_BACKSTEPPING
+    from mjquad.tuning import cost
+    problem = cost.TuningProblem(horizon=0.4)
+    k = np.array(DEFAULT_BACKSTEPPING) * np.array([[1.0], [0.5], [30.0]])      # the last one diverges
+    ev = cost.BatchEvaluator(problem, 3)
+    c_loop = ev(k)
+    assert ev.last_path == "c-loop"
+    plain = cost.simulate
+    monkeypatch.setattr(cost, "simulate", lambda *a, **kw: plain(*a, path="per-step", **kw))
+    per_step = ev(k)
+    assert ev.last_path == "compiled"
+    assert np.array_equal(c_loop.cost, per_step.cost) and np.isfinite(c_loop.cost).all()
+    assert np.array_equal(c_loop.t_fail, per_step.t_fail, equal_nan=True)
+
+
+def test_the_study_records_the_path_of_each_flight():
+    from mjquad.controllers.gains import DEFAULT_BACKSTEPPING
+    from mjquad.study.jobs import FlightJob, Vehicle, run_job
+    veh = (Vehicle("step-roll", tuple(DEFAULT_BACKSTEPPING)), Vehicle("step-z", tuple(DEFAULT_BACKSTEPPING)))
+    for plant, path in (("default", "c-loop"), ("analytic-ideal", "compiled")):
+        res = run_job(FlightJob("t", "bs", plant, veh, duration=0.3, chunk=2))
+        assert [s["path"] for s in res.summaries] == [path, path]
+
+
+def test_fly_says_which_path_flew(tmp_path):
+    import json
+
+    from mjquad.apps.fly import main
+    assert main(["--scenario", "hover", "--duration", "0.2", "--out", str(tmp_path), "--no-video"]) == 0
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["path"] == "c-loop" and summary["path_reason"] is None

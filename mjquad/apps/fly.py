@@ -201,7 +201,8 @@ def summarize(cfg: FlightConfig, b: Built, log: FlightLog) -> dict:
     return {"status": log.status, "reason": log.reason, "duration_s": log.duration,
             "wall_time_s": log.wall_time_s,
             "realtime_factor": log.duration / log.wall_time_s if log.wall_time_s > 0 else None,
-            "config": conf, "provenance": summary_prov, "path": log.meta.get("path"), **m,
+            "config": conf, "provenance": summary_prov, "path": log.meta.get("path"),
+            "path_reason": log.meta.get("path_reason"), **m,
             "units": {"ise": "u^2 s", "iae": "u s", "itae": "u s^2", "rms": "u", "max_abs": "u",
                       "overshoot": "fraction of the step", "rise_time_s": "s", "settling_time_s": "s",
                       "u": "rad for phi, theta, psi; m for z, x, y", "effort": "rad/s (RMS rotor-speed "

@@ -1,8 +1,9 @@
-"""Closed-loop speed: whole flights per physics step against a bare mj_step loop on the same model.
+"""Closed-loop speed: whole flights per physics step against bare MuJoCo stepping of the same model.
 
-The built-in controllers (compiled fast path), the same back-stepping through the public contract path
-(the overhead of the contract itself), and a plain-numpy cascaded PD through the contract (what a user's
-controller costs).
+The built-in controllers on the C-side loop (the default; against a Python loop of single ``mj_step`` calls
+and against C-side ``mj_step(m, d, nstep=N)``, the physics floor), the same on the per-step compiled path,
+back-stepping through the public contract path (the overhead of the contract itself), and a plain-numpy
+cascaded PD through the contract (what a user's controller costs).
 """
 from __future__ import annotations
 
@@ -56,8 +57,10 @@ class _ThroughTheContract(BacksteppingController):
 
 def closed_loop(*, duration: float = 10.0, repeats: int = 3) -> dict:
     """Real-time factor of a 10 s helix on the default plant (500 Hz control, 1 kHz physics, no video), with
-    the fixed and the fuzzy tuner, the cost per physics step relative to a bare mj_step loop on the same
-    model, and the same for back-stepping through the contract path and for the plain-numpy cascaded PD."""
+    the fixed and the fuzzy tuner, the cost per physics step of the whole flight (the ``simulate`` call)
+    relative to a Python loop of bare ``mj_step`` calls on the same model (step_cost_ratio) and to C-side
+    ``mj_step(m, d, nstep=N)`` (floor_ratio), and the same for the per-step compiled path, for back-stepping
+    through the contract path and for the plain-numpy cascaded PD."""
     from mjquad.plant import MujocoPlant
     from mjquad.references import get_scenario
     from mjquad.sim import simulate
@@ -66,15 +69,20 @@ def closed_loop(*, duration: float = 10.0, repeats: int = 3) -> dict:
     plant = MujocoPlant()
     scenario = get_scenario("helix")
     out, paths = {}, {}
-    for label, ctrl in (("fixed", BacksteppingController(plant.params)),
-                        ("fuzzy", BacksteppingController(plant.params, scheduler=FuzzyGainScheduler())),
-                        ("contract", _ThroughTheContract(plant.params)),
-                        ("python", CascadedPD(plant.params))):
-        log = simulate(plant, ctrl, scenario, duration=1.0)  # compile / warm up
+    fuzzy = FuzzyGainScheduler()
+    for label, ctrl, path in (("fixed", BacksteppingController(plant.params), "auto"),
+                              ("fuzzy", BacksteppingController(plant.params, scheduler=fuzzy), "auto"),
+                              ("per_step", BacksteppingController(plant.params), "per-step"),
+                              ("per_step_fuzzy", BacksteppingController(plant.params, scheduler=fuzzy), "per-step"),
+                              ("contract", _ThroughTheContract(plant.params), "auto"),
+                              ("python", CascadedPD(plant.params), "auto")):
+        log = simulate(plant, ctrl, scenario, duration=1.0, path=path)  # compile / warm up
         paths[label] = log.meta["path"]
-        wall = _best(lambda c=ctrl: simulate(plant, c, scenario, duration=duration), repeats)
+        wall = _best(lambda c=ctrl, pa=path: simulate(plant, c, scenario, duration=duration, path=pa), repeats)
         out[label] = wall
-    if paths["contract"] != "contract" or paths["python"] != "contract" or paths["fixed"] != "compiled":
+    expect = {"fixed": "c-loop", "fuzzy": "c-loop", "per_step": "compiled", "per_step_fuzzy": "compiled",
+              "contract": "contract", "python": "contract"}
+    if paths != expect:
         raise RuntimeError(f"unexpected loop paths {paths}")
     n_steps = int(round(duration / plant.timestep))
     n_control = int(round(duration * 500.0))
@@ -86,13 +94,21 @@ def closed_loop(*, duration: float = 10.0, repeats: int = 3) -> dict:
         step = mujoco.mj_step
         for _ in range(n_steps):
             step(m, d)
+
+    def floor():
+        mujoco.mj_resetDataKeyframe(m, d, 0)
+        mujoco.mj_step(m, d, n_steps)
     bare_wall = _best(bare, repeats)
+    floor_wall = _best(floor, repeats)
     return {"rtf": duration / out["fixed"], "rtf_fuzzy": duration / out["fuzzy"],
             "rtf_python_controller": duration / out["python"],
+            "floor_ratio": out["fixed"] / floor_wall, "floor_ratio_fuzzy": out["fuzzy"] / floor_wall,
             "step_cost_ratio": out["fixed"] / bare_wall, "step_cost_ratio_fuzzy": out["fuzzy"] / bare_wall,
+            "per_step_cost_ratio": out["per_step"] / bare_wall,
+            "per_step_cost_ratio_fuzzy": out["per_step_fuzzy"] / bare_wall,
             "contract_path_cost_ratio": out["contract"] / bare_wall,
             "python_controller_cost_ratio": out["python"] / bare_wall,
-            "contract_overhead_us_per_control_step": 1e6 * (out["contract"] - out["fixed"]) / n_control,
-            "python_controller_us_per_control_step": 1e6 * (out["python"] - out["fixed"]) / n_control,
-            "bare_mj_step_us": 1e6 * bare_wall / n_steps, "loop_us_per_physics_step": 1e6 * out["fixed"] / n_steps,
-            "duration_s": duration}
+            "contract_overhead_us_per_control_step": 1e6 * (out["contract"] - out["per_step"]) / n_control,
+            "python_controller_us_per_control_step": 1e6 * (out["python"] - out["per_step"]) / n_control,
+            "bare_mj_step_us": 1e6 * bare_wall / n_steps, "floor_mj_step_us": 1e6 * floor_wall / n_steps,
+            "loop_us_per_physics_step": 1e6 * out["fixed"] / n_steps, "duration_s": duration}

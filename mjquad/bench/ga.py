@@ -72,7 +72,9 @@ def floor_ratio(*, workers: int, population: int = 40, repeats: int = 3, seed: i
     local processes, warmed up) over its physics floor: vehicle-steps x the cost of a bare ``mj_step`` of
     one single-vehicle model / workers. Vehicle-steps count the flights (population x runs x horizon /
     timestep; a failed vehicle is parked and stepped on in its batch) and the linearised holds of the cost's
-    tail (24 vehicles x one control period per run). Best of ``repeats``."""
+    tail (24 vehicles x one control period per run). Best of ``repeats``. The flights take the C-side loop
+    (``path``, checked in this process on one chunk); floor_ratio_c is the same wall time over C-side
+    ``mj_step(m, d, nstep)`` as the floor."""
     import time
 
     import mujoco
@@ -80,7 +82,7 @@ def floor_ratio(*, workers: int, population: int = 40, repeats: int = 3, seed: i
     from mjquad.bench import _best
     from mjquad.controllers.gains import DEFAULT_BACKSTEPPING
     from mjquad.plant import MujocoPlant
-    from mjquad.tuning.cost import TuningProblem, control_substeps
+    from mjquad.tuning.cost import BatchEvaluator, TuningProblem, control_substeps
     from mjquad.tuning.executor import chunk_size, evaluate_population, make_executor
 
     problem = TuningProblem()
@@ -99,6 +101,15 @@ def floor_ratio(*, workers: int, population: int = 40, repeats: int = 3, seed: i
         for _ in range(20000):
             mujoco.mj_step(m, d)
     t_step = _best(bare, repeats) / 20000
+
+    def bare_c():
+        mujoco.mj_resetDataKeyframe(m, d, 0)
+        mujoco.mj_step(m, d, 20000)
+    t_step_c = _best(bare_c, repeats) / 20000
+    ev = BatchEvaluator(problem, c)
+    ev(k[:c])
+    if ev.last_path != "c-loop":
+        raise RuntimeError(f"the GA's batches flew the {ev.last_path!r} path, not the C-side loop")
     with make_executor(workers, problem=problem, chunk=c) as ex:
         evaluate_population(k[:c * workers], problem, executor=ex, chunk=c)          # warm the workers
         walls = []
@@ -107,5 +118,6 @@ def floor_ratio(*, workers: int, population: int = 40, repeats: int = 3, seed: i
             evaluate_population(k, problem, executor=ex, chunk=c)
             walls.append(time.perf_counter() - t0)
     floor = vehicle_steps * t_step / workers
-    return {"floor_ratio": min(walls) / floor, "population_eval_s": min(walls), "physics_floor_s": floor,
+    return {"floor_ratio": min(walls) / floor, "floor_ratio_c": min(walls) / (vehicle_steps * t_step_c / workers),
+            "path": ev.last_path, "population_eval_s": min(walls), "physics_floor_s": floor,
             "vehicle_steps": int(vehicle_steps), "bare_mj_step_us": 1e6 * t_step, "floor_workers": workers}

@@ -93,10 +93,9 @@ def control_step(X, ref, gains, pv, Ainv, A, wlim, priority, cfg, Phi, Gam, tabl
     writing the columns of out) and Omega_r."""
     control_law(X, ref, gains, pv, cfg, Phi, Gam, table, sched, cs, out)
     om = out[:, OUT_OMEGA:OUT_OMEGA + 4]
-    w = np.empty(4)
     for n in range(X.shape[0]):
         sat = mix_row(out[n, OUT_U:OUT_U + 4], Ainv, A, wlim[0], wlim[1], priority, om[n],
-                      out[n, OUT_UA:OUT_UA + 4], w)
+                      out[n, OUT_UA:OUT_UA + 4])
         out[n, OUT_SAT] = 1.0 if sat else 0.0
     observe_speeds(cs, om, pv)
 

@@ -149,12 +149,14 @@ def summarize(log, scenario: str, hover_speed: float, *, detail: bool) -> dict:
 
     status, reason, t_fail (s or None); ise4: sum over (phi, theta, psi, z) of int e^2 dt (the §6 cost with
     rho_sat = 0), None if the flight failed; pos_ise: int |p_d - p|^2 dt, m^2 s; pos_max: max |p_d - p|, m;
-    final_abs: |e(T)| of the six channels; metrics: flight_metrics(log) when detail.
+    final_abs: |e(T)| of the six channels; path: the loop path that flew it (log.meta["path"]); metrics:
+    flight_metrics(log) when detail.
     """
     ok = log.status == "ok"
     t, e = log.time, log.errors
     out = {"scenario": scenario, "status": log.status, "reason": log.reason,
-           "t_fail": None if ok else float(log.t_fail), "duration_s": float(log.duration)}
+           "t_fail": None if ok else float(log.t_fail), "duration_s": float(log.duration),
+           "path": log.meta.get("path")}
     if ok and len(t) > 1:
         ise = metrics.ise(t, e)
         out.update(ise4=float(ise[:4].sum()), ise=[float(v) for v in ise],

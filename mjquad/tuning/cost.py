@@ -237,6 +237,7 @@ class BatchEvaluator:
         gains = np.repeat(padded, R, axis=0)
         log = simulate(self.plant, _controller(self.plant.params, gains), self._refs,
                        duration=self.problem.horizon, control_rate=self._rate, limits=self._limits)
+        self.last_path = log.meta["path"]          # which loop flew the batch ("c-loop" on MuJoCo)
         N = self.n_vehicles
         lead = (lambda a: a[None]) if N == 1 else (lambda a: a)   # a single vehicle's log has no batch axis
         t_fail = np.atleast_1d(log.t_fail).copy()

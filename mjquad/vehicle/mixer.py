@@ -88,40 +88,52 @@ def _max_scale(base, extra, lo, hi):
 
 
 @numba.njit(cache=True)
-def mix_row(U, Minv, M, w_lo, w_hi, priority, omegas, applied, w):
-    """Mix one vehicle: U (4,) -> omegas (4,) rad/s and applied U (4,); w: (4,) scratch. Returns whether a
-    rotor was clipped (or, in the priority mode, a term scaled down)."""
+def _priority_terms(U, Minv, w_lo, w_hi):
+    """The §3 priority mode's Omega^2 (4 values) before clipping, and whether a term was scaled down."""
+    base = np.empty(4)
+    yaw = np.empty(4)
+    att = np.empty(4)
+    for i in range(4):
+        base[i] = Minv[i, 0] * U[0]
+        yaw[i] = Minv[i, 3] * U[3]
+        att[i] = Minv[i, 1] * U[1] + Minv[i, 2] * U[2]
+    alpha = _max_scale(base, yaw, w_lo, w_hi)
+    for i in range(4):
+        base[i] += alpha * yaw[i]
+    beta = _max_scale(base, att, w_lo, w_hi)
+    return (base[0] + beta * att[0], base[1] + beta * att[1], base[2] + beta * att[2], base[3] + beta * att[3],
+            alpha < 1.0 or beta < 1.0)
+
+
+@numba.njit(cache=True, inline="always")
+def _clip(w, w_lo, w_hi):
+    if w < w_lo:
+        return w_lo, True
+    if w > w_hi:
+        return w_hi, True
+    return w, False
+
+
+@numba.njit(cache=True)
+def mix_row(U, Minv, M, w_lo, w_hi, priority, omegas, applied):
+    """Mix one vehicle: U (4,) -> omegas (4,) rad/s and applied U (4,). Returns whether a rotor was clipped
+    (or, in the priority mode, a term scaled down). Allocates nothing outside the priority mode."""
     sat = False
     if priority:
-        base = np.empty(4)
-        yaw = np.empty(4)
-        att = np.empty(4)
-        for i in range(4):
-            base[i] = Minv[i, 0] * U[0]
-            yaw[i] = Minv[i, 3] * U[3]
-            att[i] = Minv[i, 1] * U[1] + Minv[i, 2] * U[2]
-        alpha = _max_scale(base, yaw, w_lo, w_hi)
-        for i in range(4):
-            base[i] += alpha * yaw[i]
-        beta = _max_scale(base, att, w_lo, w_hi)
-        for i in range(4):
-            w[i] = base[i] + beta * att[i]
-        if alpha < 1.0 or beta < 1.0:
-            sat = True
+        w0, w1, w2, w3, sat = _priority_terms(U, Minv, w_lo, w_hi)
     else:
-        for i in range(4):
-            w[i] = Minv[i, 0] * U[0] + Minv[i, 1] * U[1] + Minv[i, 2] * U[2] + Minv[i, 3] * U[3]
-    for i in range(4):
-        if w[i] < w_lo:
-            w[i] = w_lo
-            sat = True
-        elif w[i] > w_hi:
-            w[i] = w_hi
-            sat = True
-        omegas[i] = np.sqrt(w[i])
+        w0 = Minv[0, 0] * U[0] + Minv[0, 1] * U[1] + Minv[0, 2] * U[2] + Minv[0, 3] * U[3]
+        w1 = Minv[1, 0] * U[0] + Minv[1, 1] * U[1] + Minv[1, 2] * U[2] + Minv[1, 3] * U[3]
+        w2 = Minv[2, 0] * U[0] + Minv[2, 1] * U[1] + Minv[2, 2] * U[2] + Minv[2, 3] * U[3]
+        w3 = Minv[3, 0] * U[0] + Minv[3, 1] * U[1] + Minv[3, 2] * U[2] + Minv[3, 3] * U[3]
+    w0, s0 = _clip(w0, w_lo, w_hi)
+    w1, s1 = _clip(w1, w_lo, w_hi)
+    w2, s2 = _clip(w2, w_lo, w_hi)
+    w3, s3 = _clip(w3, w_lo, w_hi)
+    omegas[0], omegas[1], omegas[2], omegas[3] = np.sqrt(w0), np.sqrt(w1), np.sqrt(w2), np.sqrt(w3)
     for j in range(4):
-        applied[j] = M[j, 0] * w[0] + M[j, 1] * w[1] + M[j, 2] * w[2] + M[j, 3] * w[3]
-    return sat
+        applied[j] = M[j, 0] * w0 + M[j, 1] * w1 + M[j, 2] * w2 + M[j, 3] * w3
+    return sat or s0 or s1 or s2 or s3
 
 
 @numba.njit(cache=True)
@@ -132,9 +144,8 @@ def mix_into(U, Minv, M, w_lo, w_hi, priority, omegas, applied):
     """
     n = U.shape[0]
     sat = np.zeros(n, dtype=np.bool_)
-    w = np.empty(4)
     for k in range(n):
-        sat[k] = mix_row(U[k], Minv, M, w_lo, w_hi, priority, omegas[k], applied[k], w)
+        sat[k] = mix_row(U[k], Minv, M, w_lo, w_hi, priority, omegas[k], applied[k])
     return sat
 
 
