@@ -40,188 +40,45 @@ import mujoco
 import numba
 import numpy as np
 from numba import types as nbt
-from numba.core import cgutils
-from numba.extending import intrinsic
 
-from mjquad.controllers import kernel as K
-from mjquad.plant.mujoco import MujocoPlant, _prepare
-from mjquad.sim.failure import _check
-from mjquad.vehicle.state import _from_mujoco
+from mjquad.plant.mujoco import MujocoPlant
+from mjquad.sim.cloop_kernel import (
+    _ARRAYS,
+    A_BASE,
+    A_R,
+    ABORT_K,
+    ACTIVE,
+    C0,
+    CALLS,
+    CI_SIZE,
+    DATA,
+    DELAY,
+    EVERY,
+    FAILED,
+    GYRO,
+    IDEAL,
+    KSTEP,
+    KSTOP,
+    LAGGED,
+    NOISE,
+    NSUB,
+    NV_,
+    PRIORITY,
+    QS,
+    REFSEP,
+    ROTORS,
+    ROWS,
+    S0,
+    SCRATCH,
+    STATUS,
+    SUB,
+    VS,
+    WIND,
+    _hook_body,
+)
 
-# --- the context: one int64 array; slots below, then (address, 3 dims) per array --------------------------
-ACTIVE, DATA, STATUS, KSTEP, SUB, NSUB, ABORT_K, NV_, ROWS, EVERY, SCRATCH, C0 = range(12)
-REFSEP, IDEAL, LAGGED, GYRO, ROTORS, QS, VS, S0, DELAY, FAILED, NOISE, WIND, PRIORITY, NQ, NA, NU = range(12, 28)
-KSTOP, CALLS = 28, 30
-_ARRAYS = ("qpos", "qvel", "act_raw", "ctrl", "warm", "xfrc", "X", "OUT", "OMA", "REF", "R", "noise", "wind",
-           "ids", "codes", "values", "lim", "pend", "meas", "cmd", "snap", "signs", "hover", "fp", "spin",
-           "tcodes", "tvals", "gains", "pv", "Ainv", "A", "wlim", "cfg", "Phi", "Gam", "table", "sched", "cs")
-(A_QPOS, A_QVEL, A_ACT, A_CTRL, A_WARM, A_XFRC, A_X, A_OUT, A_OMA, A_REF, A_R, A_NOISE, A_WIND, A_IDS, A_CODES,
- A_VALUES, A_LIM, A_PEND, A_MEAS, A_CMD, A_SNAP, A_SIGNS, A_HOVER, A_FP, A_SPIN, A_TCODES, A_TVALS, A_GAINS, A_PV,
- A_AINV, A_A, A_WLIM, A_CFG, A_PHI, A_GAM, A_TABLE, A_SCHED, A_CS) = range(len(_ARRAYS))
-A_BASE = 32
-CI_SIZE = A_BASE + 4 * len(_ARRAYS)
 #: Control steps per chunk of mj_step(nstep=...) (longest; shorter after a failure, see CLoop.run).
 CHUNK_MAX = 2048
-
-
-@intrinsic
-def _as_ptr(typingctx, addr):
-    """int64 address -> void*."""
-    def codegen(context, builder, signature, args):
-        return builder.inttoptr(args[0], cgutils.voidptr_t)
-    return nbt.voidptr(nbt.int64), codegen
-
-
-@intrinsic
-def _as_int(typingctx, ptr):
-    """void* -> int64 address."""
-    def codegen(context, builder, signature, args):
-        return builder.ptrtoint(args[0], cgutils.intp_t)
-    return nbt.int64(nbt.voidptr), codegen
-
-
-@numba.njit(cache=True, inline="always")
-def _f1(ci, s):
-    b = A_BASE + 4 * s
-    return numba.carray(_as_ptr(ci[b]), (ci[b + 1],), np.float64)
-
-
-@numba.njit(cache=True, inline="always")
-def _f2(ci, s):
-    b = A_BASE + 4 * s
-    return numba.carray(_as_ptr(ci[b]), (ci[b + 1], ci[b + 2]), np.float64)
-
-
-@numba.njit(cache=True, inline="always")
-def _f3(ci, s):
-    b = A_BASE + 4 * s
-    return numba.carray(_as_ptr(ci[b]), (ci[b + 1], ci[b + 2], ci[b + 3]), np.float64)
-
-
-@numba.njit(cache=True, inline="always")
-def _i1(ci, s):
-    b = A_BASE + 4 * s
-    return numba.carray(_as_ptr(ci[b]), (ci[b + 1],), np.int64)
-
-
-@numba.njit(cache=True)
-def _control(ci, qpos2, qvel2, ctrl, act, spin):
-    """The control step at ci[KSTEP] (see the module doc); False when it stops for simulate (a failure)."""
-    N, k = ci[NV_], ci[KSTEP]
-    ideal, lagged, gyro = ci[IDEAL] != 0, ci[LAGGED] != 0, ci[GYRO] != 0
-    if ideal and lagged:          # the previous hold ends with act = ctrl (MujocoPlant._bound_hold)
-        act[:, :] = ctrl
-    every = ci[EVERY]
-    j = k if every == 1 else (k // every if k % every == 0 else ci[SCRATCH])
-    X, OUT, OMA = _f3(ci, A_X), _f3(ci, A_OUT), _f3(ci, A_OMA)
-    xk = X[:, j]
-    _from_mujoco(qpos2[:, :7], qvel2[:, :6], xk)
-    codes, values = _i1(ci, A_CODES), _f1(ci, A_VALUES)
-    if ci[FAILED] != 0:
-        for n in range(N):
-            if codes[n] != 0:
-                xk[n, :] = np.nan
-    R4 = numba.carray(_as_ptr(ci[A_BASE + 4 * A_R]), (N, ci[A_BASE + 4 * A_R + 2], 6, 3), np.float64)
-    rk = R4[:, k - ci[C0]]
-    tcodes, tvals = _i1(ci, A_TCODES), _f1(ci, A_TVALS)
-    tcodes[:] = codes
-    tvals[:] = values
-    if _check(xk, rk[:, 3, 0], _f1(ci, A_LIM), tcodes, tvals):
-        for n in range(N):
-            if tcodes[n] != 0 and codes[n] == 0:      # a new failure: simulate takes this step
-                snap = _f1(ci, A_SNAP)
-                i = 0
-                xfrc = _f2(ci, A_XFRC)
-                for a in (_f1(ci, A_QPOS), _f1(ci, A_QVEL), _f1(ci, A_ACT), _f1(ci, A_CTRL), _f1(ci, A_WARM),
-                          xfrc.reshape(xfrc.size)):
-                    snap[i:i + a.size] = a
-                    i += a.size
-                ci[STATUS] = 1
-                ci[ABORT_K] = k
-                return False
-    xin = xk
-    if ci[NOISE] != 0:
-        meas = _f2(ci, A_MEAS)
-        noise = _f3(ci, A_NOISE)
-        for n in range(N):
-            for i in range(12):
-                meas[n, i] = xk[n, i] + noise[n, k, i]
-        xin = meas
-    if ci[REFSEP] != 0 and j != ci[SCRATCH]:
-        REF = numba.carray(_as_ptr(ci[A_BASE + 4 * A_REF]), (N, ci[ROWS], 6, 3), np.float64)
-        REF[:, j] = rk
-    out = OUT[:, j]
-    K.control_step(xin, rk, _f2(ci, A_GAINS), _f1(ci, A_PV), _f2(ci, A_AINV), _f2(ci, A_A), _f1(ci, A_WLIM),
-                   ci[PRIORITY] != 0, _f1(ci, A_CFG), _f2(ci, A_PHI), _f1(ci, A_GAM), _f2(ci, A_TABLE),
-                   _f1(ci, A_SCHED), _f2(ci, A_CS), out)
-    oma = OMA[:, j]
-    for n in range(N):
-        for i in range(4):
-            oma[n, i] = np.sqrt(act[n, i])
-    if ci[FAILED] != 0:
-        hover = _f1(ci, A_HOVER)
-        for n in range(N):
-            if codes[n] != 0:
-                for i in range(4):
-                    out[n, K.OUT_OMEGA + i] = hover[i]
-    cmd = _f2(ci, A_CMD)
-    for n in range(N):
-        for i in range(4):
-            cmd[n, i] = out[n, K.OUT_OMEGA + i]
-    if ci[DELAY] != 0:
-        pend = _f3(ci, A_PEND)
-        slot = k % ci[DELAY]
-        for n in range(N):
-            for i in range(4):
-                c = cmd[n, i]
-                cmd[n, i] = pend[slot, n, i]
-                pend[slot, n, i] = c
-    if ci[WIND] != 0:
-        wind, xfrc, ids = _f3(ci, A_WIND), _f2(ci, A_XFRC), _i1(ci, A_IDS)
-        for n in range(N):
-            for i in range(3):
-                xfrc[ids[n], i] = wind[n, k, i]
-    _prepare(cmd, ctrl, act, spin, _f1(ci, A_SIGNS), _f1(ci, A_FP)[0], ideal, gyro)
-    return True
-
-
-def _hook_body(dptr, ctx):
-    """One physics step of the flight in ci = the context at address ctx; True when the rotor hinge speeds were
-    written (the caller then recomputes mj_comVel)."""
-    ci = numba.carray(_as_ptr(ctx), (CI_SIZE,), np.int64)
-    if ci[ACTIVE] == 0 or _as_int(dptr) != ci[DATA]:
-        return False
-    if ci[STATUS] != 0:           # stopped: hold the rest of the chunk one step from the saved state
-        snap, i = _f1(ci, A_SNAP), 0
-        for a in (_f1(ci, A_QPOS), _f1(ci, A_QVEL), _f1(ci, A_ACT)):
-            a[:] = snap[i:i + a.size]
-            i += a.size
-        return False
-    ci[CALLS] += 1
-    if ci[KSTEP] >= ci[KSTOP]:    # never past the chunk (MuJoCo's reset of a bad state runs mj_forward again)
-        return False
-    N = ci[NV_]
-    qpos2 = _f1(ci, A_QPOS).reshape((N, ci[QS]))
-    qvel2 = _f1(ci, A_QVEL).reshape((N, ci[VS]))
-    ctrl = _f1(ci, A_CTRL).reshape((N, 4))
-    act = _f1(ci, A_ACT).reshape((N, 4)) if ci[LAGGED] != 0 else ctrl
-    s0 = ci[S0]
-    spin = qvel2[:, s0:s0 + 4] if ci[ROTORS] != 0 else _f2(ci, A_SPIN)[:, 0:4]
-    sub = ci[SUB]
-    wrote = False
-    if sub == 0:
-        if not _control(ci, qpos2, qvel2, ctrl, act, spin):
-            return False
-        wrote = True
-    elif ci[IDEAL] == 0:          # the lagged speeds move: the hinges follow at every physics step
-        _prepare(None, ctrl, act, spin, _f1(ci, A_SIGNS), 0.0, False, ci[GYRO] != 0)
-        wrote = True
-    sub += 1
-    if sub == ci[NSUB]:
-        sub = 0
-        ci[KSTEP] += 1
-    ci[SUB] = sub
-    return wrote and ci[ROTORS] != 0
 
 
 class _Hook:
