@@ -77,8 +77,10 @@ from mjquad.sim.cloop_kernel import (
     _hook_body,
 )
 
-#: Control steps per chunk of mj_step(nstep=...) (longest; shorter after a failure, see CLoop.run).
-CHUNK_MAX = 2048
+#: Control steps per chunk of mj_step(nstep=...): from CHUNK_MIN, doubling after each chunk flown to its end up
+#: to CHUNK_MAX, back to CHUNK_MIN after a failure stopped one (the physics after a stop is wasted; failures in
+#: a batch come at any time, so a chunk is short again right after one).
+CHUNK_MIN, CHUNK_MAX = 16, 2048
 
 
 class _Hook:
@@ -163,7 +165,7 @@ class CLoop:
         self.ci = hook.ci
         self.ints = ints
         self.n_sub = ints["n_sub"]
-        self.chunk = CHUNK_MAX
+        self.chunk = CHUNK_MIN
         self._warn = [mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
                       mujoco.mjtWarning.mjWARN_BADQACC]
         self._spec = mujoco.mjtState.mjSTATE_INTEGRATION
@@ -260,7 +262,7 @@ class CLoop:
         if ci[STATUS] == 1:
             k = int(ci[ABORT_K])
             self._restore(t_start, (k - k0) * self.n_sub)
-            self.chunk = max(16, self.chunk // 8)        # failures come in bursts: waste less on the next
+            self.chunk = CHUNK_MIN
         else:
             k = k1
             if ci[KSTEP] != k1 or ci[CALLS] != n:
