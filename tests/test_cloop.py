@@ -129,9 +129,10 @@ def test_reference_chunks_and_progress_calls(monkeypatch):
     assert calls["c-loop"] == calls["per-step"] == [(k, 1101) for k in (0, 500, 1000)]
 
 
-def test_a_state_mujoco_resets_is_flown_again_per_step(monkeypatch):
+def test_a_state_mujoco_resets_is_flown_again_per_step(monkeypatch, tmp_path):
     """A gust of 1e20 N makes MuJoCo reset the data inside a chunk (its bad-acceleration check): the chunk
     is rolled back and flown per step, so the flight is still the per-step one."""
+    monkeypatch.chdir(tmp_path)       # MuJoCo writes its warning to MUJOCO_LOG.TXT in the working folder
     rollbacks = []
     original = cloop.CLoop.rollback
     monkeypatch.setattr(cloop.CLoop, "rollback", lambda self, *a: rollbacks.append(1) or original(self, *a))
