@@ -11,10 +11,12 @@ import numpy as np
 import pytest
 
 from mjquad.bench.closed_loop import CascadedPD
-from mjquad.controllers import CONTROLLERS, BacksteppingController
+from mjquad.controllers import CONTROLLERS, BacksteppingController, IntegralBacksteppingController
+from mjquad.controllers.base import CompiledController
+from mjquad.controllers.gains import DEFAULT_BACKSTEPPING
 from mjquad.errors import InputError
 from mjquad.plant import AnalyticPlant, MujocoPlant
-from mjquad.plant.perturbations import Disturbance, Gusts, VehicleDisturbances
+from mjquad.plant.perturbations import Disturbance, Gusts, Perturbation, Perturber, VehicleDisturbances
 from mjquad.references import get_scenario
 from mjquad.references.scenarios import SCENARIOS
 from mjquad.sim import cloop, loop, simulate
@@ -62,8 +64,20 @@ def both(make_plant, make_ctrl, ref, **kw):
 
 
 # ------------------------------------------------------------------------------------------ bit for bit
+#: the compiled built-ins (the C-side loop's controllers); the numpy ones (lqr, se3) fly the contract path
+COMPILED = sorted(n for n, c in CONTROLLERS.items() if isinstance(c, type) and issubclass(c, CompiledController))
+
+
+def test_the_compiled_built_ins_and_the_contract_ones():
+    assert {"backstepping", "iofl", "integral-backstepping"} <= set(COMPILED)
+    p = MujocoPlant()
+    for name in sorted(set(CONTROLLERS) - set(COMPILED)):
+        log = simulate(p, CONTROLLERS[name](p.params), get_scenario("hover"), duration=0.1)
+        assert log.meta["path"] == "contract", name
+
+
 @pytest.mark.parametrize("tuner", ["fixed", "fuzzy"])
-@pytest.mark.parametrize("name", sorted(CONTROLLERS))
+@pytest.mark.parametrize("name", COMPILED)
 def test_every_scenario_single_and_batch(name, tuner, sched):
     kw = {"scheduler": sched} if tuner == "fuzzy" else {}
     make = lambda p: CONTROLLERS[name](p, **kw)              # noqa: E731
@@ -93,6 +107,59 @@ def test_per_vehicle_disturbances_and_fuzzy_iofl(sched):
                                 Disturbance(gusts=Gusts(count=1, peak=1.0, length=0.3), seed=2)])
     both(lambda: MujocoPlant(n_vehicles=3), lambda p: CONTROLLERS["iofl"](p, scheduler=sched),
          get_scenario("figure8"), duration=SHORT, disturbance=dist)
+
+
+def test_integral_backstepping_carries_its_integrators_bit_for_bit():
+    """Integral back-stepping with every channel's integral on, on perturbed vehicles (heavy: the integral
+    winds up to its authority clamp; weak rotor and a slower motor: the mixer saturates, freezing the
+    integrals), with noise and a control delay: the same flight as per step, integrals included."""
+    perturb = [Perturbation(mass_scale=2.0), Perturbation(thrust_scale=(1.0, 1.0, 1.0, 0.6)),
+               Perturbation(motor_tau_scale=1.5, inertia_scale=1.3), None]
+
+    def make_plant():
+        plant = MujocoPlant(n_vehicles=4)
+        Perturber(plant).apply(perturb)
+        return plant
+    ctrls = []
+
+    def make(params):
+        ki = np.tile([0.5, 0.5, 0.5, 2.0, 0.5, 0.5], (4, 1))
+        ki[0, 3] = 10.0               # the heavy one reaches its clamp within the flight (chi grows <= band/s)
+        k = np.tile(DEFAULT_BACKSTEPPING, (4, 1))
+        k[2] *= 3.0                   # the roll step saturates rotors (the integrals freeze)
+        ctrls.append(IntegralBacksteppingController(params, k, integral_gains=ki))
+        return ctrls[-1]
+    dist = Disturbance(noise_std=0.001, delay_steps=1, seed=3)
+    log = both(make_plant, make, [get_scenario(s) for s in ("step-z", "helix", "step-roll", "figure8")],
+               duration=2.0, disturbance=dist)
+    c_loop, per_step = ctrls
+    assert np.array_equal(c_loop.integrals, per_step.integrals)
+    k8 = DEFAULT_BACKSTEPPING[7]
+    assert 10.0 * k8 * c_loop.integrals[0, 3] == pytest.approx(c_loop.integral_limits[3], rel=1e-12)  # clamped
+    assert log.saturated[2].sum() > 10 and np.all(c_loop.integrals[:, 3] != 0.0)
+
+
+def test_the_robust_cost_flies_the_c_loop_with_the_per_step_costs(monkeypatch):
+    """The robust GA cost's batches (perturbed plants, the delayed group) on the C-side loop score what they
+    score per step."""
+    from mjquad.tuning import cost, robust
+    problem = robust.RobustProblem(base=cost.TuningProblem(horizon=0.4))
+    k = np.array(DEFAULT_BACKSTEPPING) * np.array([[1.0], [0.5]])
+    paths = []
+    plain = robust.simulate
+
+    def spy(*a, **kw):
+        log = plain(*a, **kw)
+        paths.append(log.meta["path"])
+        return log
+    monkeypatch.setattr(robust, "simulate", spy)
+    c_loop = robust.RobustEvaluator(problem, 2)(k)
+    assert set(paths) == {"c-loop"} and len(paths) >= 2           # one batch per control delay
+    monkeypatch.setattr(robust, "simulate", lambda *a, **kw: spy(*a, path="per-step", **kw))
+    paths.clear()
+    per_step = robust.RobustEvaluator(problem, 2)(k)
+    assert set(paths) == {"compiled"}
+    assert np.array_equal(c_loop.cost, per_step.cost) and np.isfinite(c_loop.cost).all()
 
 
 def test_a_single_flight_that_fails_ends_on_the_same_row_and_plant_state():
@@ -288,7 +355,6 @@ def test_concurrent_flights_in_threads():
 
 # ------------------------------------------------------------------------------------------ where it is used
 def test_the_ga_batch_evaluation_flies_the_c_loop_with_the_per_step_costs(monkeypatch):
-    from mjquad.controllers.gains import DEFAULT_BACKSTEPPING
     from mjquad.tuning import cost
     problem = cost.TuningProblem(horizon=0.4)
     k = np.array(DEFAULT_BACKSTEPPING) * np.array([[1.0], [0.5], [30.0]])      # the last one diverges
@@ -304,7 +370,6 @@ def test_the_ga_batch_evaluation_flies_the_c_loop_with_the_per_step_costs(monkey
 
 
 def test_the_study_records_the_path_of_each_flight():
-    from mjquad.controllers.gains import DEFAULT_BACKSTEPPING
     from mjquad.study.jobs import FlightJob, Vehicle, run_job
     veh = (Vehicle("step-roll", tuple(DEFAULT_BACKSTEPPING)), Vehicle("step-z", tuple(DEFAULT_BACKSTEPPING)))
     for plant, path in (("default", "c-loop"), ("analytic-ideal", "compiled")):

@@ -55,18 +55,25 @@ class _ThroughTheContract(BacksteppingController):
         return super().compute(t, X, ref)
 
 
-def closed_loop(*, duration: float = 10.0, repeats: int = 3) -> dict:
+def closed_loop(*, duration: float = 10.0, repeats: int = 3, model=None) -> dict:
     """Real-time factor of a 10 s helix on the default plant (500 Hz control, 1 kHz physics, no video), with
     the fixed and the fuzzy tuner, the cost per physics step of the whole flight (the ``simulate`` call)
     relative to a Python loop of bare ``mj_step`` calls on the same model (step_cost_ratio) and to C-side
     ``mj_step(m, d, nstep=N)`` (floor_ratio), and the same for the per-step compiled path, for back-stepping
-    through the contract path and for the plain-numpy cascaded PD."""
+    through the contract path and for the plain-numpy cascaded PD.
+    model: another vehicle MJCF (its own timestep; control at the default rate, the largest <= 500 Hz that
+    divides its physics rate). A model the C-side loop refuses flies the built-ins per step (``paths`` and
+    ``c_loop_refused`` say so)."""
+    from mjquad.bench import reset_data
+    from mjquad.factory import default_control_rate
     from mjquad.plant import MujocoPlant
     from mjquad.references import get_scenario
     from mjquad.sim import simulate
+    from mjquad.sim.cloop import unsupported
     from mjquad.tuning.fuzzy import FuzzyGainScheduler
 
-    plant = MujocoPlant()
+    plant = MujocoPlant(model)
+    rate = default_control_rate(plant, ideal=False)
     scenario = get_scenario("helix")
     out, paths = {}, {}
     fuzzy = FuzzyGainScheduler()
@@ -76,27 +83,30 @@ def closed_loop(*, duration: float = 10.0, repeats: int = 3) -> dict:
                               ("per_step_fuzzy", BacksteppingController(plant.params, scheduler=fuzzy), "per-step"),
                               ("contract", _ThroughTheContract(plant.params), "auto"),
                               ("python", CascadedPD(plant.params), "auto")):
-        log = simulate(plant, ctrl, scenario, duration=1.0, path=path)  # compile / warm up
+        log = simulate(plant, ctrl, scenario, duration=1.0, control_rate=rate, path=path)  # compile / warm up
         paths[label] = log.meta["path"]
-        wall = _best(lambda c=ctrl, pa=path: simulate(plant, c, scenario, duration=duration, path=pa), repeats)
+        wall = _best(lambda c=ctrl, pa=path: simulate(plant, c, scenario, duration=duration, control_rate=rate,
+                                                      path=pa), repeats)
         out[label] = wall
-    expect = {"fixed": "c-loop", "fuzzy": "c-loop", "per_step": "compiled", "per_step_fuzzy": "compiled",
+    refused = unsupported(plant)
+    built_in = "c-loop" if refused is None else "compiled"
+    expect = {"fixed": built_in, "fuzzy": built_in, "per_step": "compiled", "per_step_fuzzy": "compiled",
               "contract": "contract", "python": "contract"}
     if paths != expect:
         raise RuntimeError(f"unexpected loop paths {paths}")
     n_steps = int(round(duration / plant.timestep))
-    n_control = int(round(duration * 500.0))
+    n_control = int(round(duration * rate))
     m = plant.model
     d = mujoco.MjData(m)
 
     def bare():
-        mujoco.mj_resetDataKeyframe(m, d, 0)
+        reset_data(m, d)
         step = mujoco.mj_step
         for _ in range(n_steps):
             step(m, d)
 
     def floor():
-        mujoco.mj_resetDataKeyframe(m, d, 0)
+        reset_data(m, d)
         mujoco.mj_step(m, d, n_steps)
     bare_wall = _best(bare, repeats)
     floor_wall = _best(floor, repeats)
@@ -111,4 +121,6 @@ def closed_loop(*, duration: float = 10.0, repeats: int = 3) -> dict:
             "contract_overhead_us_per_control_step": 1e6 * (out["contract"] - out["per_step"]) / n_control,
             "python_controller_us_per_control_step": 1e6 * (out["python"] - out["per_step"]) / n_control,
             "bare_mj_step_us": 1e6 * bare_wall / n_steps, "floor_mj_step_us": 1e6 * floor_wall / n_steps,
-            "loop_us_per_physics_step": 1e6 * out["fixed"] / n_steps, "duration_s": duration}
+            "loop_us_per_physics_step": 1e6 * out["fixed"] / n_steps, "duration_s": duration,
+            "control_rate_hz": rate, "physics_rate_hz": 1.0 / plant.timestep, "paths": paths,
+            "c_loop_refused": refused}

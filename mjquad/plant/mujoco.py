@@ -121,6 +121,7 @@ class MujocoPlant(_PlantBase):
             self._spin = np.zeros((N, 4))
         self._spin_offset = int(s0)     # the first rotor hinge's dof within a vehicle's block of qvel
         self.rotor_bodies = rotors
+        self._spin_dofs = list(sadr[0])   # vehicle 0's rotor hinge dofs (linearize)
         self._ctrl = d.ctrl.reshape(N, 4)
         self._act = d.act.reshape(N, 4) if self._lagged else self._ctrl
         self._signs = np.array(self.params.spin_signs)
@@ -182,6 +183,34 @@ class MujocoPlant(_PlantBase):
         self._spin_up()
         mujoco.mj_forward(self.model, self.data)
 
+    def reset_vehicles(self, mask: np.ndarray, X: np.ndarray, omegas: np.ndarray | None = None) -> None:
+        """Set the state X (M, 12) and actual rotor speeds omegas (M, 4) rad/s (default: hover speed) of the M
+        vehicles selected by mask (N,) bool, and clear their external force; the other vehicles and the time
+        go on untouched (an environment's per-vehicle episode reset)."""
+        mask = np.asarray(mask, dtype=bool).reshape(self.n_vehicles)
+        M = int(mask.sum())
+        X = np.asarray(X, dtype=float).reshape(M, S.SIZE)
+        om = np.broadcast_to(self.params.hover_speeds if omegas is None else np.asarray(omegas, float), (M, 4))
+        qpos, qvel = S.to_mujoco(X)
+        if self._shifted:
+            dp, dv = _com_shift(qpos, qvel, self._com)
+            qpos[:, :3] -= dp
+            qvel[:, :3] -= dv
+        m, d, N = self.model, self.data, self.n_vehicles
+        # the whole of each vehicle's blocks as mj_resetData leaves them (rotor hinge angles included: the
+        # next episode must not depend on how far the rotors turned in the last one)
+        d.qpos.reshape(N, -1)[mask] = m.qpos0.reshape(N, -1)[mask]
+        for a in (d.qvel, d.qacc_warmstart):
+            a.reshape(N, -1)[mask] = 0.0
+        self._qpos[mask] = qpos
+        self._qvel[mask] = qvel
+        w = np.minimum(np.square(np.maximum(om, 0.0)), self._w_max)
+        self._ctrl[mask] = w
+        self._act[mask] = w
+        d.xfrc_applied[self._xfrc_ids[mask]] = 0.0
+        self._spin_up()
+        mujoco.mj_forward(self.model, self.data)
+
     def _spin_up(self) -> None:
         _prepare(None, self._ctrl, self._act, self._spin, self._signs, self._w_max, False, self.gyro)
 
@@ -223,6 +252,14 @@ class MujocoPlant(_PlantBase):
     def apply_force(self, force: np.ndarray) -> None:
         """External force on each vehicle's centre of mass, world frame, N: (3,) or (N, 3); held until changed."""
         self.data.xfrc_applied[self._xfrc_ids, :3] = force
+
+    def linearize(self, X0: np.ndarray | None = None, U0: np.ndarray | None = None, *, dt: float | None = None,
+                  eps: float = 1e-4):
+        """The linear model about (X0 (12,), U0 (4,) actuator commands, default hover at 1 m) from MuJoCo's
+        own finite differences: :class:`mjquad.plant.linearize.Linearization` (continuous and discrete over
+        dt s, default one physics step; states and units in :mod:`mjquad.plant.linearize`)."""
+        from mjquad.plant import linearize
+        return linearize.mujoco(self, X0, U0, dt=dt, eps=eps)
 
     def forward(self) -> None:
         """Recompute derived quantities (qacc, ...) for the current state, without stepping."""
