@@ -8,8 +8,11 @@ controller's optional ``observe``, then hold the rotor speeds for ``control peri
 physics steps (zero-order hold). The control period must be a whole multiple of the physics step.
 
 The built-in controllers take a private fast path (law, mixer and E29's Omega_r in one compiled call), which
-flies bit for bit the flight their public ``compute`` path flies (tests); ``log.meta["path"]`` says which
-path a flight used ("compiled" or "contract").
+flies bit for bit the flight their public ``compute`` path flies (tests); on a MujocoPlant the whole control
+step runs inside MuJoCo's step (:mod:`mjquad.sim.cloop`, the C-side loop), again bit for bit. The per-step
+body below stays the reference: the C-side loop hands it the steps it does not take (a failure, a state
+MuJoCo reset). ``log.meta["path"]`` says which path a flight used ("c-loop", "compiled" or "contract"),
+``log.meta["path_reason"]`` why a built-in controller flew per step.
 
 Divergence (§6): a NaN or infinite state, |phi| or |theta| > 1.4 rad, cos(phi) cos(theta) < 0.2,
 |z - z_d| > 20 m end the flight with status "diverged"; the centre of mass below the floor ends it with
@@ -18,19 +21,22 @@ and at rest) and its rows after the failure are NaN.
 """
 from __future__ import annotations
 
+import contextlib
 import time as _time
 from collections.abc import Callable, Sequence
 
 import numpy as np
 
 from mjquad.controllers import kernel as K
-from mjquad.controllers.contract import Applied, Command, as_command, check_controller, raised, takes_keyword
+from mjquad.controllers.contract import check_controller, raised, takes_keyword
 from mjquad.errors import InputError
 from mjquad.plant import hover_state
 from mjquad.plant.perturbations import Disturbance
+from mjquad.sim import cloop as _cloop
+from mjquad.sim.contract_step import _ContractStep
 from mjquad.sim.failure import _CODES, CODE_COMMAND, Limits, _check, _reason
 from mjquad.sim.log import FlightLog
-from mjquad.vehicle.mixer import Mixer, mix_into
+from mjquad.vehicle.mixer import Mixer
 
 
 def control_substeps(physics_dt: float, control_rate: float) -> int:
@@ -82,99 +88,6 @@ def _fast_path(controller):
     return controller._fast_path
 
 
-class _ContractStep:
-    """One control step of a controller through the public contract, into the log's output row.
-
-    Mixing uses the flight's mixer through the same compiled function as the fast path (so the built-ins
-    fly bit-identical flights on both paths), writing straight into the row's columns."""
-
-    def __init__(self, controller, mixer: Mixer, N: int, position_loop: np.ndarray, n_gains: list):
-        self.controller, self.mixer, self.N = controller, mixer, N
-        self.compute = controller.compute
-        self.name = controller.name
-        self.observe = getattr(controller, "observe", None)
-        if self.observe is not None and not callable(self.observe):
-            raise InputError(f"controller {self.name!r}: observe must be a method, got {self.observe!r}")
-        self.position_loop = position_loop
-        self.all_loop, self.no_loop = bool(position_loop.all()), not position_loop.any()
-        self.n_gains = n_gains          # [G] once known (the gains' width is fixed by the first command)
-        self.lo, self.hi = np.sqrt(mixer.w_lo), np.sqrt(mixer.w_hi)
-        self.W = np.empty((N, 4))
-
-    def __call__(self, t: float, X: np.ndarray, ref: np.ndarray, out: np.ndarray, gains: np.ndarray,
-                 bad: np.ndarray) -> None:
-        try:
-            cmd = self.compute(t, X, ref)
-            if type(cmd) is not Command or cmd.wrench is None and cmd.rotor_speeds is None \
-                    or (cmd.wrench if cmd.wrench is not None else cmd.rotor_speeds).shape[0] != self.N:
-                as_command(cmd, self.N, self.name)          # raises the precise error
-        except InputError as exc:      # e.g. a Command of the wrong shape built inside compute
-            msg = str(exc)
-            raise InputError(msg if msg.startswith(f"controller {self.name!r}") else
-                             f"controller {self.name!r}: {msg}") from None
-        except Exception as exc:       # a bug in the controller: one line naming it, the cause chained
-            raise raised(self.name, "compute", exc) from exc
-        mixer, W = self.mixer, self.W
-        if cmd.wrench is not None:
-            W[:] = cmd.wrench
-            if not np.isfinite(W.sum()):
-                finite = np.isfinite(W).all(axis=1)
-                bad |= ~finite
-                out[:, K.OUT_U:K.OUT_U + 4] = W
-                W[~finite] = 0.0
-            else:
-                out[:, K.OUT_U:K.OUT_U + 4] = W
-            sat = mix_into(W, mixer.allocation_inverse, mixer.allocation, mixer.w_lo, mixer.w_hi,
-                           mixer.priority, out[:, K.OUT_OMEGA:K.OUT_OMEGA + 4], out[:, K.OUT_UA:K.OUT_UA + 4])
-            out[:, K.OUT_SAT] = sat
-        else:
-            if mixer.params.actuator != "speed":
-                raise InputError(f"controller {self.name!r}: a Command(rotor_speeds=...) needs rotor-speed actuators "
-                                 f"(ctrl = Omega^2); this vehicle's actuators take thrust in N "
-                                 f"({mixer.params.actuator!r} motors), so command a body wrench instead")
-            om = cmd.rotor_speeds
-            finite = np.isfinite(om).all(axis=1)
-            if not finite.all():
-                bad |= ~finite
-                om = np.where(finite[:, None], om, 0.0)
-            clipped = np.clip(om, self.lo, self.hi)
-            out[:, K.OUT_OMEGA:K.OUT_OMEGA + 4] = clipped
-            out[:, K.OUT_SAT] = np.any(clipped != om, axis=1)
-            Wc = np.square(np.maximum(om, 0.0)) @ mixer.allocation.T
-            Wc[~finite] = np.nan
-            out[:, K.OUT_U:K.OUT_U + 4] = Wc
-            out[:, K.OUT_UA:K.OUT_UA + 4] = np.square(clipped) @ mixer.allocation.T
-        if cmd.lyapunov is not None:
-            out[:, K.OUT_V:K.OUT_V + 4] = cmd.lyapunov
-        # the attitude reference: the scenario's where it commands phi, theta (position loop off), else the
-        # controller's (the row stays NaN when it reports none)
-        if self.no_loop:
-            out[:, K.OUT_REF:K.OUT_REF + 6] = ref[:, 0:2, :].reshape(-1, 6)
-        elif self.all_loop:
-            if cmd.attitude_ref is not None:
-                out[:, K.OUT_REF:K.OUT_REF + 6] = cmd.attitude_ref.reshape(-1, 6)
-        else:
-            own = np.nan if cmd.attitude_ref is None else cmd.attitude_ref.reshape(-1, 6)
-            out[:, K.OUT_REF:K.OUT_REF + 6] = np.where(self.position_loop[:, None], own,
-                                                       ref[:, 0:2, :].reshape(-1, 6))
-        if cmd.gains is not None:
-            G = cmd.gains.shape[1]
-            if not self.n_gains:
-                self.n_gains.append(G)
-            if G != self.n_gains[0] or G > gains.shape[-1]:
-                raise InputError(f"controller {self.name!r}: Command.gains must keep one width (at most "
-                                 f"{gains.shape[-1]}) over a flight, got {G} after {self.n_gains[0]}")
-            gains[:, :G] = cmd.gains
-        if self.observe is not None:
-            try:
-                self.observe(Applied(t, out[:, K.OUT_OMEGA:K.OUT_OMEGA + 4].copy(),
-                                     out[:, K.OUT_UA:K.OUT_UA + 4].copy(), out[:, K.OUT_SAT] > 0.5))
-            except InputError:
-                raise
-            except Exception as exc:
-                raise raised(self.name, "observe", exc) from exc
-
-
 #: Widest gain vector a contract controller may report (the built-ins report 8).
 MAX_GAINS = 16
 #: Most rows a flight log holds (and steps of reference evaluated at once): 2^18, 524 s at 500 Hz.
@@ -184,7 +97,7 @@ MAX_LOG_ROWS = 1 << 18
 def simulate(plant, controller, reference, *, duration: float | None = None, control_rate: float = 500.0,
              initial_state: np.ndarray | None = None, position_loop=None, limits: Limits = Limits(),
              disturbance: Disturbance | None = None, mixer: Mixer | None = None, log_every: int | None = None,
-             progress: Callable[[int, int], None] | None = None) -> FlightLog:
+             progress: Callable[[int, int], None] | None = None, path: str = "auto") -> FlightLog:
     """Fly the closed loop and return its log.
 
     plant: a Plant (MujocoPlant or AnalyticPlant, N vehicles).  controller: any object of the controller
@@ -200,8 +113,17 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
     bounded on long flights; ``log.meta["log_every"]`` says which; a single flight's failure is always
     recorded as its last row).  progress: called as progress(k, n_steps) every 500 control steps.
 
+    path: "auto" flies the built-in controllers on a MujocoPlant on the C-side loop (:mod:`mjquad.sim.cloop`:
+    the whole control step inside MuJoCo's step) when it can, else per step; "c-loop" insists (InputError
+    naming the reason when it cannot); "per-step" never takes it. The flights are the same bit for bit;
+    ``log.meta["path"]`` says which flew ("c-loop", "compiled": the built-ins' compiled step called from
+    Python, "contract": any controller through its public compute) and ``log.meta["path_reason"]`` why a
+    built-in controller did not get the C-side loop (None otherwise).
+
     The reference is evaluated on the control grid in chunks of MAX_LOG_ROWS steps.
     """
+    if path not in ("auto", "c-loop", "per-step"):
+        raise InputError(f"path must be 'auto', 'c-loop' or 'per-step', got {path!r}")
     check_controller(controller)
     N = plant.n_vehicles
     refs = list(reference) if isinstance(reference, Sequence) else [reference]
@@ -262,7 +184,7 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
 
     noise, wind = disturbance.draw(t, N) if disturbance is not None else (None, None)
     delay = disturbance.delay_steps if disturbance is not None else 0
-    pending = [np.tile(plant.params.hover_speeds, (N, 1)) for _ in range(delay)]
+    pend = np.tile(plant.params.hover_speeds, (delay, N, 1)) if delay else None
     measured = np.empty((N, 12)) if noise is not None else None
     fast = _fast_path(controller)
     reset_kw = {"position_loop": position_loop} if (fast is not None or takes_keyword(controller.reset,
@@ -306,12 +228,19 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
     read_state, read_speeds = plant.read_state, plant.read_rotor_speeds
     hold = plant._bound_hold() if hasattr(plant, "_bound_hold") else plant.step   # MujocoPlant: arrays bound
     c0, c_end = 0, chunk
-    t0 = _time.perf_counter()
-    j_end = T_log
-    for k in range(T):
-        if k == c_end:                # the next chunk of the reference
-            c0, c_end = k, k + chunk
-            R = reference_chunk(c0)
+    cl, why = None, None
+    if fast is not None and path != "per-step":
+        cl = _cloop.prepare(plant, controller, mixer, N=N, rows=rows, every=every, scratch=scratch, X=X, OUT=OUT,
+                            OMA=OMA, REF=REF, R=R, noise=noise, wind=wind, codes=codes, values=values, lim=lim,
+                            pend=pend, n_sub=n_sub)
+        if isinstance(cl, str):
+            cl, why = None, cl
+    if path == "c-loop" and cl is None:
+        raise InputError(f"path='c-loop' is not possible for this flight: {why or 'not a built-in controller'}")
+
+    def per_step(k: int) -> bool:
+        """Control step k on the per-step path (hold included); True when the flight ends at k."""
+        nonlocal failed_any, j_end
         j = k if every == 1 else (k // every if k % every == 0 else scratch)
         xk = X[:, j]
         read_state(xk)
@@ -346,7 +275,7 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
                     time_log[j] = t[k]
                 n_valid[0] = j + 1
                 j_end = j + 1
-                break
+                return True
             new = (codes != 0) & (before == 0)
             if new.any():
                 k_fail[new] = k
@@ -355,19 +284,51 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
                 plant.park(new)
             if (codes != 0).all():
                 j_end = k // every + 1
-                break
+                return True
             out[codes != 0, K.OUT_OMEGA:K.OUT_OMEGA + 4] = plant.params.hover_speeds
         if k == T - 1:
-            break
+            return True
         command = out[:, K.OUT_OMEGA:K.OUT_OMEGA + 4]
-        if delay:
-            pending.append(command.copy())
-            command = pending.pop(0)
+        if delay:                     # a ring of the last `delay` commands: apply the oldest, keep this one
+            slot = k % delay
+            command, pend[slot] = pend[slot].copy(), command
         if wind is not None:
             plant.apply_force(wind[:, k])
         hold(command, n_sub)
         if progress is not None and k % 500 == 0:
             progress(k, T)
+        return False
+
+    t0 = _time.perf_counter()
+    j_end = T_log
+    k, replay_until = 0, 0
+    with contextlib.ExitStack() as stack:
+        if cl is not None and not stack.enter_context(cl.installed()):
+            cl, why = None, _cloop.BUSY
+        while True:
+            if k == c_end:            # the next chunk of the reference
+                c0, c_end = k, k + chunk
+                R = reference_chunk(c0)
+            if cl is not None and k < T - 1 and k >= replay_until:
+                k1 = min(c_end, T - 1, k + cl.chunk)
+                if progress is not None:          # stop where the per-step path reports progress
+                    k1 = min(k1, -(-k // 500) * 500 + 1)
+                saved = cl.checkpoint(failed_any, k_fail, n_valid)
+                k_next = cl.run(k, k1, R, c0, failed_any)
+                if k_next < 0:        # MuJoCo reset a bad state inside the chunk: fly it again per step
+                    failed_any = cl.rollback(saved, k_fail, n_valid)
+                    replay_until = k1
+                    continue
+                if progress is not None:
+                    for kk in range(k, k_next):
+                        if kk % 500 == 0:
+                            progress(kk, T)
+                k = k_next
+                if k == k1 and k < T - 1:
+                    continue
+            if per_step(k):
+                break
+            k += 1
     wall = _time.perf_counter() - t0
     if failed_any:   # rows after a vehicle's failure carry no information
         for i in range(N):
@@ -398,6 +359,7 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
               "hover_speed": plant.params.hover_speed,
               "hover_speeds": [float(w) for w in plant.params.hover_speeds], "n_substeps": n_sub,
               "omega_unit": plant.params.omega_unit, "actuator": plant.params.actuator,
-              "path": "compiled" if fast is not None else "contract", "log_every": every,
+              "path": "c-loop" if cl is not None else ("compiled" if fast is not None else "contract"),
+              "path_reason": why, "log_every": every,
               "control_steps": int(k_fail.max() + 1 if single and codes[0] else min(T, k + 1))})
     return log.vehicle(0) if single else log
