@@ -6,6 +6,8 @@ U1 = m (g + v4) must equal s m g, so v4 = (s - 1) g. Plain back-stepping gives v
 so e = (s - 1) g / (1 + k7 k8) (0.589 m for s = 1.3 with the defaults); with the integral clamped at its
 authority L, v4 = (1 + k7 k8 + ki) e + L, so e = ((s - 1) g - L) / (1 + k7 k8 + ki).
 """
+import json
+
 import numpy as np
 import pytest
 
@@ -140,3 +142,29 @@ def test_ga_tunes_integral_backstepping_deterministically():
     assert a.best_cost <= first[0]                                  # elitism: never worse than generation 0
     lo, hi = INTEGRAL_GENE_BOUNDS
     assert np.all(a.best_x >= np.array(lo) - 1e-12) and np.all(a.best_x <= np.array(hi) + 1e-12)
+
+
+def test_tune_py_controller_integral_backstepping_writes_gains_whose_cost_is_the_flights(tmp_path, capsys):
+    """tune.py --controller integral-backstepping: the written k and integral gains re-fly to the written cost
+    (the finite-horizon GA cost of mjquad.tuning.integral.evaluate); bad combinations exit 2, write nothing."""
+    from mjquad.apps.tune import main
+    from mjquad.tuning.cost import TuningProblem
+    from mjquad.tuning.integral import evaluate
+    out = tmp_path / "ib.json"
+    base = ["--controller", "integral-backstepping", "--out", str(out), "--no-progress"]
+    for extra in (["--robust", "--no-tail"], [], ["--no-tail", "--mass-scale", "1.3"], ["--no-tail", "--resume"]):
+        assert main(base + extra) == 2
+        err = capsys.readouterr().err.strip()
+        assert len(err.splitlines()) == 1 and "integral-backstepping" in err
+    assert main(["--controller", "lqr", "--out", str(out)]) == 2
+    assert not out.exists() and not list(tmp_path.iterdir())
+    assert main(base + ["--no-tail", "--horizon", "0.5", "--population", "4", "--generations", "1",
+                        "--seed", "2"]) == 0
+    res = json.loads(out.read_text())
+    assert res["controller"] == "integral-backstepping" and len(res["k"]) == 8 and len(res["integral_gains"]) == 6
+    assert res["integral_gains"][4:] == list(DEFAULT_INTEGRAL[4:])
+    genes = np.log10(np.r_[res["k"], res["integral_gains"][:4]])
+    J = evaluate(genes, TuningProblem(horizon=0.5, tail=False, sat_scale=None))
+    assert res["cost"] == pytest.approx(float(J[0]), rel=1e-9)
+    assert res["history"][-1] == res["cost"] and res["history"] == sorted(res["history"], reverse=True)
+    assert (tmp_path / "ib.convergence.png").stat().st_size > 1000

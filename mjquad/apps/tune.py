@@ -1,5 +1,12 @@
 """Tune the back-stepping gains k1..k8 with the genetic algorithm of MODEL_AND_CONTROL.md §6.
 
+    python scripts/tune.py --controller integral-backstepping --no-tail --horizon 5 [--population N]
+                           [--generations G] [--seed S] [--plant P] [--ideal] [--model M] [--out FILE.json]
+
+--controller integral-backstepping tunes k1..k8 and the integral gains ki_phi..ki_z instead
+(mjquad/apps/tune_integral.py: finite horizon only, one process, no checkpoint; --robust, --resume,
+--scheduler and the perturbation options are refused).
+
     python scripts/tune.py --method ga [--population N] [--generations G] [--seed S] [--workers N]
                            [--scheduler ADDRESS] [--plant mujoco|analytic] [--out FILE.json] [--resume]
                            [--robust [--risk worst|cvar] [--cvar-alpha A] [--sigma-min S]]
@@ -44,6 +51,8 @@ ROBUST_GENERATIONS = 30
 def parser() -> argparse.ArgumentParser:
     p = ArgumentParser(prog="tune.py", description=__doc__.split("\n\n")[0])
     p.add_argument("--method", default="ga", choices=["ga"], help="tuning method (only ga)")
+    p.add_argument("--controller", default="backstepping", help="controller whose gains are tuned: "
+                   "backstepping (default) or integral-backstepping (k1..k8 and ki_phi..ki_z; needs --no-tail)")
     p.add_argument("--population", type=int, default=DEFAULTS.population,
                    help=f"candidates per generation (default {DEFAULTS.population})")
     p.add_argument("--generations", type=int, help=f"generations after the initial population (default "
@@ -137,9 +146,14 @@ def _run(argv: list) -> int:
     model = None if a.model is None else str(check_model_path(a.model))
     problem = TuningProblem(plant=a.plant, ideal=a.ideal, horizon=a.horizon, tail=not a.no_tail,
                             sat_scale=None if a.no_tail else DEFAULT_PROBLEM.sat_scale, model=model)
-    problem = robust_problem(a, problem, config.seed)
     if a.workers < 1:
         raise InputError(f"--workers must be >= 1, got {a.workers}")
+    if a.controller != "backstepping":
+        from mjquad.apps import tune_integral
+        tune_integral.check_options(a, not flight_conditions.from_args(a).nominal)
+        tune_integral.run(a, problem, config, command)
+        return 0
+    problem = robust_problem(a, problem, config.seed)
     out = check_writable_file(a.out, "--out", suffix=".json")
     ckpt = checkpoint_path(out)
     if ckpt.exists() or a.resume:     # its folder, for the checkpoint and the plot beside the result
