@@ -66,6 +66,7 @@ PLANT_PRESETS = {
     "ideal": PlantSpec("mujoco", ideal=True),
     "default": PlantSpec("mujoco"),
     "analytic-ideal": PlantSpec("analytic", ideal=True),
+    "ideal-rk4": PlantSpec("mujoco", ideal=True, integrator="rk4"),   # the integrator check of the study
 }
 
 

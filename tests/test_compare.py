@@ -63,6 +63,12 @@ def test_quick_run_writes_everything_and_the_report_numbers_are_the_json(tmp_pat
     for plant, d in res["identity"].items():
         assert d["max_state_diff"] <= 1e-9, plant
     assert res["meta"]["quick"] and res["meta"]["gains"]["meta"] == {"source": "test"}
+    # the new rows (robust gains by default), who wins where and the integrator check are in the quick run too
+    from mjquad.study import standings
+    cell = res["robust"]["steps"]["combined"]
+    assert set(cell["tuners"]) == set(study.TUNERS) and len(res["standings"]["who_wins"]) == 18
+    assert json.loads(json.dumps(standings.standings(res))) == res["standings"]
+    assert res["integrator"]["max_rel"] is not None and "## Integrators" in md
     assert res["verdicts"]["claim1"]["status"] in md and res["verdicts"]["claim2"]["summary"] in md
     video = res["meta"]["video"]
     assert ("path" in video and (out / video["file"]).stat().st_size > 0) or video["reason"]

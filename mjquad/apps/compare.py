@@ -27,11 +27,13 @@ from mjquad.factory import check_model_path
 from mjquad.io import OutputSet, check_writable_folder, command_line, provenance
 from mjquad.plant import conditions as flight_conditions
 from mjquad.study import figures, report
+from mjquad.study.standings import standings
 from mjquad.study.study import StudyConfig, run_study
 from mjquad.study.verdict import verdicts
 from mjquad.vehicle.params import QuadParams
 
 GA_GAINS = DEFAULT_MODEL.parent / "gains" / "ga.json"
+ROBUST_GAINS = DEFAULT_MODEL.parent / "gains" / "ga_robust.json"
 #: Study sizes: the full run and --quick (fewer runs, shorter horizons, a coarser sweep, a smaller video).
 FULL = {"runs": 50, "step_horizon": 5.0, "helix_horizon": 15.0,
         "sweep_k": (1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0)}
@@ -56,6 +58,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--scheduler", help="address of a Dask distributed scheduler (overrides --workers)")
     p.add_argument("--gains", default=str(GA_GAINS), help="GA gains JSON {\"k\": [k1..k8]} (default "
                    "assets/gains/ga.json)")
+    p.add_argument("--robust-gains", default=str(ROBUST_GAINS), help="robust GA gains JSON for the "
+                   "robustness rows robust, fuzzy-robust and ibs (default assets/gains/ga_robust.json; "
+                   "'none': leave those rows out)")
     p.add_argument("--runs", type=int, help="Monte-Carlo runs per random condition (default 50, --quick 3)")
     p.add_seed(0, "seed of every random draw")
     p.add_argument("--no-video", action="store_true", help="skip the side-by-side video")
@@ -82,19 +87,33 @@ def config(ns) -> tuple[StudyConfig, dict]:
         size["runs"] = ns.runs
     model = None if ns.model is None else str(check_model_path(ns.model))
     vehicle = flight_conditions.from_args(ns)
+    robust_k = robust_pos = None
+    if ns.robust_gains != "none":
+        rpath = Path(ns.robust_gains)
+        if not rpath.exists():
+            raise InputError(f"robust gains file '{rpath}' is missing; run python scripts/tune.py --method ga "
+                             "--robust, or pass --robust-gains FILE (or none)")
+        rg = load_gains_file(rpath)
+        robust_k = tuple(float(x) for x in rg["k"])
+        robust_pos = None if rg["position"] is None else tuple(float(x) for x in rg["position"])
     cfg = StudyConfig(k=tuple(float(x) for x in g["k"]), position=position, seed=ns.seed, model=model,
-                      vehicle=vehicle, **size)
+                      vehicle=vehicle, k_robust=robust_k, position_robust=robust_pos, **size)
     from mjquad.study.study import vehicle_conditions
     for plant in ("ideal", "default"):
         vehicle_conditions(cfg, plant)      # bad values (e.g. a delay off the control grid): exit 2 now
     raw = g["raw"]
-    try:
-        shown = str(path.resolve().relative_to(DEFAULT_MODEL.parent.parent))   # relative to the repository
-    except ValueError:
-        shown = str(path)
+    shown = _shown(path)
     desc = {"path": shown, "k": list(cfg.k), "position": list(position), "cost": raw.get("cost"),
-            "meta": raw.get("meta", {})}
+            "meta": raw.get("meta", {}),
+            "robust": None if robust_k is None else {"path": _shown(Path(ns.robust_gains)), "k": list(robust_k)}}
     return cfg, desc
+
+
+def _shown(path: Path) -> str:
+    try:
+        return str(path.resolve().relative_to(DEFAULT_MODEL.parent.parent))   # relative to the repository
+    except ValueError:
+        return str(path)
 
 
 def _progress(done: int, total: int) -> None:
@@ -134,6 +153,7 @@ def run(ns, argv) -> dict:
                         "sweep_k": list(cfg.sweep_k), "workers": ns.workers, "executor": executor_name,
                         "gains": gains, "rates": {"ideal": 1.0 / _physics_dt(cfg.model), "default": 500.0},
                         "physics_dt": _physics_dt(cfg.model), "motor_tau": params.motor_tau, "jobs": jobs,
+                        "integrator": _integrator(cfg.model),
                         "provenance": provenance(model=cfg.model, gains=ns.gains, seed=cfg.seed,
                                                  command=command_line("compare.py", argv)),
                         "config": {k: v for k, v in dataclasses.asdict(cfg).items()
@@ -141,6 +161,7 @@ def run(ns, argv) -> dict:
                         "vehicle_conditions": cfg.vehicle.describe(),
                         "figures": list(FIGURES), "video": video}}
         res["verdicts"] = verdicts(res)
+        res["standings"] = standings(res)
         res["meta"]["wall_time_s"] = time.perf_counter() - t0
         res = json.loads(json.dumps(res))
         outputs.stage(out / "results.json", lambda p: Path(p).write_text(json.dumps(res, indent=1) + "\n"),
@@ -149,6 +170,12 @@ def run(ns, argv) -> dict:
         raise_if_signalled()     # a signal a library swallowed: no commit
         outputs.commit(remove=[out / VIDEO])     # an earlier run's video, when this set has none
     return res
+
+
+def _integrator(model=None) -> str:
+    """The MJCF's integrator (the ideal and default plants' integrator), as MuJoCo names it."""
+    from mjquad.vehicle.params import load_model
+    return mujoco.mjtIntegrator(load_model(model or DEFAULT_MODEL).opt.integrator).name.removeprefix("mjINT_").lower()
 
 
 def _physics_dt(model=None) -> float:

@@ -15,7 +15,8 @@ plt = plots.plt
 PAPER = (("phi", S.PHI, 0, "φ (rad)"), ("theta", S.THETA, 1, "θ (rad)"), ("z", S.Z, 3, "z (m)"))
 PLANT_TITLE = {"ideal": "ideal plant (no motor lag, 1 kHz control)",
                "default": "default plant (motor lag 0.02 s, 500 Hz)"}
-COLOURS = {"ga": "C0", "iofl-same": "C1", "iofl-mapped": "k", "fuzzy": "C2", "fixed": "C7", "iofl": "C1"}
+COLOURS = {"ga": "C0", "iofl-same": "C1", "iofl-mapped": "k", "fuzzy": "C2", "fixed": "C7", "iofl": "C1",
+           "robust": "C3", "fuzzy-robust": "C4", "ibs": "C5", "ibs-fixed": "C6", "lqr": "C8", "se3": "C9"}
 LABELS = {"ga": "back-stepping, GA gains", "iofl-same": "IOFL, same numbers (c1, c0) = (k_a, k_b)",
           "iofl-mapped": "IOFL, mapped gains (k_a + k_b, 1 + k_a k_b)", "fuzzy": "fuzzy-adapted gains",
           "fixed": "hand-tuned fixed gains", "iofl": "IOFL, same numbers"}
@@ -116,10 +117,11 @@ def robustness(numbers: dict, sset: str, path: Path, unit: str) -> None:
     conds = [c for c in CONDITION_NAMES if c in cells]
     ncol = 3
     nrow = int(np.ceil(len(conds) / ncol))
-    fig, axes = plt.subplots(nrow, ncol, figsize=(13, 3.4 * nrow), constrained_layout=True, squeeze=False)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(15, 3.8 * nrow), constrained_layout=True, squeeze=False)
     for ax, cond in zip(axes.flat, conds):
         data, labels = [], []
-        for t in TUNERS:
+        tuners = [t for t in TUNERS if t in cells[cond]["tuners"]]
+        for t in tuners:
             scores = cells[cond]["tuners"][t]["scores"]
             sc = np.array([np.nan if v is None else v for v in scores], dtype=float)
             ok = sc[np.isfinite(sc)]
@@ -127,14 +129,14 @@ def robustness(numbers: dict, sset: str, path: Path, unit: str) -> None:
             nf = int((~np.isfinite(sc)).sum())
             labels.append(t + (f"\n{nf} lost" if nf else ""))
         bp = ax.boxplot(data, tick_labels=labels, showfliers=True, patch_artist=True)
-        for patch, t in zip(bp["boxes"], TUNERS):
-            patch.set_facecolor(COLOURS[t])
+        for patch, t in zip(bp["boxes"], tuners):
+            patch.set_facecolor(COLOURS.get(t, "0.6"))
             patch.set_alpha(0.45)
         ax.set_yscale("log")
         n = cells[cond]["runs"]
         ax.set_title(f"{cond} ({n} run{'s' if n > 1 else ''})", fontsize=9)
         ax.grid(alpha=0.3, which="both", axis="y")
-        ax.tick_params(axis="x", labelsize=8)
+        ax.tick_params(axis="x", labelsize=6, labelrotation=45)
         ax.set_ylabel(unit, fontsize=8)
     for ax in list(axes.flat)[len(conds):]:
         ax.axis("off")

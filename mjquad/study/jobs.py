@@ -14,6 +14,10 @@ Methods (how a controller is built from the base back-stepping gains k = [k1..k8
 - ``"iofl-same"``: IOFL with (c1, c0) = (k_a, k_b), the same numbers as the back-stepping pair (the paper's
   Figs. 2-4 as we read them).
 - ``"iofl-mapped"``: IOFL with (c1, c0) = (k_a + k_b, 1 + k_a k_b) (§5): algebraically back-stepping.
+- ``"ibs"``: integral back-stepping (``integral-backstepping``) with k, the position gains and its default
+  integral gains (:data:`mjquad.controllers.gains.DEFAULT_INTEGRAL`).
+- ``"lqr"``, ``"se3"``: the field's baselines with their own default gains (k and the position gains are
+  not used: they are not back-stepping gains).
 
 Every vehicle of a batch may have its own gains, perturbation and disturbance (its own seed). Batching is
 exact (the vehicles do not interact), so a vehicle's flight does not depend on its batch.
@@ -36,7 +40,9 @@ from mjquad.references import get_scenario
 from mjquad.sim import metrics, simulate
 from mjquad.vehicle import state as S
 
-METHODS = ("bs", "fuzzy", "iofl-same", "iofl-mapped")
+METHODS = ("bs", "fuzzy", "iofl-same", "iofl-mapped", "ibs", "lqr", "se3")
+#: Methods that ignore the base gains.
+GAINLESS = ("lqr", "se3")
 PLANTS = tuple(factory.PLANT_PRESETS)
 #: The channels of the reference rows 0..3 and of the gain pairs.
 INNER = S.INNER_CHANNELS
@@ -61,7 +67,8 @@ class FlightJob:
     physics step: the paper's), "default" (MuJoCo, motor lag, 500 Hz) or "analytic-ideal" (the exact
     analytic model, ideal).  position: k9..k12.  duration: s (None: each scenario's; all must agree).
     keep_logs: return the vehicles' FlightLogs.  detail: compute flight_metrics per vehicle.  chunk:
-    vehicles per batch.  model: MJCF file (None: assets/quadrotor.xml).  All vehicles must share one delay_steps (the control delay is one per batch).
+    vehicles per batch.  model: MJCF file (None: assets/quadrotor.xml).  mu_series: keep the fuzzy multiplier's
+    time series in each summary's "mu" (fuzzy only; its max and mean deviation are always kept).  All vehicles must share one delay_steps (the control delay is one per batch).
     """
 
     key: str
@@ -74,6 +81,7 @@ class FlightJob:
     detail: bool = False
     chunk: int = 8
     model: str | None = None
+    mu_series: bool = False
 
     def __post_init__(self):
         if self.method not in METHODS:
@@ -131,6 +139,10 @@ def make_controller(method: str, params, gains: np.ndarray, position) -> object:
     if method in ("bs", "fuzzy"):
         return factory.make_controller("backstepping", params, gains=gains, position_gains=position,
                                        scheduler=_scheduler() if method == "fuzzy" else None)
+    if method == "ibs":
+        return factory.make_controller("integral-backstepping", params, gains=gains, position_gains=position)
+    if method in GAINLESS:
+        return factory.make_controller(method, params)
     if method == "iofl-same":   # the paper's reading: the same numbers as (c1, c0)
         return factory.make_controller("iofl", params, gains=gains, position_gains=iofl_from_backstepping(position))
     return factory.make_controller("iofl", params, gains=gains, position_gains=position, mapped=True)
@@ -142,6 +154,20 @@ def make_plant(plant: str, n: int, model: str | None = None):
     spec = factory.PLANT_PRESETS[plant].with_model(model)
     p = factory.make_plant(spec, n_vehicles=n)
     return p, factory.default_control_rate(p, spec.ideal)
+
+
+def mu_summary(log, base) -> dict:
+    """The fuzzy multiplier of one flight: mu(t) = gains used / base gains, per inner channel (phi, theta,
+    psi, z; the first gain of each pair, the scheduler scales both alike). max_dev: max |mu - 1|; mean_dev:
+    time mean of |mu - 1|; series: mu at 0.1 s steps, rows (t s, mu_phi, mu_theta, mu_psi, mu_z)."""
+    base = np.asarray(base, dtype=float)[::2]
+    mu = np.asarray(log.gains, dtype=float)[:, ::2] / base
+    dev = np.abs(mu - 1.0)
+    t = np.asarray(log.time, dtype=float)
+    stride = max(1, int(round(0.1 / (t[1] - t[0])))) if len(t) > 1 else 1
+    series = [[float(t[i]), *map(float, mu[i])] for i in range(0, len(t), stride)]
+    return {"max_dev": [float(v) for v in dev.max(axis=0)], "mean_dev": [float(v) for v in dev.mean(axis=0)],
+            "series": series}
 
 
 def summarize(log, scenario: str, hover_speed: float, *, detail: bool) -> dict:
@@ -198,6 +224,11 @@ def run_job(job: FlightJob) -> JobResult:
             li = log.vehicle(i) if chunk > 1 else log
             li.meta.update(method=job.method, plant=job.plant, scenario=part[i].scenario)
             summaries.append(summarize(li, part[i].scenario, hover, detail=job.detail))
+            if job.method == "fuzzy":
+                mu = mu_summary(li, part[i].gains)
+                if not job.mu_series:
+                    mu.pop("series")
+                summaries[-1]["mu"] = mu
             if logs is not None:
                 logs.append(li)
     return JobResult(job.key, summaries, logs, time.perf_counter() - t0)

@@ -13,11 +13,29 @@ PLANTS = ("ideal", "default")
 UNITS = {"phi": "rad", "theta": "rad", "psi": "rad", "z": "m"}
 NAMES = {"ga": "back-stepping, GA gains", "iofl-same": "IOFL, same numbers",
          "iofl-mapped": "IOFL, mapped gains", "fuzzy": "fuzzy on GA gains", "fixed": "hand-tuned fixed",
-         "iofl": "IOFL, same numbers"}
+         "iofl": "IOFL, same numbers", "robust": "back-stepping, robust GA gains",
+         "fuzzy-robust": "fuzzy on robust gains", "ibs": "integral BS, robust k1..k8",
+         "ibs-fixed": "integral BS, hand-tuned k1..k8", "lqr": "LQR", "se3": "SE(3)"}
 SWEEP_NAMES = {"bs": "back-stepping", "iofl-same": "IOFL same numbers", "fuzzy": "fuzzy"}
 SET_UNITS = {"helix": "position ISE ∫|p_d − p|² dt (m² s)", "steps": "§6 cost with ρ_sat = 0 (sum of ISE)"}
 HEADLINE_METHODS = ("ga", "iofl-same", "iofl-mapped", "fuzzy", "fixed")
 ROBUST_TUNERS = ("fixed", "ga", "fuzzy", "iofl")
+NEW_TUNERS = ("robust", "fuzzy-robust", "ibs", "ibs-fixed", "lqr", "se3")
+NEW_INTRO = (
+    "The same runs flown by the robust GA gains (`assets/gains/ga_robust.json`, back-stepping), the fuzzy "
+    "scheduler on them, integral back-stepping (`integral-backstepping`) with its default integral gains on "
+    "the robust gains' k1..k8 (the gains whose holds have a stability margin by construction: the integral "
+    "adds slow poles, and on the nominal GA gains' cliff it would start from a loop with less than 1 ms of "
+    "delay margin) and on the hand-tuned k1..k8 (its own defaults), LQR and SE(3) with their default gains.")
+WHO_INTRO = (
+    "Per cell, the tuners ranked by successful runs, then completed runs, then the median run score; the "
+    "best row wins, and a row with the same counts and a median within the 1 % tie of the best's ties with "
+    "it (`mjquad/study/standings.py`). Successful runs of every tuner, best first:")
+TARGET_INTRO = (
+    "The issue's robustness target on the step set: no run lost (diverged, crashed, or a stepped channel "
+    "ending more than 0.1 off) in nominal, heavy, light, delay and weak-motor, at most 2 of the combined "
+    "runs. Cells: runs lost of runs (of which diverged). Nominal score: the median step-set score (sum of "
+    "the four steps' ISE) against the nominal GA gains'.")
 
 CLAIM1_INTRO = (
     "MODEL_AND_CONTROL.md §5: back-stepping with (k_a, k_b) *is* IOFL with (c1, c0) = "
@@ -36,8 +54,9 @@ SWEEP_INTRO = (
 LIMITS = [
     ("- The paper gives no gains, no IOFL gains, no horizon and no plant details beyond Table 3; the "
      "readings above (same numbers, unit steps from hover, GA gains as the fuzzy base) are ours."),
-    ("- The controllers have no integral action, so a mass error leaves a steady altitude offset whatever "
-     "the tuner; robustness here is tracking under perturbation, not disturbance rejection by design."),
+    ("- Back-stepping, IOFL and the fuzzy scheduler have no integral action, so a mass error leaves a steady "
+     "altitude offset whatever the tuner; integral back-stepping (the integral BS rows) integrates the z, x "
+     "and y errors, and LQR and SE(3) have no integral either."),
     ("- The robustness study is on the default plant only; the paper's ideal plant has no lag to be "
      "robust to."),
 ]
@@ -124,17 +143,62 @@ def _pair(p: dict) -> str:
     return f"{pct(p['win_rate'])} · {fmt(p['median_ratio'], 3)}"
 
 
+def _tuner_cell(c: dict) -> str:
+    """success · median · worst of one tuner's cell statistics ("lost (n)": n runs lost)."""
+    worst = fmt(c["worst"]) if c["worst"] is not None else f"lost ({c['runs'] - c['completed']})"
+    return f"{pct(c['success_rate'])} · {fmt(c['median'])} · {worst}"
+
+
 def _robust(res: dict, sset: str) -> list[str]:
     rows = []
     for cond, cell in res["robust"][sset].items():
         row = [cond, str(cell["runs"])]
-        for t in ROBUST_TUNERS:
-            c = cell["tuners"][t]
-            worst = fmt(c["worst"]) if c["worst"] is not None else f"lost ({c['runs'] - c['completed']})"
-            row.append(f"{pct(c['success_rate'])} · {fmt(c['median'])} · {worst}")
+        row += [_tuner_cell(cell["tuners"][t]) for t in ROBUST_TUNERS]
         rows.append(row + [_pair(cell["paired"]["fuzzy_vs_ga"]), _pair(cell["paired"]["ga_vs_iofl"])])
     return _table(["condition", "runs"] + [f"{NAMES[t]}: success · median · worst" for t in ROBUST_TUNERS]
                   + ["fuzzy vs GA: win rate · median ratio", "GA vs IOFL: win rate · median ratio"], rows)
+
+
+def _robust_new(res: dict, sset: str) -> list[str]:
+    rows = []
+    for cond, cell in res["robust"][sset].items():
+        rows.append([cond, str(cell["runs"])] + [_tuner_cell(cell["tuners"][t]) for t in NEW_TUNERS])
+    return _table(["condition", "runs"] + [f"{NAMES[t]}: success · median · worst" for t in NEW_TUNERS], rows)
+
+
+def _who_wins(st: dict) -> list[str]:
+    rows = [[r["set"], r["condition"], str(r["runs"]), ", ".join(NAMES[t] for t in r["best"]),
+             ", ".join(f"{t} {n}" for t, n in r["success"].items())] for r in st["who_wins"]]
+    return _table(["set", "condition", "runs", "best (ties)", "successful runs"], rows)
+
+
+def _target(st: dict) -> list[str]:
+    from mjquad.study.standings import TARGET_CONDITIONS
+    rows = []
+    for t, r in st["target"].items():
+        cells = [f"{c['lost']}/{c['runs']} ({c['diverged']})" for c in (r["conditions"][k] for k in TARGET_CONDITIONS)]
+        rows.append([NAMES[t], *cells, f"{fmt(r['nominal_score'])} ({fmt(r['nominal_vs_ga'], 3)}×)",
+                     "yes" if r["meets"] else "no"])
+    return _table(["tuner", *TARGET_CONDITIONS, "nominal score (× GA)", "meets target"], rows)
+
+
+def _integrator(res: dict) -> list[str]:
+    it, m = res["integrator"], res["meta"]
+    rows = [[NAMES[label], SYMBOL[ch], fmt(r["implicitfast"]), fmt(r["rk4"]), fmt(r["rel"], 2)]
+            for label, row in it.items() if label != "max_rel" for ch, r in row.items()]
+    worst = it["max_rel"]
+    verdict = ("below" if worst is not None and worst <= res["verdicts"]["tie"] else "NOT below")
+    return ([(f"Both MuJoCo plants integrate with the MJCF's `{m['integrator']}` integrator (MuJoCo's "
+              f"`implicitfast`: semi-implicit in the velocity-dependent forces), physics step "
+              f"{fmt(m['physics_dt'])} s; the analytic model integrates its exact equations (RK4). The "
+              "ideal plant's unit steps flown again with MuJoCo's RK4 (preset `ideal-rk4`): the largest "
+              f"relative ISE difference is {fmt(worst, 2)}, {verdict} the {pct(res['verdicts']['tie'])} tie "
+              "threshold, so the integrator decides no comparison here."), ""]
+            + _table(["method", "step", "ISE implicitfast", "ISE RK4", "|1 − RK4 / implicitfast|"], rows))
+
+
+def _claims(st: dict) -> list[str]:
+    return [f"- {t[0].upper() + t[1:]}." for t in st["claims"].values()] + [""]
 
 
 def _vehicle_line(c: dict | None) -> list[str]:
@@ -171,7 +235,10 @@ def _setup(m: dict, v: dict) -> list[str]:
          f"seed {m['seed']}."),
         f"- A margin is 1 − ISE(claimed better) / ISE(other); |margin| ≤ {pct(v['tie'])} is a tie.",
         (f"- Wall time: {fmt(m['wall_time_s'], 3)} s with {m['executor']}; {j['count']} jobs, "
-         f"{j['flights']} flights, {fmt(j['cpu_s'], 3)} s of flight jobs summed over workers."),
+         f"{j['flights']} flights, {fmt(j['cpu_s'], 3)} s of flight jobs summed over workers"
+         + ("" if "cpu_s_by_part" not in j else " (" + ", ".join(
+             f"{k} {fmt(x, 3)} s" for k, x in sorted(j["cpu_s_by_part"].items(), key=lambda kv: -kv[1])) + ")")
+         + "."),
         ""]
 
 
@@ -187,7 +254,7 @@ def render(res: dict) -> str:
     L = ["# The paper's comparisons on mjquad: back-stepping vs IOFL, GA vs fuzzy gains", "",
          (f"Generated by `{m['command']}` (mjquad {m['version']}, MuJoCo {m['mujoco']}). Every number "
           "below is in `results.json` next to this file; the verdicts are computed from those numbers by "
-          "`mjquad/compare/verdict.py`."), ""]
+          "`mjquad/study/verdict.py` and `mjquad/study/standings.py`."), ""]
     L += _setup(m, v)
     L += ["## Headline", "", "ISE of the stepped channel in its own unit step (rad² s or m² s):", ""]
     L += _headline(res)
@@ -195,6 +262,8 @@ def render(res: dict) -> str:
           (f"- **Claim 2 (Figs. 10–12), fuzzy-adapted gains track better than GA-fixed gains:** "
            f"{c2['summary']}."),
           ""]
+    if "integrator" in res:
+        L += ["## Integrators", ""] + _integrator(res)
     L += ["## Claim 1 — back-stepping vs input–output feedback linearisation (Figs. 2–4)", "",
           CLAIM1_INTRO, ""]
     L += [x for plant in PLANTS for x in (f"![Figs. 2–4, {plant} plant](bs_vs_iofl_{plant}.png)", "")]
@@ -215,9 +284,21 @@ def render(res: dict) -> str:
     present = next(iter(res["robust"].values()))
     L += _table(["condition", "what", "random"], [[c.name, c.description, "yes" if c.random else "no"]
                                                    for c in CONDITIONS if c.name in present])
+    new = "standings" in res and all(t in present["nominal" if "nominal" in present else next(iter(present))]
+                                     ["tuners"] for t in NEW_TUNERS)
     for sset in res["robust"]:
         L += [f"### {sset}: {SET_UNITS[sset]}", "", f"![robustness, {sset}](robust_{sset}.png)", ""]
         L += _robust(res, sset)
+        if new:
+            L += [NEW_INTRO, ""] + _robust_new(res, sset)
+    if "standings" in res:
+        st = res["standings"]
+        L += ["### Who wins where", "", WHO_INTRO, ""] + _who_wins(st)
+        if st["target"]:
+            L += ["### Robustness target", "", TARGET_INTRO, ""] + _target(st)
+            met = [NAMES[t] for t, r in st["target"].items() if r["meets"]]
+            L += [f"Rows meeting the target: {', '.join(met) if met else 'none'}.", ""]
+        L += ["### The robustness claims in numbers", ""] + _claims(st)
     video = m.get("video") or {"reason": "not requested"}
     L += ["## Video", ""]
     if video.get("path"):

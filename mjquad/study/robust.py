@@ -149,17 +149,21 @@ def statistics(scores: np.ndarray, completed: np.ndarray, success: np.ndarray) -
             "success_rate": float(success.mean()), "median": _finite(np.median(scores)),
             "worst": _finite(np.max(scores)), "best": _finite(np.min(scores)),
             "worst_completed": float(done.max()) if len(done) else None,
-            "scores": [_finite(v) for v in scores]}
+            "scores": [_finite(v) for v in scores], "successes": [bool(v) for v in success]}
 
 
 def paired(a: np.ndarray, b: np.ndarray) -> dict:
     """Paired comparison of tuner a against b over the same runs (scores, +inf for failures).
 
     win_rate: fraction of runs where a scores lower (ties count one half); median_ratio: median of a/b over
-    the runs both completed (None if none); n_both: how many that is.
+    the runs both completed (None if none); n_both: how many that is; a_lower, a_higher: runs where a
+    scores lower / higher (a lost run scores +inf); a_keeps_b_lost, a_lost_b_keeps: runs one completes and
+    the other loses.
     """
     both = np.isfinite(a) & np.isfinite(b)
     wins = np.mean(np.where(a < b, 1.0, np.where(a == b, 0.5, 0.0)))
     ratio = a[both] / b[both] if both.any() else np.array([])
     return {"win_rate": float(wins), "median_ratio": float(np.median(ratio)) if len(ratio) else None,
-            "n_both": int(both.sum())}
+            "n_both": int(both.sum()), "a_lower": int(np.sum(a < b)), "a_higher": int(np.sum(a > b)),
+            "a_keeps_b_lost": int(np.sum(np.isfinite(a) & ~np.isfinite(b))),
+            "a_lost_b_keeps": int(np.sum(~np.isfinite(a) & np.isfinite(b)))}

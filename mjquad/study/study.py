@@ -9,8 +9,11 @@ Parts, each a set of jobs run through one Executor:
   plus back-stepping vs mapped IOFL on the analytic model (identity check off MuJoCo).
 - ``sweep``: the same unit steps with the stepped channel's pair set to (k, k) for k in a list (the other
   channels keep the GA gains), for "bs", "iofl-same" and "fuzzy", on both plants: where a margin flips.
-- ``robust``: the Monte-Carlo of :mod:`mjquad.study.robust` for the tuners fixed, ga, fuzzy and iofl
-  (IOFL with the same numbers as the GA gains), on the helix and on the step set.
+- ``integrator``: the ideal plant's unit steps again with MuJoCo's RK4 integrator instead of the model's
+  ``implicitfast`` (preset "ideal-rk4"), for ga, iofl-same and fuzzy: how much of an ISE is the integrator.
+- ``robust``: the Monte-Carlo of :mod:`mjquad.study.robust` for the tuners of :data:`TUNERS` (the paper's
+  fixed, ga, fuzzy and iofl, i.e. IOFL with the same numbers as the GA gains; and, when the config has
+  robust gains, robust, fuzzy-robust, ibs, ibs-fixed, lqr, se3), on the helix and on the step set.
 """
 from __future__ import annotations
 
@@ -30,8 +33,15 @@ STEP_PLANTS = ("ideal", "default")
 STEP_METHODS = {"ga": ("bs", "ga"), "iofl-same": ("iofl-same", "ga"), "iofl-mapped": ("iofl-mapped", "ga"),
                 "fuzzy": ("fuzzy", "ga"), "fixed": ("bs", "fixed")}
 SWEEP_METHODS = ("bs", "iofl-same", "fuzzy")
-#: Monte-Carlo tuners: label -> (method, base gains)
-TUNERS = {"fixed": ("bs", "fixed"), "ga": ("bs", "ga"), "fuzzy": ("fuzzy", "ga"), "iofl": ("iofl-same", "ga")}
+#: Monte-Carlo tuners: label -> (method, base gains: "ga" file, "robust" file, "fixed" hand-tuned defaults,
+#: or "none" for the baselines with their own gains). The paper's four come first.
+TUNERS = {"fixed": ("bs", "fixed"), "ga": ("bs", "ga"), "fuzzy": ("fuzzy", "ga"), "iofl": ("iofl-same", "ga"),
+          "robust": ("bs", "robust"), "fuzzy-robust": ("fuzzy", "robust"), "ibs": ("ibs", "robust"),
+          "ibs-fixed": ("ibs", "fixed"), "lqr": ("lqr", "none"), "se3": ("se3", "none")}
+#: Steps re-flown on the RK4 ideal plant (the integrator check).
+INTEGRATOR_METHODS = ("ga", "iofl-same", "fuzzy")
+#: Vehicles per batch of the plain-numpy baselines (their per-step cost is mostly Python overhead).
+NUMPY_CHUNK = 26
 
 
 @dataclasses.dataclass(frozen=True)
@@ -56,8 +66,12 @@ class StudyConfig:
     sets: tuple = tuple(robust.SETS)
     model: str | None = None
     vehicle: FlightConditions = FlightConditions()
+    k_robust: tuple | None = None
+    position_robust: tuple | None = None
 
     def __post_init__(self):
+        if self.k_robust is not None and len(self.k_robust) != 8:
+            raise InputError("the robust gains need 8 numbers k")
         if len(self.k) != 8 or len(self.position) != 4:
             raise InputError("the study needs 8 gains k and 4 position gains")
         if int(self.runs) < 1:
@@ -69,10 +83,18 @@ class StudyConfig:
                                  f"{', '.join(robust.CONDITION_NAMES)}")
 
     def gains(self, which: str) -> tuple:
+        if which == "robust":
+            return tuple(self.k_robust)
         return tuple(self.k) if which == "ga" else tuple(DEFAULT_BACKSTEPPING)
 
     def position_gains(self, which: str) -> tuple:
+        if which == "robust":
+            return tuple(self.position_robust if self.position_robust is not None else DEFAULT_POSITION)
         return tuple(self.position) if which == "ga" else tuple(DEFAULT_POSITION)
+
+    def tuners(self) -> tuple:
+        """The Monte-Carlo tuners of this study: TUNERS without the robust-gain ones when k_robust is None."""
+        return tuple(t for t, (_, which) in TUNERS.items() if which != "robust" or self.k_robust is not None)
 
 
 # ------------------------------------------------------------------------------------------------- plans
@@ -99,6 +121,12 @@ def step_jobs(cfg: StudyConfig) -> list[FlightJob]:
             veh = tuple(Vehicle(s, cfg.gains(which), pert, dist) for s in STEPS)
             jobs.append(FlightJob(f"steps/{plant}/{label}", method, plant, veh, cfg.position_gains(which),
                                   cfg.step_horizon, keep_logs=True, detail=True, chunk=len(STEPS), model=cfg.model))
+    pert, dist = vehicle_conditions(cfg, "ideal")
+    for label in INTEGRATOR_METHODS:
+        method, which = STEP_METHODS[label]
+        veh = tuple(Vehicle(s, cfg.gains(which), pert, dist) for s in STEPS)
+        jobs.append(FlightJob(f"steps/ideal-rk4/{label}", method, "ideal-rk4", veh, cfg.position_gains(which),
+                              cfg.step_horizon, chunk=len(STEPS), model=cfg.model))
     for label in ("ga", "iofl-mapped"):
         method, which = STEP_METHODS[label]
         veh = tuple(Vehicle(s, cfg.gains(which)) for s in STEPS)
@@ -132,11 +160,14 @@ def robust_jobs(cfg: StudyConfig) -> list[FlightJob]:
         horizon = cfg.helix_horizon if sset == "helix" else cfg.step_horizon
         for cond in cfg.conditions:
             runs = robust.condition_runs(cond, cfg.runs, cfg.seed, flights=len(scen))
-            for tuner, (method, which) in TUNERS.items():
+            for tuner in cfg.tuners():
+                method, which = TUNERS[tuner]
                 veh = tuple(Vehicle(s, cfg.gains(which), r.perturbation, d)
                             for r in runs for s, d in zip(scen, r.disturbances))
+                chunk = max(cfg.chunk, NUMPY_CHUNK) if which == "none" else cfg.chunk
                 jobs.append(FlightJob(f"robust/{sset}/{cond}/{tuner}", method, "default", veh,
-                                      cfg.position_gains(which), horizon, chunk=cfg.chunk, model=cfg.model))
+                                      cfg.position_gains(which), horizon, chunk=chunk, model=cfg.model,
+                                      mu_series=sset == "helix" and cond == "nominal"))
     return jobs
 
 
@@ -167,6 +198,26 @@ def step_table(results: dict) -> dict:
                     for key in ("ise", "iae", "itae"):
                         row[ch][key] = None
             out[plant][label] = row
+    return out
+
+
+def integrator_table(results: dict) -> dict:
+    """integrator[label][channel] = {"implicitfast": ISE on the ideal plant, "rk4": ISE with RK4,
+    "rel": |1 - rk4 / implicitfast|}, and "max_rel" over all of them (None if a flight failed)."""
+    out: dict = {}
+    worst = 0.0
+    for label in INTEGRATOR_METHODS:
+        base = {_stepped(s): s for s in results[f"steps/ideal/{label}"].summaries}
+        row = {}
+        for s in results[f"steps/ideal-rk4/{label}"].summaries:
+            c = _stepped(s)
+            a, b = base[c]["ise"], s["ise"]
+            a, b = (a[c] if a is not None else None), (b[c] if b is not None else None)
+            rel = abs(1.0 - b / a) if a and b is not None else None
+            worst = None if rel is None or worst is None else max(worst, rel)
+            row[INNER[c]] = {"implicitfast": a, "rk4": b, "rel": rel}
+        out[label] = row
+    out["max_rel"] = worst
     return out
 
 
@@ -230,18 +281,45 @@ def robust_table(results: dict, cfg: StudyConfig) -> dict:
         out[sset] = {}
         for cond in cfg.conditions:
             scores, cells = {}, {}
-            for tuner in TUNERS:
+            mu = {}
+            for tuner in cfg.tuners():
                 S = results[f"robust/{sset}/{cond}/{tuner}"].summaries
                 runs = [robust.run_score(S[i:i + per], sset) for i in range(0, len(S), per)]
                 sc = np.array([r[0] for r in runs], dtype=float)
                 scores[tuner] = sc
                 cells[tuner] = robust.statistics(sc, np.array([r[1] for r in runs]),
                                                  np.array([r[2] for r in runs]))
+                if TUNERS[tuner][0] == "fuzzy":
+                    mu[tuner] = _mu_cell(S, per_flight=sset == "helix")
+            pairs = {"fuzzy_vs_ga": ("fuzzy", "ga"), "ga_vs_iofl": ("ga", "iofl"), "ga_vs_fixed": ("ga", "fixed"),
+                     "fuzzy-robust_vs_robust": ("fuzzy-robust", "robust"), "robust_vs_ga": ("robust", "ga")}
             out[sset][cond] = {
-                "runs": cells["ga"]["runs"], "tuners": cells,
-                "paired": {"fuzzy_vs_ga": robust.paired(scores["fuzzy"], scores["ga"]),
-                           "ga_vs_iofl": robust.paired(scores["ga"], scores["iofl"]),
-                           "ga_vs_fixed": robust.paired(scores["ga"], scores["fixed"])}}
+                "runs": cells["ga"]["runs"], "tuners": cells, "mu": mu,
+                "paired": {name: robust.paired(scores[a], scores[b]) for name, (a, b) in pairs.items()
+                           if a in scores and b in scores}}
+    return out
+
+
+def _mu_cell(summaries: list, per_flight: bool) -> dict:
+    """The fuzzy multiplier over a cell's flights: max |mu - 1| per channel over every flight, and per
+    flight (run order) when per_flight; the nominal helix keeps each flight's time series (jobs.mu_summary)."""
+    per = [s["mu"]["max_dev"] for s in summaries]
+    out = {"max_dev": [float(v) for v in np.max(per, axis=0)]}
+    if per_flight:
+        out["max_dev_per_flight"] = per
+    series = [s["mu"]["series"] for s in summaries if "series" in s["mu"]]
+    if series:
+        out["series"] = series
+    return out
+
+
+def _cpu_by_part(res: dict) -> dict:
+    """Seconds of flight jobs per part (steps, sweep) and per robustness tuner ("robust/<tuner>")."""
+    out: dict = {}
+    for key, r in res.items():
+        parts = key.split("/")
+        name = f"robust/{parts[-1]}" if parts[0] == "robust" else parts[0]
+        out[name] = out.get(name, 0.0) + float(r.wall_s)
     return out
 
 
@@ -251,7 +329,9 @@ def run_study(cfg: StudyConfig, executor=None, *, progress=None) -> tuple[dict, 
     jobs = all_jobs(cfg)
     res = run_jobs(jobs, executor, progress=progress)
     numbers = {"steps": step_table(res), "identity": identity(res), "poles": poles(cfg.k),
+               "integrator": integrator_table(res),
                "sweep": sweep_table(res, cfg), "robust": robust_table(res, cfg),
                "jobs": {"count": len(jobs), "flights": int(sum(len(j.vehicles) for j in jobs)),
-                        "cpu_s": float(sum(r.wall_s for r in res.values()))}}
+                        "cpu_s": float(sum(r.wall_s for r in res.values())),
+                        "cpu_s_by_part": _cpu_by_part(res)}}
     return numbers, res

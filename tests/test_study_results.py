@@ -1,0 +1,134 @@
+"""The study's "who wins where", robustness target and claims (mjquad.study.standings) on hand-made cells,
+and the committed report (docs/results/compare) against its results.json and the README: every robustness
+claim the README makes is recomputed here from the per-run scores and the fuzzy multiplier in results.json."""
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mjquad.study import report, robust, standings, verdict
+
+ROOT = Path(__file__).resolve().parent.parent
+OUT = ROOT / "docs" / "results" / "compare"
+RES = json.loads((OUT / "results.json").read_text())
+README = " ".join((ROOT / "README.md").read_text().split())
+
+
+def _cell(scores: dict, success: dict | None = None) -> dict:
+    tuners = {}
+    for t, sc in scores.items():
+        sc = np.array([np.inf if v is None else v for v in sc], dtype=float)
+        ok = np.isfinite(sc) if success is None or t not in success else np.array(success[t])
+        tuners[t] = robust.statistics(sc, np.isfinite(sc), ok)
+    return {"runs": len(next(iter(scores.values()))), "tuners": tuners}
+
+
+# ------------------------------------------------------------------------------ hand-made cells
+def test_who_wins_ranks_success_then_completed_then_median_with_the_tie_rule():
+    rob = {"steps": {
+        "a": _cell({"x": [1.0, 2.0, 3.0], "y": [1.0, 2.015, 9.0], "z": [0.5, 0.5, None]}),
+        "b": _cell({"x": [1.0, 2.0], "y": [1.0, 2.0]}, success={"x": [True, False]}),
+        "c": _cell({"x": [4.0], "y": [4.05], "z": [3.0]})}}
+    rows = {r["condition"]: r for r in standings.who_wins(rob)}
+    # z has the lowest median (0.5) but lost a run; y's median 2.015 is within 1 % of x's 2.0: a tie
+    assert rows["a"]["best"] == ["x", "y"] and rows["a"]["success"] == {"x": 3, "y": 3, "z": 2}
+    assert rows["b"]["best"] == ["y"]                      # more successes beat an equal median
+    assert rows["c"]["best"] == ["z"]                      # 4.05 / 3.0: no tie
+
+
+def test_target_counts_lost_and_diverged_runs_and_judges_the_allowance():
+    conds = standings.TARGET_CONDITIONS
+    good = {c: [1.0] for c in conds}
+    good["combined"] = [1.0] * 48 + [None, None]
+    rob = {"steps": {c: _cell({"ga": [2.0] * len(good[c]), "robust": good[c]},
+                              success={"ga": [c != "light"] * len(good[c])}) for c in conds}}
+    t = standings.target(rob)
+    assert t["robust"]["meets"] and not t["ga"]["meets"]
+    assert t["robust"]["conditions"]["combined"] == {"runs": 50, "lost": 2, "diverged": 2}
+    assert t["ga"]["conditions"]["light"] == {"runs": 1, "lost": 1, "diverged": 0}
+    assert t["robust"]["nominal_vs_ga"] == pytest.approx(0.5)
+    rob["steps"]["combined"] = _cell({"ga": [2.0] * 50, "robust": [1.0] * 47 + [None] * 3})
+    assert not standings.target(rob)["robust"]["meets"]
+
+
+# ------------------------------------------------------------------------------ the committed results
+def test_committed_report_and_standings_are_functions_of_results_json():
+    assert report.render(RES) == (OUT / "report.md").read_text()
+    assert json.loads(json.dumps(standings.standings(RES))) == RES["standings"]
+    assert "mjquad/compare/" not in (OUT / "report.md").read_text()
+    for t in ("robust", "fuzzy-robust", "ibs", "ibs-fixed", "lqr", "se3"):
+        for sset in ("helix", "steps"):
+            assert set(RES["robust"][sset]) == set(robust.CONDITION_NAMES)
+            assert all(t in cell["tuners"] for cell in RES["robust"][sset].values())
+
+
+def _scores(cell, tuner):
+    return np.array([np.inf if v is None else v for v in cell["tuners"][tuner]["scores"]])
+
+
+def test_the_scheduler_keeps_and_loses_the_runs_the_claim_says():
+    cell = RES["robust"]["steps"]["combined"]
+    f, g = _scores(cell, "fuzzy"), _scores(cell, "ga")
+    keeps, loses, lost = int(np.sum(np.isfinite(f) & ~np.isfinite(g))), int(np.sum(~np.isfinite(f) & np.isfinite(g))), \
+        int(np.sum(~np.isfinite(g)))
+    claim = RES["standings"]["claims"]["scheduler_combined"]
+    assert f"keeps {keeps} of the {lost} runs" in claim and f"loses {loses} the GA" in claim
+
+
+def test_fuzzy_on_the_helix_ties_yet_scores_higher_in_every_run_of_the_named_cells():
+    claim = RES["standings"]["claims"]["fuzzy_helix"]
+    named = re.search(r"of those \(([^)]*)\)", claim)
+    named = named.group(1).split(", ") if named else []
+    higher_everywhere = []
+    for cond, cell in RES["robust"]["helix"].items():
+        f, g = _scores(cell, "fuzzy"), _scores(cell, "ga")
+        ratio = np.median(f / g)
+        tie = abs(ratio - 1.0) <= verdict.TIE and cell["tuners"]["fuzzy"]["success"] == cell["tuners"]["ga"]["success"]
+        if tie and np.all(f > g):
+            higher_everywhere.append(cond)
+    assert named == higher_everywhere
+    # the multiplier: the stored time series of the nominal helix and every flight's max |mu - 1|
+    mu = RES["robust"]["helix"]["nominal"]["mu"]["fuzzy"]
+    series = np.array(mu["series"][0])
+    assert series.shape[1] == 5 and series[-1, 0] >= RES["meta"]["helix_horizon"] - 0.2
+    assert np.max(np.abs(series[:, 1:] - 1.0)) <= max(mu["max_dev"]) + 1e-12
+    bound = float(re.search(r"within ([0-9.e-]+) of 1", claim).group(1))
+    worst = max(max(c["mu"]["fuzzy"]["max_dev"]) for c in RES["robust"]["helix"].values())
+    assert worst == pytest.approx(bound, rel=5e-3)
+
+
+def test_the_integrator_difference_is_below_the_tie_threshold():
+    it = RES["integrator"]
+    rel = [abs(1 - r["rk4"] / r["implicitfast"]) for label, row in it.items() if label != "max_rel"
+           for r in row.values()]
+    assert len(rel) == 12 and max(rel) == pytest.approx(it["max_rel"]) and max(rel) <= verdict.TIE
+    assert RES["meta"]["integrator"] == "implicitfast"
+
+
+def test_the_readme_quotes_the_computed_claims_and_tables():
+    for key, sentence in RES["standings"]["claims"].items():
+        assert sentence[1:] in README, key           # the first letter may be capitalised
+    md = (OUT / "report.md").read_text().splitlines()
+    start = md.index("### Robustness target")
+    table = [ln for ln in md[start:] if ln.startswith("| ")]
+    n = 1 + len(RES["standings"]["target"])
+    for line in table[:n]:
+        assert " ".join(line.split()) in README, line
+    wins = md.index("### Who wins where")
+    for line in [ln for ln in md[wins:start] if ln.startswith("| ")]:
+        assert " ".join(line.split()) in README, line
+    assert f"largest relative ISE difference is {RES['integrator']['max_rel']:.2g}, below the 1 % tie" in README
+    wall = RES["meta"]["wall_time_s"]
+    assert f"took **{wall:.0f} s on 2 cores**" in README
+
+
+def test_the_readme_counts_of_the_helix_cells_iofl_loses_are_the_results():
+    rows = [r for r in RES["verdicts"]["claim1"]["robust"] if r["set"] == "helix"]
+    assert sum(r["outcome"] == "better" for r in rows) == 6 and "In the other six helix cells" in README
+    cells = {c: RES["robust"]["helix"][c]["tuners"]["iofl"] for c in ("weak-motor", "combined")}
+    fails = {c: t["runs"] - t["success"] for c, t in cells.items()}
+    diverged = sum(t["runs"] - t["completed"] for t in cells.values())
+    assert (f"IOFL fails the 1 m tolerance in {fails['weak-motor']} of the 4 weak-motor and {fails['combined']} "
+            f"of the 50 combined helix runs, {diverged} of those diverging") in README
