@@ -22,11 +22,11 @@ HEADLINE_METHODS = ("ga", "iofl-same", "iofl-mapped", "fuzzy", "fixed")
 ROBUST_TUNERS = ("fixed", "ga", "fuzzy", "iofl")
 NEW_TUNERS = ("robust", "fuzzy-robust", "ibs", "ibs-fixed", "lqr", "se3")
 NEW_INTRO = (
-    "The same runs flown by the robust GA gains (`assets/gains/ga_robust.json`, back-stepping), the fuzzy "
+    "The same runs flown by the robust GA gains (`{path}`: k = {k}, back-stepping), the fuzzy "
     "scheduler on them, integral back-stepping (`integral-backstepping`) with its default integral gains on "
-    "the robust gains' k1..k8 (the gains whose holds have a stability margin by construction: the integral "
-    "adds slow poles, and on the nominal GA gains' cliff it would start from a loop with less than 1 ms of "
-    "delay margin) and on the hand-tuned k1..k8 (its own defaults), LQR and SE(3) with their default gains.")
+    "the robust gains' k1..k8 (the gains whose holds have a stability margin by construction, where the "
+    "nominal GA gains sit on a cliff: MODEL_AND_CONTROL.md §6) and on the hand-tuned k1..k8 (its own "
+    "defaults), LQR and SE(3) with their default gains.")
 WHO_INTRO = (
     "Per cell, the tuners ranked by successful runs, then completed runs, then the median run score; the "
     "best row wins, and a row with the same counts and a median within the 1 % tie of the best's ties with "
@@ -290,7 +290,9 @@ def render(res: dict) -> str:
         L += [f"### {sset}: {SET_UNITS[sset]}", "", f"![robustness, {sset}](robust_{sset}.png)", ""]
         L += _robust(res, sset)
         if new:
-            L += [NEW_INTRO, ""] + _robust_new(res, sset)
+            rg = m["gains"].get("robust") or {"path": "?", "k": []}
+            intro = NEW_INTRO.format(path=rg["path"], k=[float(fmt(x)) for x in rg["k"]])
+            L += [intro, ""] + _robust_new(res, sset)
     if "standings" in res:
         st = res["standings"]
         L += ["### Who wins where", "", WHO_INTRO, ""] + _who_wins(st)
