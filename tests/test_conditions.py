@@ -130,6 +130,7 @@ def test_fly_bad_conditions_exit_2_one_line_nothing_written(tmp_path, capsys, ar
 
 
 def test_compare_flies_the_papers_comparisons_on_the_perturbed_vehicle():
+    from mjquad.factory import PLANT_PRESETS
     from mjquad.study.study import StudyConfig, robust_jobs, step_jobs, sweep_jobs
     cond = FlightConditions(mass_scale=1.3, delay=0.002, motor_tau=0.03)
     cfg = StudyConfig(k=tuple(json.loads(GA.read_text())["k"]), vehicle=cond, runs=1)
@@ -138,7 +139,7 @@ def test_compare_flies_the_papers_comparisons_on_the_perturbed_vehicle():
         if job.plant == "analytic-ideal":
             assert v.perturbation is None and v.disturbance is None
             continue
-        ideal = job.plant == "ideal"
+        ideal = PLANT_PRESETS[job.plant].ideal          # "ideal" and the integrator check's "ideal-rk4"
         assert v.perturbation.mass_scale == 1.3
         assert v.perturbation.motor_tau_scale == (1.0 if ideal else pytest.approx(1.5))
         assert v.disturbance.delay_steps == (2 if ideal else 1)     # 2 ms at 1 kHz and at 500 Hz
