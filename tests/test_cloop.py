@@ -196,9 +196,18 @@ def test_reference_chunks_and_progress_calls(monkeypatch):
     assert calls["c-loop"] == calls["per-step"] == [(k, 1101) for k in (0, 500, 1000)]
 
 
-def test_a_state_mujoco_resets_is_flown_again_per_step(monkeypatch, tmp_path):
+def mujoco_reset_failure(log, dof=0):
+    """MuJoCo reset its data on a bad acceleration: diverged, the reason names the warning, the failing
+    sample's state is NaN (MuJoCo replaced it) and every sample before it is finite."""
+    assert log.status == "diverged", (log.status, log.reason)
+    assert f"mjWARN_BADQACC warning (NaN, Inf or huge value in QACC at DOF {dof}" in log.reason, log.reason
+    assert f"t = {log.t_fail:.3f} s" in log.reason and log.time[-1] == log.t_fail
+    assert np.isnan(log.state[-1]).all() and np.isfinite(log.state[:-1]).all()
+
+
+def test_a_state_mujoco_resets_is_flown_again_per_step_and_diverges(monkeypatch, tmp_path):
     """A gust of 1e20 N makes MuJoCo reset the data inside a chunk (its bad-acceleration check): the chunk
-    is rolled back and flown per step, so the flight is still the per-step one."""
+    is rolled back and flown per step, so the flight is still the per-step one, and both end diverged."""
     monkeypatch.chdir(tmp_path)       # MuJoCo writes its warning to MUJOCO_LOG.TXT in the working folder
     rollbacks = []
     original = cloop.CLoop.rollback
@@ -206,6 +215,46 @@ def test_a_state_mujoco_resets_is_flown_again_per_step(monkeypatch, tmp_path):
     dist = Disturbance(gusts=Gusts(count=1, peak=1e20, length=0.1), seed=0)
     log = both(MujocoPlant, BacksteppingController, get_scenario("hover"), duration=SHORT, disturbance=dist)
     assert log.meta["path"] == "c-loop" and len(rollbacks) == 1
+    mujoco_reset_failure(log)
+    assert 0.0 < log.t_fail < SHORT
+
+
+def test_a_1e308_gust_diverges_on_both_paths_at_the_second_sample(monkeypatch, tmp_path):
+    """fly.py --gusts 3:1e308:1 (the hostile trial): the gust starts at once, the first physics step of
+    the hold of control step 1 (t = 2 ms) resets, so the flight fails at the sample t = 4 ms."""
+    monkeypatch.chdir(tmp_path)
+    dist = Disturbance(gusts=Gusts(count=3, peak=1e308, length=1.0), seed=0)
+    log = both(MujocoPlant, BacksteppingController, get_scenario("hover"), duration=SHORT, disturbance=dist)
+    mujoco_reset_failure(log)
+    assert log.t_fail == 2 * log.dt_control and log.meta["control_steps"] == 3
+
+
+def test_mujocos_reset_fails_every_vehicle_of_a_batch(monkeypatch, tmp_path):
+    """One mjData for the batch: MuJoCo's reset moves every vehicle, so every vehicle still flying fails
+    at that sample with the warning (also the one no gust has touched); the same on both paths."""
+    monkeypatch.chdir(tmp_path)
+    dist = VehicleDisturbances([Disturbance(gusts=Gusts(count=1, peak=1e20, length=0.1), seed=0), None])
+    log = both(lambda: MujocoPlant(n_vehicles=2), BacksteppingController, get_scenario("hover"), duration=SHORT,
+               disturbance=dist)
+    assert log.status == ["diverged", "diverged"] and log.t_fail[0] == log.t_fail[1] < SHORT
+    assert all("mjWARN_BADQACC" in r for r in log.reason), log.reason
+    k = log.meta["n_valid"][0] - 1
+    assert np.isnan(log.state[:, k]).all() and np.isfinite(log.state[:, :k]).all()
+
+
+def test_watching_for_mujocos_warning_changes_no_normal_flight(monkeypatch):
+    """The normal flights with and without the poll of MuJoCo's warnings are the same bit for bit."""
+    sc = get_scenario("circle")
+    dist = Disturbance(gusts=Gusts(count=2, peak=2.0, length=0.2), seed=1)
+    for path in ("c-loop", "per-step"):
+        p = MujocoPlant()
+        watched = simulate(p, BacksteppingController(p.params), sc, duration=SHORT, path=path, disturbance=dist)
+        with monkeypatch.context() as mp:
+            mp.setattr(loop, "mujoco_instability", lambda plant: None)
+            q = MujocoPlant()
+            blind = simulate(q, BacksteppingController(q.params), sc, duration=SHORT, path=path, disturbance=dist)
+        assert watched.status == "ok"
+        identical(watched, blind)
 
 
 # ------------------------------------------------------------------------------------------ the paths

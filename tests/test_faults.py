@@ -436,3 +436,16 @@ def test_interrupted_dask_client_cancels_its_tasks_on_the_cluster():
             raise KeyboardInterrupt
         # cancelled at once: without the cancel the task would be processing for 6 s
         assert wait_until(lambda: not any(watch.processing().values()), timeout=3), watch.processing()
+
+
+@pytest.mark.parametrize("args", [("--gusts", "3:1e308:1"), ("--mass-scale", "1e-300")])
+def test_a_flight_mujoco_resets_exits_1_diverged(args, tmp_path, monkeypatch):
+    """The hostile trial: a 1e308 N gust, or a vehicle of 1e-300 of its mass, makes MuJoCo reset its data
+    (its bad-acceleration warning); fly.py reports the flight diverged with that warning and exits 1."""
+    from mjquad.apps.fly import main
+    monkeypatch.chdir(tmp_path)       # MuJoCo appends its warning to MUJOCO_LOG.TXT in the working folder
+    code = main(["--duration", "1", "--no-video", "--out", str(tmp_path / "run"), *args])
+    s = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert code == 1 and s["status"] == "diverged", s["reason"]
+    assert s["reason"].startswith("MuJoCo's mjWARN_BADQACC warning (NaN, Inf or huge value in QACC at DOF ")
+    assert " at t = " in s["reason"] and s["duration_s"] < 0.01

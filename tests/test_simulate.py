@@ -408,3 +408,19 @@ def test_heavier_vehicle_from_its_file(tmp_path, mj, params):
 
     wrong = simulate(heavy, BacksteppingController(params), sc.with_duration(5.0))
     assert not wrong.ok or np.abs(wrong.errors[:, 3]).max() > 0.5
+
+
+@pytest.mark.parametrize("name", ["lqr", "se3"])
+def test_mujocos_reset_ends_a_contract_flight_diverged(name, monkeypatch, tmp_path):
+    """A 1e308 N gust on a numpy controller (the contract path): MuJoCo resets its data on the bad
+    acceleration in the hold of control step 1; the flight ends diverged at the sample after, naming the
+    warning, with that sample's state NaN (MuJoCo replaced it)."""
+    from mjquad.plant.perturbations import Disturbance, Gusts
+    monkeypatch.chdir(tmp_path)       # MuJoCo appends its warning to MUJOCO_LOG.TXT in the working folder
+    p = MujocoPlant()
+    dist = Disturbance(gusts=Gusts(count=3, peak=1e308, length=1.0), seed=0)
+    log = simulate(p, CONTROLLERS[name](p.params), get_scenario("hover"), duration=1.0, disturbance=dist)
+    assert log.meta["path"] == "contract"
+    assert log.status == "diverged" and "mjWARN_BADQACC warning (NaN, Inf or huge value in QACC" in log.reason
+    assert log.t_fail == 2 * log.dt_control and f"t = {log.t_fail:.3f} s" in log.reason
+    assert np.isnan(log.state[-1]).all() and np.isfinite(log.state[:-1]).all() and len(log.time) == 3

@@ -20,7 +20,8 @@ the hinge speeds for the models this path accepts (:func:`unsupported` lists wha
 Events the hook does not handle: a vehicle that fails (a single flight ends, a batch parks the vehicle, which
 changes qpos after the position stage) makes the hook stop acting and save the integration state; simulate
 restores it and flies that control step on the per-step path, then resumes. A chunk in which MuJoCo reported
-a bad state (its automatic reset) is flown again on the per-step path from the chunk's start.
+a bad state (its automatic reset) is flown again on the per-step path from the chunk's start, where the
+reset recurs and ends the flight "diverged" (:func:`mjquad.sim.failure.mujoco_instability`).
 
 Safety of a process-global hook: installed only inside :meth:`CLoop.installed` (restored in a ``finally``,
 also on exceptions and KeyboardInterrupt), only if no passive callback is installed, one flight at a time in

@@ -3,20 +3,28 @@ environments.
 
 Divergence: a NaN or infinite state, |phi| or |theta| > 1.4 rad, cos(phi) cos(theta) < 0.2, |z - z_d| > 20 m
 end the flight with status "diverged"; the centre of mass below the floor ends it with "crashed".
+MuJoCo's instability warnings (a NaN, infinite or huge qpos, qvel or qacc: ``mjWARN_BADQPOS``,
+``mjWARN_BADQVEL``, ``mjWARN_BADQACC``), on which MuJoCo resets its data inside ``mj_step``, end it with
+"diverged" too (:func:`mujoco_instability`).
 """
 from __future__ import annotations
 
 import dataclasses
 
+import mujoco
 import numba
 import numpy as np
 
 from mjquad.sim.log import STATUS_CRASHED, STATUS_DIVERGED, STATUS_OK
 
 _CODES = {0: STATUS_OK, 1: STATUS_DIVERGED, 2: STATUS_DIVERGED, 3: STATUS_DIVERGED, 4: STATUS_DIVERGED,
-          5: STATUS_CRASHED, 6: STATUS_DIVERGED}
+          5: STATUS_CRASHED, 6: STATUS_DIVERGED, 7: STATUS_DIVERGED, 8: STATUS_DIVERGED, 9: STATUS_DIVERGED}
 #: Failure code the loop sets when a controller's command is not finite (the state may still be).
 CODE_COMMAND = 6
+#: Failure codes of MuJoCo's instability warnings (the value is the DOF MuJoCo names), by warning.
+CODE_MUJOCO = {mujoco.mjtWarning.mjWARN_BADQPOS: 7, mujoco.mjtWarning.mjWARN_BADQVEL: 8,
+               mujoco.mjtWarning.mjWARN_BADQACC: 9}
+_MUJOCO_WHAT = {7: ("mjWARN_BADQPOS", "QPOS"), 8: ("mjWARN_BADQVEL", "QVEL"), 9: ("mjWARN_BADQACC", "QACC")}
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,5 +76,32 @@ def _reason(code: int, value: float, t: float, lim: Limits) -> str:
             3: f"cos(phi)cos(theta) = {value:.3f} below {lim.min_cos}",
             4: f"altitude error {value:+.2f} m beyond {lim.altitude_error} m",
             5: f"z = {value:.3f} m below the floor at {lim.floor} m",
-            6: "the controller's command is not finite (NaN or infinite)"}[code]
+            6: "the controller's command is not finite (NaN or infinite)"}.get(code)
+    if what is None:
+        name, field = _MUJOCO_WHAT[code]
+        what = (f"MuJoCo's {name} warning (NaN, Inf or huge value in {field} at DOF {int(value)}: the "
+                f"simulation is unstable; MuJoCo reset its data)")
     return f"{what} at t = {t:.3f} s"
+
+
+def mujoco_instability(plant):
+    """A poll for MuJoCo's instability warnings on the plant's mjData, or None for a plant without one.
+
+    poll() -> (code, dof) or None: the failure code (:data:`CODE_MUJOCO`) and MuJoCo's ``lastinfo`` (the
+    DOF) of the first warning whose ``mjData.warning[w].number`` differs from its count when the poll was
+    made. MuJoCo's reset clears the counts and then counts the warning, so the counts must be those of a
+    fresh ``mj_resetData`` (0) when the poll is made: ``simulate`` makes it right after ``plant.reset``.
+    """
+    d = getattr(plant, "data", None)
+    if not isinstance(d, mujoco.MjData):
+        return None
+    warn = d.warning
+    watched = [(warn[w], c) for w, c in CODE_MUJOCO.items()]
+    base = [s.number for s, _ in watched]
+
+    def poll():
+        for (stat, code), b in zip(watched, base):
+            if stat.number != b:
+                return code, int(stat.lastinfo)
+        return None
+    return poll

@@ -17,7 +17,11 @@ MuJoCo reset). ``log.meta["path"]`` says which path a flight used ("c-loop", "co
 Divergence (§6): a NaN or infinite state, |phi| or |theta| > 1.4 rad, cos(phi) cos(theta) < 0.2,
 |z - z_d| > 20 m end the flight with status "diverged"; the centre of mass below the floor ends it with
 "crashed". A single flight's log stops at that sample; in a batch the failed vehicle is parked (held level
-and at rest) and its rows after the failure are NaN.
+and at rest) and its rows after the failure are NaN. MuJoCo's instability warning (a NaN, infinite or huge
+qpos, qvel or qacc, on which MuJoCo resets its data inside mj_step) ends the flight with "diverged" at the
+next control sample, its reason naming the warning and the DOF; that sample's state is NaN (MuJoCo replaced
+the state). In a batch all vehicles share one mjData and MuJoCo's reset moved every one of them, so every
+vehicle still flying fails there (the C-side loop flies such a chunk again per step, so it ends the same).
 """
 from __future__ import annotations
 
@@ -34,7 +38,7 @@ from mjquad.plant import hover_state
 from mjquad.plant.perturbations import Disturbance
 from mjquad.sim import cloop as _cloop
 from mjquad.sim.contract_step import _ContractStep
-from mjquad.sim.failure import _CODES, CODE_COMMAND, Limits, _check, _reason
+from mjquad.sim.failure import _CODES, CODE_COMMAND, Limits, _check, _reason, mujoco_instability
 from mjquad.sim.log import FlightLog
 from mjquad.vehicle.mixer import Mixer
 
@@ -190,6 +194,7 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
     reset_kw = {"position_loop": position_loop} if (fast is not None or takes_keyword(controller.reset,
                                                                                    "position_loop")) else {}
     plant.reset(initial_state)
+    unstable = mujoco_instability(plant)    # after the reset: MuJoCo's warning counts are 0
     rows = T_log + 1                        # the last row is scratch for the steps not recorded
     scratch = T_log
     X = np.full((N, rows, 12), np.nan)
@@ -244,6 +249,9 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
         j = k if every == 1 else (k // every if k % every == 0 else scratch)
         xk = X[:, j]
         read_state(xk)
+        hit = unstable() if unstable is not None else None
+        if hit is not None:           # MuJoCo reset its data in the last hold: no vehicle's state is its own
+            xk[:] = np.nan
         if failed_any:
             xk[codes != 0] = np.nan
         xin = xk
@@ -255,6 +263,9 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
         if REF is not R and j != scratch:
             REF[:, j] = rk
         before = codes.copy() if not single else None
+        if hit is not None:
+            flying = codes == 0
+            codes[flying], values[flying] = hit
         if fast is not None:
             fast(xin, rk, out)
         else:
