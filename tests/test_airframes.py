@@ -13,6 +13,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 
@@ -227,6 +228,35 @@ def test_structural_errors_are_one_line_model_errors(tmp_path, edit, words):
         MujocoPlant(path)
     for w in words:
         assert w in str(info.value)
+
+
+@pytest.mark.parametrize("tilt", [1e-4, np.radians(1e-4), 1e-8])
+def test_a_thrust_axis_tilted_beyond_round_off_is_refused(tmp_path, tilt):
+    """The allocation takes each thrust as pure body z: a site tilted by more than round-off (1e-4 rad, the
+    1e-4 deg MuJoCo's compiler folds into the body frame, 1e-8 rad) is refused, by the model check and by
+    the cross-check's command line (exit 2, one line), rather than cross-checked against a pure-z model."""
+    quat = f"{np.cos(tilt / 2):.17g} {np.sin(tilt / 2):.17g} 0 0"
+    text = XFRAME.read_text().replace('<site name="thrust1" pos="0.12 -0.15 0"/>',
+                                      f'<site name="thrust1" pos="0.12 -0.15 0" quat="{quat}"/>')
+    assert text != XFRAME.read_text()
+    with pytest.raises(ModelError, match="z axis") as info:
+        QuadParams.from_model(mujoco.MjModel.from_xml_string(text))
+    assert "round-off" in str(info.value)
+    path = tmp_path / "tilted.xml"
+    path.write_text(text)
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "crosscheck.py"), "--model", str(path)],
+                          capture_output=True, text=True, timeout=120, check=False)
+    assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert "z axis" in proc.stderr
+
+
+def test_an_exactly_vertical_rotated_site_is_accepted():
+    """A site turned about its own z axis only (quat [cos, 0, 0, sin]) still pushes along body z."""
+    text = XFRAME.read_text().replace('<site name="thrust1" pos="0.12 -0.15 0"/>',
+                                      '<site name="thrust1" pos="0.12 -0.15 0" euler="0 0 45"/>')
+    assert text != XFRAME.read_text()
+    p = QuadParams.from_model(mujoco.MjModel.from_xml_string(text))
+    assert p.mass == pytest.approx(1.0)
 
 
 @pytest.mark.parametrize("path", [XFRAME, CRAZYFLIE])

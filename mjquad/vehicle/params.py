@@ -308,6 +308,24 @@ class Vehicle:
     rotor_bodies: tuple
 
 
+#: Largest x or y component (in the body frame) of a thrust site's z axis: round-off only. The allocation
+#: (QuadParams, Mixer) takes every thrust as pure body z and neglects the side forces and moments of a tilted
+#: axis, so any tilt larger than round-off is a model mjquad would fly wrongly: it is refused, not rounded.
+#: (MuJoCo's compiler itself treats a site rotation within ~1e-6 of the body's as the body's own, so
+#: site_xmat hides such tilts; the site's compiled site_quat keeps them and is what is checked.)
+AXIS_TOLERANCE = 1e-9
+
+
+def site_rotation(model: mujoco.MjModel, data: mujoco.MjData, body: int, site: int) -> np.ndarray:
+    """(3, 3) rotation of site in the frame of body (after mj_kinematics): the compiled site_quat for a site
+    on the body itself, else from the world frames (site_xmat, xmat)."""
+    if model.site_bodyid[site] == body:
+        R = np.empty(9)
+        mujoco.mju_quat2Mat(R, model.site_quat[site])
+        return R.reshape(3, 3)
+    return data.xmat[body].reshape(3, 3).T @ data.site_xmat[site].reshape(3, 3)
+
+
 def find_vehicle(model: mujoco.MjModel, *, prefix: str = "", source: str = "model") -> Vehicle:
     """The free-floating body (name starting with ``prefix``) whose subtree carries four thrust actuators.
 
@@ -359,11 +377,13 @@ def find_vehicle(model: mujoco.MjModel, *, prefix: str = "", source: str = "mode
         label = _label(model, mujoco.mjtObj.mjOBJ_ACTUATOR, a)
         site = int(model.actuator_trnid[a, 0])
         gear = model.actuator_gear[a]
-        Rs = R0.T @ data.site_xmat[site].reshape(3, 3)
-        if np.any(np.abs(gear[[0, 1, 3, 4]]) > 0) or gear[2] <= 0 or np.linalg.norm(Rs[:, 2] - (0, 0, 1)) > 1e-6:
+        Rs = site_rotation(model, data, quad, site)
+        if np.any(np.abs(gear[[0, 1, 3, 4]]) > 0) or gear[2] <= 0 or np.any(np.abs(Rs[:2, 2]) > AXIS_TOLERANCE) \
+                or Rs[2, 2] <= 0:
             raise ModelError(f"{source}: actuator {label} must push along the vehicle body's z axis: gear "
                              f"{gear.tolist()} must be [0 0 k 0 0 c] with k > 0 on a site whose z axis is body z "
-                             f"(the site's z axis is {np.round(Rs[:, 2], 6).tolist()} in the body frame)")
+                             f"(the site's z axis is {[float(f'{c:.3g}') for c in Rs[:, 2]]} in the body frame; x and "
+                             f"y must be 0 within round-off, {AXIS_TOLERANCE:g})")
         if gear[5] == 0.0:
             raise ModelError(f"{source}: actuator {label} gear {gear.tolist()} has no yaw moment (gear[5] = 0); a "
                              "rotor's drag reaction is gear[5] = -s kd (speed motors) or -s c (thrust motors), "

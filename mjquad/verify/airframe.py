@@ -22,7 +22,6 @@ import dataclasses
 import math
 from pathlib import Path
 
-import mujoco
 import numpy as np
 
 from mjquad import DEFAULT_MODEL
@@ -30,7 +29,7 @@ from mjquad.errors import ModelError
 from mjquad.plant import MujocoPlant
 from mjquad.vehicle import state as S
 from mjquad.vehicle.mixer import Mixer
-from mjquad.vehicle.params import QuadParams, find_vehicle, load_model
+from mjquad.vehicle.params import QuadParams, find_vehicle, load_model, site_rotation
 
 D_SPEED = 10.0  # rad/s, the §8 speed differential d (default vehicle)
 DELTA_W2 = 2000.0  # rad^2/s^2, the §8 Omega^2 differential delta (default vehicle)
@@ -261,12 +260,10 @@ def site_frames(af: Airframe) -> list[tuple[np.ndarray, np.ndarray, int]]:
     c = np.array(af.params.com_offset)
     out = []
     for act, site in zip(v.actuators, v.sites):
+        Rs = site_rotation(m, d, v.body, site)
         if m.site_bodyid[site] == v.body:
-            Rs = np.empty(9)
-            mujoco.mju_quat2Mat(Rs, m.site_quat[site])
-            Rs, pos = Rs.reshape(3, 3), np.array(m.site_pos[site])
+            pos = np.array(m.site_pos[site])
         else:
-            Rs = R0.T @ d.site_xmat[site].reshape(3, 3)
             pos = R0.T @ (d.site_xpos[site] - x0)
         out.append((Rs, pos - c if np.any(c) else pos, int(act)))
     return out
