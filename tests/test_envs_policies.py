@@ -178,6 +178,8 @@ def test_evaluate_policy_takes_a_users_factory_and_refuses_bad_input(tmp_path, m
             return lambda observation: hover
         def broken(env):
             return lambda observation: np.zeros(3)
+        def nan(env):
+            return lambda observation: np.full(4, np.nan)
     """))
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.delitem(sys.modules, "mypolicy", raising=False)
@@ -186,7 +188,8 @@ def test_evaluate_policy_takes_a_users_factory_and_refuses_bad_input(tmp_path, m
                  "--out", str(out), "--no-video"]) == 0
     assert json.loads((out / "summary.json").read_text())["policy"] == "mypolicy:make"
     capsys.readouterr()
-    for args, message in ((["--policy", "mypolicy:broken"], "must return 4 finite numbers"),
+    for args, message in ((["--policy", "mypolicy:broken"], "must return 4 finite numbers, got shape (3,)"),
+                          (["--policy", "mypolicy:nan"], "returned non-finite values [nan, nan, nan, nan]"),
                           (["--policy", "nomodule:x"], "cannot import module"),
                           (["--task", "fly-away"], "unknown task"), (["--episodes", "0"], "--episodes"),
                           (["--randomize", "storm"], "randomize must be")):

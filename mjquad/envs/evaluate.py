@@ -45,8 +45,10 @@ def _action(policy, observation, name: str) -> np.ndarray:
         a = np.asarray(policy(observation), dtype=float)
     except Exception as exc:  # noqa: BLE001 - the user's policy failed: one line naming it
         raise InputError(f"policy {name!r} raised {type(exc).__name__}: {exc}") from None
-    if a.shape != (4,) or not np.all(np.isfinite(a)):
+    if a.shape != (4,):
         raise InputError(f"policy {name!r} must return 4 finite numbers, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise InputError(f"policy {name!r} must return 4 finite numbers, returned non-finite values {a.tolist()}")
     return a
 
 
