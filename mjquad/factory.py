@@ -72,7 +72,7 @@ PLANT_PRESETS = {
 def check_model_path(model) -> Path:
     """The MJCF path, checked: an existing regular file (InputError naming what it is otherwise)."""
     from mjquad.io import check_input_file
-    return check_input_file(model, "--model", "an MJCF .xml file")
+    return check_input_file(model, "model file", "an MJCF .xml file")
 
 
 def make_plant(spec: PlantSpec | str = "mujoco", *, n_vehicles: int = 1, perturbation=None, **fields):

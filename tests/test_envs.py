@@ -3,6 +3,7 @@ task and action space, Gymnasium's check_env for every registered id, seed deter
 by name against the fleet's, the vector environment against single ones."""
 from __future__ import annotations
 
+import re
 import warnings
 
 import dm_env
@@ -14,6 +15,7 @@ from dm_env import test_utils
 from gymnasium.utils.env_checker import check_env
 
 import mjquad.envs as envs
+from mjquad.envs.tasks import CRASH_PENALTY
 from mjquad.errors import InputError
 from mjquad.vehicle import state as S
 
@@ -60,11 +62,42 @@ def test_registries_name_every_task_and_id():
     ({"task": "nope"}, "unknown task"), ({"task": "hover", "action": "thrust"}, "action must be"),
     ({"task": "hover", "randomize": "windy"}, "randomize must be"), ({"task": "hover", "seed": -1}, "seed"),
     ({"task": "hover", "time_limit": 0.0}, "time_limit"), ({"task": "hover", "control_rate": 300.0}, "control period"),
-    ({"task": "hover", "orientation": "euler"}, "orientation"), ({"task": "hover", "model": "/no/such.xml"}, "model"),
+    ({"task": "hover", "orientation": "euler"}, "orientation"),
+    ({"task": "hover", "model": "/no/such.xml"}, "^model file '/no/such.xml' does not exist"),
+    ({"task": "hover", "start_scale": 1e6}, r"start_scale must be a number in \[0, 10\]"),
+    ({"task": "hover", "start_scale": -0.5}, "start_scale"), ({"task": "hover", "start_scale": np.nan}, "start_scale"),
 ])
 def test_bad_options_are_input_errors(kwargs, match):
-    with pytest.raises(InputError, match=match):
+    with pytest.raises(InputError, match=match) as info:
         envs.load(**kwargs)
+    assert "--" not in str(info.value)          # Python callers are not told about command-line flags
+
+
+def test_an_invalid_physics_state_ends_the_episode_as_a_failure():
+    """The start start_scale=1e6 gave (~3e5 m, 3e5 m/s, 1.5e5 rad off; load now refuses the scale, so it is
+    set behind its back) makes MuJoCo's qacc invalid on the first step: the episode ends there with
+    discount 0 and reward -CRASH_PENALTY (README "Termination"), no PhysicsError; the next episode flies."""
+    env = envs.load("hover", seed=0)
+    fleet = env.physics.fleet
+    fleet.start_scale = 1e6
+    env.reset()
+    assert np.abs(fleet.plant.state[[S.X, S.Y, S.Z]]).max() > 1e4
+    ts = env.step(np.zeros(4))
+    assert ts.last() and ts.discount == 0.0 and ts.reward == -CRASH_PENALTY
+    assert fleet.status(0)[0] == "diverged"
+    fleet.start_scale = 1.0
+    ts = env.reset()
+    ts = env.step(fleet.hover_action())
+    assert ts.mid() and ts.discount == 1.0 and 0.0 <= ts.reward <= 1.0
+
+
+def test_vector_env_refuses_a_wrong_action_shape_as_input_error():
+    v = envs.VectorEnv("hover", num_envs=2, seed=0)
+    v.reset(seed=0)
+    for bad in (np.zeros((3, 4)), np.zeros(8), np.zeros(4)):
+        with pytest.raises(InputError, match=re.escape(f"an action has shape (2, 4), got {bad.shape}")):
+            v.step(bad)
+    v.step(np.zeros((2, 4)))
 
 
 # ------------------------------------------------------------------------------------------- Gymnasium

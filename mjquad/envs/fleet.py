@@ -37,6 +37,13 @@ from mjquad.vehicle import state as S
 from mjquad.vehicle.mixer import Mixer
 
 ORIENTATIONS = ("matrix", "quaternion")
+#: Largest start_scale: hover then starts up to 3 m and 3 m/s off, recover tilted up to 600 deg at 20 rad/s
+#: Euler rates; beyond, starts leave the failure rules' 20 m envelope or MuJoCo's valid states (a 1e6 scale
+#: starts ~3e5 m off and makes qacc invalid on the first step).
+MAX_START_SCALE = 10.0
+#: MuJoCo's warnings of an invalid physics state (dm_control's check_invalid_state raises on them): after
+#: one, MuJoCo has reset the data, so every vehicle of the model fails (code 1, the NaN rule).
+_BAD_STATE = [int(getattr(mujoco.mjtWarning, w)) for w in ("mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC")]
 #: Longest control delay of any randomisation, inner control periods.
 MAX_DELAY = max(c.delay for c in CONDITIONS)
 _POS, _VEL = [S.X, S.Y, S.Z], [S.DX, S.DY, S.DZ]
@@ -58,8 +65,9 @@ class Fleet:
         self.randomize = check_randomize(randomize)
         if orientation not in ORIENTATIONS:
             raise InputError(f"orientation must be one of {', '.join(ORIENTATIONS)}, got {orientation!r}")
-        if not (np.isfinite(start_scale) and start_scale >= 0):
-            raise InputError(f"start_scale must be a number >= 0, got {start_scale!r}")
+        if (isinstance(start_scale, bool) or not isinstance(start_scale, (int, float, np.integer, np.floating))
+                or not 0.0 <= start_scale <= MAX_START_SCALE):
+            raise InputError(f"start_scale must be a number in [0, {MAX_START_SCALE:g}], got {start_scale!r}")
         self.orientation, self.start_scale = orientation, float(start_scale)
         self.plant = plant = make_plant("mujoco", model=model, n_vehicles=n)
         self.n, self.params = plant.n_vehicles, plant.params
@@ -111,6 +119,7 @@ class Fleet:
         self.weights = np.asarray(self.spec.weights, dtype=float)
         self.seeds = np.zeros(N, dtype=np.int64)
         self._true: tuple | None = None
+        self._bad_before = np.zeros(len(_BAD_STATE), dtype=np.int64)
 
     # --- episodes -------------------------------------------------------------------------------------
     def hover_action(self) -> np.ndarray:
@@ -181,6 +190,7 @@ class Fleet:
 
     def advance(self) -> None:
         """One agent step of every vehicle (module docstring); then the failure rules and the reward."""
+        self._bad_before = self.plant.data.warning.number[_BAD_STATE].copy()
         plant, rows = self.plant, self._rows
         if self.action_map.constant and self.wind is None and not self.delay.any():
             # the speeds do not change over the agent's period: one hold, the same arithmetic as inner ones
@@ -206,6 +216,9 @@ class Fleet:
         plant, rows = self.plant, self._rows
         self.k += 1
         plant.read_state(self.X)
+        if np.any(plant.data.warning.number[_BAD_STATE] > self._bad_before):
+            fresh = self.codes == 0
+            self.codes[fresh], self.values[fresh] = 1, np.nan
         k = np.minimum(self.k, self.steps)
         _check(self.X, self.refs[rows, k, 3, 0], self.limits, self.codes, self.values)
         self.err = self._position_error()

@@ -132,7 +132,7 @@ class VectorEnv(gymnasium.vector.VectorEnv):
 
     def step(self, actions):
         f = self.fleet
-        f.set_action(np.asarray(actions, dtype=np.float64).reshape(self.num_envs, 4))
+        f.set_action(np.asarray(actions, dtype=np.float64))
         f.advance()
         rewards = f.reward.copy()
         terminated = f.failed.copy()

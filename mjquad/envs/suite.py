@@ -46,8 +46,7 @@ class Physics(engine.Physics):
         """One agent step: nstep must be the fleet's physics steps per agent step."""
         if nstep != self.fleet.n_sub:
             raise ValueError(f"this physics steps whole agent periods of {self.fleet.n_sub} physics steps, got {nstep}")
-        with self.check_invalid_state():
-            self.fleet.advance()
+        self.fleet.advance()      # an invalid physics state fails the episode there (Fleet._after_step)
 
     def reset(self, keyframe_id=None) -> None:
         """The episode's start is set by the task (Fleet.reset), not from a keyframe."""
@@ -159,7 +158,7 @@ def load(task: str, *, model=None, action: str = "rotors", randomize: str | None
     (None: fresh entropy).  time_limit: episode length, s (default: the task's).  control_rate: agent
     actions per second, Hz (its period a whole number of the plant's control periods).  orientation:
     "matrix" (9,) row-major body-to-world rotation or "quaternion" (4,) [w, x, y, z].  start_scale: factor
-    on the task's random start perturbation (0: its nominal start).
+    on the task's random start perturbation, in [0, 10] (0: its nominal start).
     """
     if not isinstance(task, str) or task not in TASKS:
         raise InputError(f"unknown task {task!r}; expected one of: {', '.join(TASKS)}")
