@@ -63,6 +63,10 @@ def test_motor_tau_sets_the_lag_that_mujoco_integrates_and_perturber_restores_it
     ({"weak_rotors": ((1, 0.8), (1, 0.9))}, "twice"), ({"delay": -0.002}, "--delay"),
     ({"motor_tau": 0.0}, "--motor-tau"), ({"noise_scale": -1.0}, "--noise"),
     ({"gusts": Gusts(count=0)}, "count"), ({"gusts": Gusts(peak=-1.0)}, "peak"),
+    # the documented physical ranges: scales in [0.01, 100], gust peak <= 100 N, noise factor <= 100
+    ({"mass_scale": 1e-300}, "[0.01, 100]"), ({"mass_scale": 100.5}, "[0.01, 100]"),
+    ({"inertia_scale": 0.009}, "[0.01, 100]"), ({"gusts": Gusts(peak=1e6)}, "at most 100 N"),
+    ({"noise_scale": 101.0}, "[0, 100]"), ({"noise_scale": float("inf")}, "[0, 100]"),
 ])
 def test_bad_conditions_are_input_errors(kwargs, words):
     with pytest.raises(InputError) as e:
@@ -75,6 +79,18 @@ def test_delay_must_be_whole_control_periods_and_motor_tau_needs_a_lag():
         FlightConditions(delay=0.001).delay_steps(500.0)
     with pytest.raises(InputError, match="motor lag"):
         FlightConditions(motor_tau=0.03).perturbation(MujocoPlant().params, ideal=True)
+
+
+def test_the_bounds_themselves_are_accepted_and_the_delay_is_shorter_than_the_flight():
+    c = FlightConditions(mass_scale=0.01, inertia_scale=100.0, noise_scale=100.0, gusts=Gusts(peak=100.0))
+    assert (c.mass_scale, c.inertia_scale, c.noise_scale, c.gusts.peak) == (0.01, 100.0, 100.0, 100.0)
+    assert FlightConditions(delay=0.998).check_flight(500.0, 1.0) == 499    # 0.998 s x 500 Hz
+    assert FlightConditions().check_flight(500.0, 1.0) == 0
+    for delay in (1.0, 10.0, 1e6):
+        with pytest.raises(InputError, match=r"shorter than the flight \(1 s\)"):
+            FlightConditions(delay=delay).check_flight(500.0, 1.0)
+    with pytest.raises(InputError, match="whole number"):       # the grid is checked too
+        FlightConditions(delay=0.001).check_flight(500.0, 1.0)
 
 
 def _fly(tmp_path, *args, out="run"):
@@ -118,6 +134,13 @@ def test_fly_records_the_perturbation_and_flies_it(tmp_path):
     (["--mass-scale", "-1"], "--mass-scale"),
     (["--gusts", "1:2"], "COUNT:PEAK:LENGTH"),
     (["--ideal", "--motor-tau", "0.03"], "motor lag"),
+    (["--duration", "1", "--delay", "1e6"], "shorter than the flight (--duration) (1 s)"),
+    (["--duration", "1", "--delay", "10"], "shorter than the flight"),
+    (["--duration", "1", "--delay", "1"], "shorter than the flight"),
+    (["--mass-scale", "1e-300"], "[0.01, 100]"),
+    (["--inertia-scale", "1e9"], "[0.01, 100]"),
+    (["--gusts", "1:1e9:1"], "at most 100 N"),
+    (["--noise", "1e9"], "[0, 100]"),
 ])
 def test_fly_bad_conditions_exit_2_one_line_nothing_written(tmp_path, capsys, args, words):
     try:
@@ -152,6 +175,12 @@ def test_compare_flies_the_papers_comparisons_on_the_perturbed_vehicle():
     ("tune", ["--risk", "cvar"], "apply to --robust"),
     ("tune", ["--robust", "--plant", "analytic"], "mujoco"),
     ("tune", ["--mass-scale", "0.7", "--plant", "analytic"], "mujoco"),
+    ("tune", ["--delay", "0.002", "--plant", "analytic"], "the perturbation options (--mass-scale, --delay, "
+     "...) need a MuJoCo plant"),
+    ("tune", ["--delay", "1", "--no-tail"], "shorter than each tuning flight (--horizon) (1 s)"),
+    ("tune", ["--delay", "0.004"], "at most one control period"),
+    ("compare", ["--delay", "1e9"], "shorter than the perturbed flights (steps and sweep) (5 s)"),
+    ("compare", ["--delay", "5"], "shorter than"),
     ("tune", ["--robust", "--cvar-alpha", "0"], "alpha"),
 ])
 def test_compare_and_tune_refuse_bad_conditions(tmp_path, capsys, command, args, words):
@@ -162,3 +191,16 @@ def test_compare_and_tune_refuse_bad_conditions(tmp_path, capsys, command, args,
     err = capsys.readouterr().err
     assert code == 2 and words in err and len(err.strip().splitlines()) == 1
     assert not out.exists() and not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("workers", [None, "1"])
+def test_tune_checks_the_delay_in_this_process_before_any_work(tmp_path, capsys, workers):
+    """--delay off the grid: exit 2 with one line before the workers start or the progress bar shows
+    (the default workers once died of it with a BrokenProcessPool traceback)."""
+    from mjquad.apps.tune import main
+    out = tmp_path / "t.json"
+    code = main(["--delay", "0.001", "--out", str(out)] + ([] if workers is None else ["--workers", workers]))
+    err = capsys.readouterr().err
+    assert code == 2 and "whole number of control periods" in err, err
+    assert len(err.strip().splitlines()) == 1 and "GA" not in err    # tqdm's bar writes "GA: ..." with \r
+    assert not list(tmp_path.iterdir())

@@ -85,6 +85,7 @@ def config(ns) -> tuple[StudyConfig, dict]:
     cfg = StudyConfig(k=tuple(float(x) for x in g["k"]), position=position, seed=ns.seed, model=model,
                       vehicle=vehicle, **size)
     from mjquad.study.study import vehicle_conditions
+    vehicle.check_flight(500.0, cfg.step_horizon, "the perturbed flights (steps and sweep)")
     for plant in ("ideal", "default"):
         vehicle_conditions(cfg, plant)      # bad values (e.g. a delay off the control grid): exit 2 now
     raw = g["raw"]

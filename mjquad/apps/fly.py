@@ -162,11 +162,13 @@ def build(cfg: FlightConfig) -> Built:
                          f"({1.0 / plant.timestep:g} Hz for this model), got --control-rate {rate:g}; drop "
                          "--control-rate, or drop --ideal")
     # the vehicle as it really is; the controller keeps the nominal params (what it was designed with)
+    duration = float(cfg.duration if cfg.duration is not None else scenario.duration)
+    cfg.conditions.check_flight(rate, duration, "the flight (--duration)")
     Perturber(plant).apply([cfg.conditions.perturbation(params, ideal=cfg.ideal)])
     disturbance = cfg.conditions.disturbance(rate, cfg.seed)
     if not builtin:
         controller = make_controller(cfg.controller, params)
-        return Built(plant, controller, scenario, float(cfg.duration or scenario.duration), float(rate),
+        return Built(plant, controller, scenario, duration, float(rate),
                      "the controller's own", [], None, disturbance)
     tuning = tuned_gains(cfg.tuner, cfg.gains)
     k, c, scheduler, gains_file = tuning.k, tuning.c, tuning.scheduler, tuning.gains_file
@@ -181,8 +183,7 @@ def build(cfg: FlightConfig) -> Built:
                       else make_controller("iofl", params, gains=k, position_gains=pos, mapped=True))
     else:
         controller = make_controller(cfg.controller, params, gains=k, position_gains=pos, scheduler=scheduler)
-    duration = cfg.duration if cfg.duration is not None else scenario.duration
-    return Built(plant, controller, scenario, float(duration), float(rate), tuning.source,
+    return Built(plant, controller, scenario, duration, float(rate), tuning.source,
                  np.asarray(controller.gains).tolist(), gains_file, disturbance)
 
 

@@ -111,6 +111,9 @@ def robust_problem(a, problem: TuningProblem, seed: int):
     """The problem the options ask for: the nominal TuningProblem, the robust plant set (--robust), or the one
     perturbed vehicle of the perturbation options (a RobustProblem of that one case). Raises InputError."""
     cond = flight_conditions.from_args(a)
+    if not cond.nominal and problem.plant != "mujoco":
+        raise InputError(f"the perturbation options (--mass-scale, --delay, ...) need a MuJoCo plant: use --plant "
+                         f"mujoco (got --plant {problem.plant})")
     robust_only = [f"--{n}" for n, v in (("risk", a.risk != "worst"), ("cvar-alpha", a.cvar_alpha != RobustProblem.alpha))
                    if v]
     if not a.robust and not cond.nominal:

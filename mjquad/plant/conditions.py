@@ -11,6 +11,11 @@ whole number of control periods: 0.002 s at 500 Hz is one), ``--motor-tau S`` (t
 constant, s), ``--gusts [COUNT:PEAK:LENGTH]`` (one-minus-cosine force pulses of PEAK N lasting LENGTH s;
 bare: the study's 3:1:1) and ``--noise [F]`` (Gaussian sensor noise of F times the study's standard
 deviations :data:`NOISE_STD`; bare: F = 1). Random draws (gusts, noise) come from the command's ``--seed``.
+
+Bounds (InputError outside them): the mass and inertia scales in :data:`SCALE_BOUNDS` ([0.01, 100]); the
+gusts' peak in (0, :data:`MAX_GUST_PEAK`] N (100 N, about 16 times the weight); the noise factor in
+[0, :data:`MAX_NOISE`] (100). The delay must be a whole number of control periods and shorter than the
+flight (:meth:`FlightConditions.check_flight`, which every command calls up front).
 """
 from __future__ import annotations
 
@@ -28,11 +33,24 @@ GUSTS = Gusts(count=3, peak=1.0, length=1.0)
 #: The study's mass and inertia box (its light and heavy corners) and its weak rotor's thrust fraction.
 SCALE_RANGE = (0.7, 1.3)
 WEAK_THRUST = 0.8
+#: The accepted range of --mass-scale and --inertia-scale (beyond it MuJoCo's inertia matrix degenerates).
+SCALE_BOUNDS = (0.01, 100.0)
+#: The largest accepted gust peak, N (about 16 times the vehicle's weight).
+MAX_GUST_PEAK = 100.0
+#: The largest accepted --noise factor.
+MAX_NOISE = 100.0
 
 
 def _positive(value, what: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value > 0):
         raise InputError(f"{what} must be a positive finite number, got {value!r}")
+    return float(value)
+
+
+def _scale(value, what: str) -> float:
+    lo, hi = SCALE_BOUNDS
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not lo <= value <= hi:
+        raise InputError(f"{what} must be a factor in [{lo:g}, {hi:g}], got {value!r}")
     return float(value)
 
 
@@ -55,8 +73,8 @@ class FlightConditions:
     noise_scale: float = 0.0
 
     def __post_init__(self):
-        object.__setattr__(self, "mass_scale", _positive(self.mass_scale, "--mass-scale"))
-        object.__setattr__(self, "inertia_scale", _positive(self.inertia_scale, "--inertia-scale"))
+        object.__setattr__(self, "mass_scale", _scale(self.mass_scale, "--mass-scale"))
+        object.__setattr__(self, "inertia_scale", _scale(self.inertia_scale, "--inertia-scale"))
         rotors = []
         for item in self.weak_rotors:
             if len(item) != 2:
@@ -79,11 +97,12 @@ class FlightConditions:
             g = self.gusts
             if isinstance(g.count, bool) or not isinstance(g.count, int) or g.count < 1:
                 raise InputError(f"--gusts: the count must be a whole number >= 1, got {g.count!r}")
-            _positive(g.peak, "--gusts: the peak force (N)")
+            if _positive(g.peak, "--gusts: the peak force (N)") > MAX_GUST_PEAK:
+                raise InputError(f"--gusts: the peak force must be at most {MAX_GUST_PEAK:g} N, got {g.peak!r}")
             _positive(g.length, "--gusts: the length (s)")
         if not (isinstance(self.noise_scale, (int, float)) and math.isfinite(self.noise_scale)
-                and self.noise_scale >= 0):
-            raise InputError(f"--noise must be a factor >= 0, got {self.noise_scale!r}")
+                and 0 <= self.noise_scale <= MAX_NOISE):
+            raise InputError(f"--noise must be a factor in [0, {MAX_NOISE:g}], got {self.noise_scale!r}")
         object.__setattr__(self, "noise_scale", float(self.noise_scale))
 
     @property
@@ -118,6 +137,14 @@ class FlightConditions:
         if abs(n - steps) > 1e-6:
             raise InputError(f"--delay must be a whole number of control periods ({1e3 / control_rate:g} ms at "
                              f"{control_rate:g} Hz), got {self.delay:g} s")
+        return steps
+
+    def check_flight(self, control_rate: float, duration: float, what: str = "the flight") -> int:
+        """Validate the delay for flights of duration s at control_rate Hz: a whole number of control periods,
+        shorter than the flight. Returns the delay in control periods; InputError names the limit."""
+        steps = self.delay_steps(control_rate)
+        if self.delay > 0 and self.delay >= float(duration):
+            raise InputError(f"--delay must be shorter than {what} ({float(duration):g} s), got {self.delay:g} s")
         return steps
 
     def disturbance(self, control_rate: float, seed: int = 0) -> Disturbance | None:
@@ -161,21 +188,21 @@ def add_arguments(parser, *, what: str = "the flight") -> None:
     """The condition options (module docstring) as an argument group of parser."""
     g = parser.add_argument_group("perturbations and disturbances (the robustness study's vocabulary)")
     g.add_argument("--mass-scale", type=float, default=1.0, metavar="F",
-                   help=f"factor on the vehicle's masses for {what} (default 1)")
+                   help=f"factor in [0.01, 100] on the vehicle's masses for {what} (default 1)")
     g.add_argument("--inertia-scale", type=float, default=1.0, metavar="F",
-                   help="factor on the vehicle's inertias (default 1)")
+                   help="factor in [0.01, 100] on the vehicle's inertias (default 1)")
     g.add_argument("--weak-rotor", type=_weak_rotor, action="append", default=[], metavar="I:F",
                    help="rotor I (1 rear, 2 right, 3 front, 4 left) at fraction F in (0, 1] of its thrust and "
                    "drag; repeat for several rotors")
     g.add_argument("--delay", type=float, default=0.0, metavar="S", help="control delay, s: a whole number of "
-                   "control periods (0.002 = one period at 500 Hz; default 0)")
+                   "control periods (0.002 = one period at 500 Hz), shorter than the flight (default 0)")
     g.add_argument("--motor-tau", type=float, metavar="S", help="the motors' time constant, s (default: the "
                    "model's, 0.02)")
     g.add_argument("--gusts", type=_gusts, nargs="?", const=GUSTS, metavar="COUNT:PEAK:LENGTH",
-                   help="wind gusts: COUNT one-minus-cosine pulses of PEAK N lasting LENGTH s at random times "
+                   help="wind gusts: COUNT one-minus-cosine pulses of PEAK N (at most 100) lasting LENGTH s at random times "
                    "and directions from --seed (bare --gusts: the study's 3:1:1)")
     g.add_argument("--noise", type=float, nargs="?", const=1.0, default=0.0, metavar="F",
-                   help="Gaussian noise on the measured state, F times the study's std (0.01 rad|m, 0.05 "
+                   help="Gaussian noise on the measured state, F in [0, 100] times the study's std (0.01 rad|m, 0.05 "
                    "rad/s|m/s; bare --noise: F = 1), drawn from --seed")
 
 

@@ -104,12 +104,22 @@ class RobustProblem:
     def __post_init__(self):
         if self.base.plant != "mujoco":
             raise InputError("the robust cost flies perturbed MuJoCo plants: use --plant mujoco")
+        from mjquad.vehicle.params import QuadParams, load_model
+        params = QuadParams.from_mjcf(self.base.model)
         if self.cases is None:
-            from mjquad.vehicle.params import QuadParams
-            object.__setattr__(self, "cases", robust_cases(QuadParams.from_mjcf(self.base.model).motor_tau))
+            object.__setattr__(self, "cases", robust_cases(params.motor_tau))
         object.__setattr__(self, "cases", tuple((str(n), c) for n, c in self.cases))
         if not self.cases or len({n for n, _ in self.cases}) != len(self.cases):
             raise InputError("the robust cost needs at least one plant case, with distinct names")
+        # every case is checked here, in the caller's process, before any worker flies it
+        rate = self.base.rate(float(load_model(self.base.model).opt.timestep))
+        for _name, cond in self.cases:
+            cond.perturbation(params, ideal=self.base.ideal)
+            steps = cond.check_flight(rate, self.base.horizon, "each tuning flight (--horizon)")
+            if steps > 1 and self.base.tail:
+                raise InputError(f"--delay: the infinite-horizon cost linearises a delay of at most one control "
+                                 f"period ({1e3 / rate:g} ms at {rate:g} Hz), got {cond.delay:g} s; use --no-tail "
+                                 "for a longer delay")
         if self.risk not in RISKS:
             raise InputError(f"risk must be one of {RISKS}, got {self.risk!r}")
         if not (math.isfinite(self.alpha) and 0.0 < self.alpha <= 1.0):
