@@ -84,11 +84,15 @@ def test_an_invalid_physics_state_ends_the_episode_as_a_failure():
     assert np.abs(fleet.plant.state[[S.X, S.Y, S.Z]]).max() > 1e4
     ts = env.step(np.zeros(4))
     assert ts.last() and ts.discount == 0.0 and ts.reward == -CRASH_PENALTY
-    assert fleet.status(0)[0] == "diverged"
+    assert fleet.status(0)[0] == "diverged" and fleet.status(0)[1].startswith("MuJoCo's mjWARN_BAD")
     fleet.start_scale = 1.0
     ts = env.reset()
     ts = env.step(fleet.hover_action())
     assert ts.mid() and ts.discount == 1.0 and 0.0 <= ts.reward <= 1.0
+    fleet.start_scale = 1e6          # a second blow-up in the same physics (its warning counts not reset) ends too
+    env.reset()
+    ts = env.step(np.zeros(4))
+    assert ts.last() and ts.discount == 0.0 and fleet.status(0)[0] == "diverged"
 
 
 def test_vector_env_refuses_a_wrong_action_shape_as_input_error():

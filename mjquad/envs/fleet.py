@@ -30,7 +30,7 @@ from mjquad.envs.tasks import (
 from mjquad.errors import InputError
 from mjquad.factory import default_control_rate, make_plant
 from mjquad.plant.perturbations import Perturber
-from mjquad.sim.failure import _CODES, Limits, _check, _reason
+from mjquad.sim.failure import _CODES, CODE_MUJOCO, Limits, _check, _reason
 from mjquad.sim.loop import control_substeps
 from mjquad.study.robust import CONDITIONS
 from mjquad.vehicle import state as S
@@ -41,9 +41,11 @@ ORIENTATIONS = ("matrix", "quaternion")
 #: Euler rates; beyond, starts leave the failure rules' 20 m envelope or MuJoCo's valid states (a 1e6 scale
 #: starts ~3e5 m off and makes qacc invalid on the first step).
 MAX_START_SCALE = 10.0
-#: MuJoCo's warnings of an invalid physics state (dm_control's check_invalid_state raises on them): after
-#: one, MuJoCo has reset the data, so every vehicle of the model fails (code 1, the NaN rule).
-_BAD_STATE = [int(getattr(mujoco.mjtWarning, w)) for w in ("mjWARN_BADQPOS", "mjWARN_BADQVEL", "mjWARN_BADQACC")]
+#: MuJoCo's warnings of an invalid physics state (dm_control's check_invalid_state raises on them), the flight
+#: loop's failure codes (mjquad.sim.failure.CODE_MUJOCO): after one, MuJoCo has reset the data, so every
+#: vehicle of the model fails with that code (the reason names the warning and the DOF).
+_BAD_STATE = [int(w) for w in CODE_MUJOCO]
+_BAD_CODE = np.array(list(CODE_MUJOCO.values()), dtype=np.int64)
 #: Longest control delay of any randomisation, inner control periods.
 MAX_DELAY = max(c.delay for c in CONDITIONS)
 _POS, _VEL = [S.X, S.Y, S.Z], [S.DX, S.DY, S.DZ]
@@ -119,7 +121,6 @@ class Fleet:
         self.weights = np.asarray(self.spec.weights, dtype=float)
         self.seeds = np.zeros(N, dtype=np.int64)
         self._true: tuple | None = None
-        self._bad_before = np.zeros(len(_BAD_STATE), dtype=np.int64)
 
     # --- episodes -------------------------------------------------------------------------------------
     def hover_action(self) -> np.ndarray:
@@ -190,7 +191,8 @@ class Fleet:
 
     def advance(self) -> None:
         """One agent step of every vehicle (module docstring); then the failure rules and the reward."""
-        self._bad_before = self.plant.data.warning.number[_BAD_STATE].copy()
+        self.plant.data.warning.number[_BAD_STATE] = 0    # counted afresh each agent step (an episode does not
+        #                                                  reset the data, so earlier counts would persist)
         plant, rows = self.plant, self._rows
         if self.action_map.constant and self.wind is None and not self.delay.any():
             # the speeds do not change over the agent's period: one hold, the same arithmetic as inner ones
@@ -216,9 +218,12 @@ class Fleet:
         plant, rows = self.plant, self._rows
         self.k += 1
         plant.read_state(self.X)
-        if np.any(plant.data.warning.number[_BAD_STATE] > self._bad_before):
+        bad = plant.data.warning.number[_BAD_STATE] > 0
+        if bad.any():
+            w = int(np.argmax(bad))
             fresh = self.codes == 0
-            self.codes[fresh], self.values[fresh] = 1, np.nan
+            self.codes[fresh] = _BAD_CODE[w]
+            self.values[fresh] = plant.data.warning.lastinfo[_BAD_STATE[w]]
         k = np.minimum(self.k, self.steps)
         _check(self.X, self.refs[rows, k, 3, 0], self.limits, self.codes, self.values)
         self.err = self._position_error()
