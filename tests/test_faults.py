@@ -441,9 +441,15 @@ def test_interrupted_dask_client_cancels_its_tasks_on_the_cluster():
 @pytest.mark.parametrize("args", [("--gusts", "3:1e308:1"), ("--mass-scale", "1e-300")])
 def test_a_flight_mujoco_resets_exits_1_diverged(args, tmp_path, monkeypatch):
     """The hostile trial: a 1e308 N gust, or a vehicle of 1e-300 of its mass, makes MuJoCo reset its data
-    (its bad-acceleration warning); fly.py reports the flight diverged with that warning and exits 1."""
+    (its bad-acceleration warning). Both are now bad input (exit 2, nothing written); with the options'
+    bounds lifted, fly.py reports such a flight diverged with MuJoCo's warning and exits 1."""
     from mjquad.apps.fly import main
+    from mjquad.plant import conditions
     monkeypatch.chdir(tmp_path)       # MuJoCo appends its warning to MUJOCO_LOG.TXT in the working folder
+    assert main(["--duration", "1", "--no-video", "--out", str(tmp_path / "refused"), *args]) == 2
+    assert not (tmp_path / "refused").exists()
+    monkeypatch.setattr(conditions, "SCALE_BOUNDS", (0.0, np.inf))
+    monkeypatch.setattr(conditions, "MAX_GUST_PEAK", np.inf)
     code = main(["--duration", "1", "--no-video", "--out", str(tmp_path / "run"), *args])
     s = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert code == 1 and s["status"] == "diverged", s["reason"]
