@@ -7,7 +7,9 @@
 - :class:`OutputSet` writes a run's several files as one set: each is staged beside its target, and
   ``commit`` renames them all into place together (with SIGINT and SIGTERM held off) and removes the files
   of an earlier run that the new set does not rewrite; on any failure or interruption before ``commit``
-  the staged files are removed and the earlier run's files are untouched.
+  the staged files are removed and the earlier run's files are untouched. Commits into the same folders
+  are serialised by an exclusive ``flock`` on each folder (no lock file), so two runs writing one
+  ``--out`` at once leave one run's whole set, never a mix.
 - :func:`check_writable_folder` checks, before any work, that a folder exists and is writable or can be
   made under a writable one; :func:`check_writable_file` the same for one output file, and
   :func:`check_input_file` that an input is an existing regular file (InputError naming the path and what
@@ -16,6 +18,8 @@
 """
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import hashlib
 import json
 import os
@@ -84,6 +88,23 @@ def write_atomic(path: str | Path, writer: Callable[[str], None]) -> Path:
     return path
 
 
+@contextlib.contextmanager
+def folder_lock(folder: str | Path):
+    """Hold an exclusive ``flock`` on a folder (its own descriptor: no lock file is made) for the block;
+    blocks while another process (or another descriptor of this one) holds it. A folder that cannot be
+    opened (missing) is not locked: the commit's own error names it."""
+    try:
+        fd = os.open(folder, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    except OSError:
+        yield
+        return
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        yield
+    finally:
+        os.close(fd)         # closing the last descriptor releases the lock
+
+
 class OutputSet:
     """A run's output files written as one consistent set.
 
@@ -95,7 +116,8 @@ class OutputSet:
 
     ``commit`` first removes the earlier index (so a set cut short by a crash never looks complete), then
     the ``remove`` files the new set does not rewrite (an earlier run's), renames the data files into place
-    and the index files last. SIGINT and SIGTERM are held off during the commit (a few renames).
+    and the index files last. SIGINT and SIGTERM are held off during the commit (a few renames), and the
+    target folders are locked (:func:`folder_lock`) so concurrent commits into them do not interleave.
     """
 
     def __init__(self):
@@ -135,25 +157,29 @@ class OutputSet:
         """Put the staged files in place; remove the files of ``remove`` that were not staged. Returns the
         files written. OutputError if a rename fails (the index is then not written)."""
         import signal
-        held = {signal.SIGINT, signal.SIGTERM}
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
-        try:
-            for p in self._index:
-                _unlink(p)
-            for p in remove:
-                if Path(p) not in self._staged and os.path.lexists(p):
+        folders = sorted({p.parent.resolve() for p in self._staged} | {Path(p).parent.resolve() for p in remove})
+        with contextlib.ExitStack() as locks:
+            for d in folders:                      # before the signals are held: waiting stays interruptible
+                locks.enter_context(folder_lock(d))
+            held = {signal.SIGINT, signal.SIGTERM}
+            old = signal.pthread_sigmask(signal.SIG_BLOCK, held)
+            try:
+                for p in self._index:
                     _unlink(p)
-            order = [p for p in self._staged if p not in self._index] + self._index
-            for p in order:
-                try:
-                    os.replace(self._staged[p], p)
-                except OSError as exc:
-                    raise OutputError(f"cannot write '{p}': {exc.strerror or exc}") from None
-                del self._staged[p]
-            self._made.clear()
-            return order
-        finally:
-            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+                for p in remove:
+                    if Path(p) not in self._staged and os.path.lexists(p):
+                        _unlink(p)
+                order = [p for p in self._staged if p not in self._index] + self._index
+                for p in order:
+                    try:
+                        os.replace(self._staged[p], p)
+                    except OSError as exc:
+                        raise OutputError(f"cannot write '{p}': {exc.strerror or exc}") from None
+                    del self._staged[p]
+                self._made.clear()
+                return order
+            finally:
+                signal.pthread_sigmask(signal.SIG_SETMASK, old)
 
     def discard(self) -> None:
         """Remove what was staged (and the folders made for it, when empty)."""

@@ -171,6 +171,47 @@ def test_output_set_commits_together_and_discards_on_interrupt(tmp_path):
     assert snapshot(tmp_path) == {"data.bin": b"new", "index.json": b"new index"}
 
 
+def test_commits_into_one_folder_are_serialised(tmp_path):
+    """Two runs writing one --out at once: a commit waits for the folder's lock, so the folder ends up
+    holding one whole set (data and index from the same run), never a mix."""
+    import threading
+
+    from mjquad.io import folder_lock
+
+    def stage(s, tag):
+        s.stage(tmp_path / "data.bin", lambda p: Path(p).write_text(f"data {tag}"))
+        s.stage(tmp_path / "index.json", lambda p: Path(p).write_text(f"index {tag}"), index=True)
+
+    with OutputSet() as a, OutputSet() as b:
+        stage(a, "A")
+        stage(b, "B")
+        with folder_lock(tmp_path):                     # as another process committing into the folder
+            t = threading.Thread(target=a.commit)
+            t.start()
+            t.join(0.5)
+            assert t.is_alive()                         # A waits for the lock...
+            assert not (tmp_path / "data.bin").exists() and not (tmp_path / "index.json").exists()
+        t.join(10)
+        assert not t.is_alive()
+        placed = {k: v for k, v in snapshot(tmp_path).items() if not k.startswith(".")}   # B is still staged
+        assert placed == {"data.bin": b"data A", "index.json": b"index A"}
+        b.commit()                                      # ... and a later commit replaces the whole set
+    assert snapshot(tmp_path) == {"data.bin": b"data B", "index.json": b"index B"}
+
+
+def test_concurrent_flights_into_one_out_leave_one_consistent_set(tmp_path):
+    out = tmp_path / "D"
+    procs = [script("fly", "--scenario", scen, "--duration", "0.5", "--out", out, "--no-video")
+             for scen in ("hover", "circle", "hover", "circle")]
+    for p in procs:
+        _, err = p.communicate(timeout=120)
+        assert p.returncode == 0, err
+    summary = json.loads((out / "summary.json").read_text())
+    with np.load(out / "flight.npz") as log:
+        assert str(log["scenario"]) == summary["config"]["scenario"]    # the same run's data and index
+    assert sorted(f.name for f in out.iterdir()) == ["flight.npz", "summary.json", "tracking.png"]
+
+
 @pytest.mark.parametrize("sig, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_signal_while_rendering_keeps_the_earlier_set_and_leaves_no_process(tmp_path, sig, code):
     out = tmp_path / "D"
