@@ -62,6 +62,13 @@ def children(pid: int) -> set[int]:
     return kids
 
 
+def _cmdline(pid: int) -> bytes:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes()
+    except OSError:
+        return b""
+
+
 def alive(pid: int) -> bool:
     try:
         state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
@@ -221,8 +228,11 @@ def test_signal_while_rendering_keeps_the_earlier_set_and_leaves_no_process(tmp_
     before = snapshot(out)
     p = script("fly", "--scenario", "helix", "--duration", "120", "--out", out, "--width", "160", "--height", "120")
     try:
-        assert wait_until(lambda: any(".tmp.mp4" in f.name for f in out.iterdir()) and children(p.pid),
-                          timeout=60), "never rendered"
+        def encoders():                              # ffmpeg children (not a short-lived probe) with output
+            kids = {k for k in children(p.pid) if b"ffmpeg" in _cmdline(k)}
+            written = any(".tmp.mp4" in f.name and f.stat().st_size > 0 for f in out.iterdir())
+            return kids if written else set()
+        assert wait_until(encoders, timeout=60), "never rendered"
         kids = children(p.pid)                       # ffmpeg, encoding
         assert kids
         if sig == signal.SIGINT:
