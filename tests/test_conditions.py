@@ -67,6 +67,9 @@ def test_motor_tau_sets_the_lag_that_mujoco_integrates_and_perturber_restores_it
     ({"mass_scale": 1e-300}, "[0.01, 100]"), ({"mass_scale": 100.5}, "[0.01, 100]"),
     ({"inertia_scale": 0.009}, "[0.01, 100]"), ({"gusts": Gusts(peak=1e6)}, "at most 100 N"),
     ({"noise_scale": 101.0}, "[0, 100]"), ({"noise_scale": float("inf")}, "[0, 100]"),
+    # a count that would make the gusts' pass over the time grid a hang; lengths beyond an hour
+    ({"gusts": Gusts(count=10**9)}, "[1, 1000]"), ({"gusts": Gusts(length=1e300)}, "at most 3600 s"),
+    ({"motor_tau": 1e9}, "at most 3600 s"),
 ])
 def test_bad_conditions_are_input_errors(kwargs, words):
     with pytest.raises(InputError) as e:
@@ -82,8 +85,10 @@ def test_delay_must_be_whole_control_periods_and_motor_tau_needs_a_lag():
 
 
 def test_the_bounds_themselves_are_accepted_and_the_delay_is_shorter_than_the_flight():
-    c = FlightConditions(mass_scale=0.01, inertia_scale=100.0, noise_scale=100.0, gusts=Gusts(peak=100.0))
+    c = FlightConditions(mass_scale=0.01, inertia_scale=100.0, noise_scale=100.0, motor_tau=3600.0,
+                         gusts=Gusts(count=1000, peak=100.0, length=3600.0))
     assert (c.mass_scale, c.inertia_scale, c.noise_scale, c.gusts.peak) == (0.01, 100.0, 100.0, 100.0)
+    assert (c.gusts.count, c.gusts.length, c.motor_tau) == (1000, 3600.0, 3600.0)
     assert FlightConditions(delay=0.998).check_flight(500.0, 1.0) == 499    # 0.998 s x 500 Hz
     assert FlightConditions().check_flight(500.0, 1.0) == 0
     for delay in (1.0, 10.0, 1e6):

@@ -13,8 +13,9 @@ bare: the study's 3:1:1) and ``--noise [F]`` (Gaussian sensor noise of F times t
 deviations :data:`NOISE_STD`; bare: F = 1). Random draws (gusts, noise) come from the command's ``--seed``.
 
 Bounds (InputError outside them): the mass and inertia scales in :data:`SCALE_BOUNDS` ([0.01, 100]); the
-gusts' peak in (0, :data:`MAX_GUST_PEAK`] N (100 N, about 16 times the weight); the noise factor in
-[0, :data:`MAX_NOISE`] (100). The delay must be a whole number of control periods and shorter than the
+gusts' peak in (0, :data:`MAX_GUST_PEAK`] N (100 N, about 16 times the weight), their count in
+[1, :data:`MAX_GUST_COUNT`] (1000) and their length in (0, :data:`MAX_LENGTH`] s (1 h); the motor time
+constant in (0, :data:`MAX_LENGTH`] s; the noise factor in [0, :data:`MAX_NOISE`] (100). The delay must be a whole number of control periods and shorter than the
 flight (:meth:`FlightConditions.check_flight`, which every command calls up front).
 """
 from __future__ import annotations
@@ -37,6 +38,10 @@ WEAK_THRUST = 0.8
 SCALE_BOUNDS = (0.01, 100.0)
 #: The largest accepted gust peak, N (about 16 times the vehicle's weight).
 MAX_GUST_PEAK = 100.0
+#: The most gusts one flight takes (each is a pass over the flight's time grid).
+MAX_GUST_COUNT = 1000
+#: The longest accepted gust and motor time constant, s (an hour).
+MAX_LENGTH = 3600.0
 #: The largest accepted --noise factor.
 MAX_NOISE = 100.0
 
@@ -93,13 +98,17 @@ class FlightConditions:
         object.__setattr__(self, "delay", float(self.delay))
         if self.motor_tau is not None:
             object.__setattr__(self, "motor_tau", _positive(self.motor_tau, "--motor-tau"))
+            if self.motor_tau > MAX_LENGTH:
+                raise InputError(f"--motor-tau must be at most {MAX_LENGTH:g} s, got {self.motor_tau!r}")
         if self.gusts is not None:
             g = self.gusts
-            if isinstance(g.count, bool) or not isinstance(g.count, int) or g.count < 1:
-                raise InputError(f"--gusts: the count must be a whole number >= 1, got {g.count!r}")
+            if isinstance(g.count, bool) or not isinstance(g.count, int) or not 1 <= g.count <= MAX_GUST_COUNT:
+                raise InputError(f"--gusts: the count must be a whole number in [1, {MAX_GUST_COUNT}], "
+                                 f"got {g.count!r}")
             if _positive(g.peak, "--gusts: the peak force (N)") > MAX_GUST_PEAK:
                 raise InputError(f"--gusts: the peak force must be at most {MAX_GUST_PEAK:g} N, got {g.peak!r}")
-            _positive(g.length, "--gusts: the length (s)")
+            if _positive(g.length, "--gusts: the length (s)") > MAX_LENGTH:
+                raise InputError(f"--gusts: the length must be at most {MAX_LENGTH:g} s, got {g.length!r}")
         if not (isinstance(self.noise_scale, (int, float)) and math.isfinite(self.noise_scale)
                 and 0 <= self.noise_scale <= MAX_NOISE):
             raise InputError(f"--noise must be a factor in [0, {MAX_NOISE:g}], got {self.noise_scale!r}")
