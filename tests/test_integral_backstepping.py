@@ -86,12 +86,13 @@ def test_per_vehicle_integral_gains_and_the_ga_genes():
                       get_scenario("step-z").with_duration(2.0))
     np.testing.assert_array_equal(log.state[0], single.state)
     assert not np.array_equal(log.state[1], single.state)
-    # the GA's genes: k1..k8 and the four inner integral gains, log10 units within the documented bounds
+    # the GA's genes: k1..k8 and the four inner integral rates r = ki / ka, log10 units within the bounds
     assert len(INTEGRAL_GENES) == 12 == len(INTEGRAL_GENE_BOUNDS[0]) == len(INTEGRAL_GENE_BOUNDS[1])
     genes = np.log10(np.r_[DEFAULT_BACKSTEPPING, 0.5, 0.5, 0.5, 3.0])
     k, ki = integral_genes_to_gains(genes[None])
     np.testing.assert_allclose(k[0], DEFAULT_BACKSTEPPING, rtol=1e-14)
-    np.testing.assert_allclose(ki[0], [0.5, 0.5, 0.5, 3.0, DEFAULT_INTEGRAL[4], DEFAULT_INTEGRAL[5]], rtol=1e-14)
+    # ka = k1, k3, k5, k7 = 6, 6, 3, 2
+    np.testing.assert_allclose(ki[0], [3.0, 3.0, 1.5, 6.0, DEFAULT_INTEGRAL[4], DEFAULT_INTEGRAL[5]], rtol=1e-14)
 
 
 @pytest.mark.parametrize("bad", [dict(integral_gains=[1.0] * 5), dict(integral_gains=[-1.0] + [0.0] * 5),
@@ -152,7 +153,8 @@ def test_tune_py_controller_integral_backstepping_writes_gains_whose_cost_is_the
     from mjquad.tuning.integral import evaluate
     out = tmp_path / "ib.json"
     base = ["--controller", "integral-backstepping", "--out", str(out), "--no-progress"]
-    for extra in (["--robust", "--no-tail"], [], ["--no-tail", "--mass-scale", "1.3"], ["--no-tail", "--resume"]):
+    for extra in (["--robust", "--no-tail", "--sigma-min", "1"], [], ["--no-tail", "--mass-scale", "1.3"],
+                  ["--no-tail", "--resume"], ["--robust"]):
         assert main(base + extra) == 2
         err = capsys.readouterr().err.strip()
         assert len(err.splitlines()) == 1 and "integral-backstepping" in err
@@ -163,7 +165,8 @@ def test_tune_py_controller_integral_backstepping_writes_gains_whose_cost_is_the
     res = json.loads(out.read_text())
     assert res["controller"] == "integral-backstepping" and len(res["k"]) == 8 and len(res["integral_gains"]) == 6
     assert res["integral_gains"][4:] == list(DEFAULT_INTEGRAL[4:])
-    genes = np.log10(np.r_[res["k"], res["integral_gains"][:4]])
+    np.testing.assert_allclose(res["integral_gains"][:4], np.array(res["integral_rates"]) * res["k"][0::2], rtol=1e-14)
+    genes = np.log10(np.r_[res["k"], res["integral_rates"]])
     J = evaluate(genes, TuningProblem(horizon=0.5, tail=False, sat_scale=None))
     assert res["cost"] == pytest.approx(float(J[0]), rel=1e-9)
     assert res["history"][-1] == res["cost"] and res["history"] == sorted(res["history"], reverse=True)

@@ -17,6 +17,13 @@ U = (m g / (cos phi cos theta), 0, 0, 0). About it:
   loop off they do not feed back, and the 1 rad holds accelerate sideways): the loop state is
   (phi, dphi, theta, dtheta, psi, dpsi, z, dz, w1..w4_act), 12 states, + 4 d.
 
+**Integrator states** (integral back-stepping, any controller with ``set_integrals`` and integral gains):
+each inner channel c with ki_c > 0 adds its integral chi_c to the loop state, chi_{k+1} = chi_k + dt e_c,k
+(e = reference - measured, the kernel's forward Euler; the anti-windup band and clamp are inactive about
+a hold, where chi = 0 and e = 0), and the controller's Jacobian gains the columns dU/dchi_c (central
+differences with chi set through ``set_integrals``). So the poles, the slowest rate and the margins are
+those of the whole sampled-data loop, integrators included.
+
 **Poles** are given as continuous-time rates s = ln(z) / dt, 1/s (so Re s < 0 is stable and -Re s is a
 decay rate); the slowest is the largest real part.
 
@@ -155,8 +162,45 @@ def closed_loop(plant, make_controller, X: np.ndarray, *, control_rate: float = 
     Ad, Bd = lin.Ad[np.ix_(idx, idx)], lin.Bd[idx]
     K = np.zeros((4, len(idx)))
     K[:, :8] = controller_jacobian(make_controller, params, X, dt=lin.dt)[:, idx[:8]]
+    chans = integrator_channels(make_controller)
+    if chans:    # z = (x, chi_c for c in chans): chi_{k+1} = chi_k + dt (X*_c - x_c)
+        m, q = len(idx), len(chans)
+        A2, B2 = np.zeros((m + q, m + q)), np.zeros((m + q, 4))
+        A2[:m, :m], B2[:m] = Ad, Bd
+        A2[m:, m:] = np.eye(q)
+        for j, c in enumerate(chans):
+            A2[m + j, 2 * c] = -lin.dt          # loop state 2c is the channel's angle or z
+        K = np.concatenate([K, integral_jacobian(make_controller, X, chans, dt=lin.dt)], axis=1)
+        Ad, Bd = A2, B2
     return ClosedLoop(Ad, Bd, K, lin.dt, int(delay), _loop_matrix(Ad, Bd, K, int(delay)),
                       np.asarray(X, dtype=float))
+
+
+def integrator_channels(make_controller) -> list[int]:
+    """The inner channels (0..3: phi, theta, psi, z) whose integral is on (ki > 0) in the controller of
+    make_controller (none for a controller without ``set_integrals``)."""
+    ctrl = make_controller(1)
+    if not hasattr(ctrl, "set_integrals"):
+        return []
+    ki = np.atleast_2d(np.asarray(ctrl.integral_gains, dtype=float))[0]
+    return [c for c in range(4) if ki[c] > 0]
+
+
+def integral_jacobian(make_controller, X: np.ndarray, chans: list[int], *, dt: float) -> np.ndarray:
+    """dU/dchi (4, len(chans)) at X (12,) on the constant reference X, chi = 0: central differences with the
+    integrals set through the controller's ``set_integrals`` (rad s or m s)."""
+    q = len(chans)
+    h = _EPS
+    chi = np.zeros((2 * q, 6))
+    for j, c in enumerate(chans):
+        chi[j, c], chi[q + j, c] = h, -h
+    ref = np.zeros((2 * q, 6, 3))
+    ref[:, :, 0] = X[S.CHANNEL_INDEX]
+    ctrl = make_controller(2 * q)
+    ctrl.reset(2 * q, dt=dt, position_loop=False)
+    ctrl.set_integrals(chi)
+    U = np.asarray(ctrl.compute(0.0, np.tile(X, (2 * q, 1)), ref).wrench, dtype=float)
+    return ((U[:q] - U[q:]) / (2.0 * h)).T
 
 
 def _check_delay(delay) -> None:

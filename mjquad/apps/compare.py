@@ -34,6 +34,7 @@ from mjquad.vehicle.params import QuadParams
 
 GA_GAINS = DEFAULT_MODEL.parent / "gains" / "ga.json"
 ROBUST_GAINS = DEFAULT_MODEL.parent / "gains" / "ga_robust.json"
+IBS_GAINS = DEFAULT_MODEL.parent / "gains" / "ibs_robust.json"
 #: Study sizes: the full run and --quick (fewer runs, shorter horizons, a coarser sweep, a smaller video).
 FULL = {"runs": 50, "step_horizon": 5.0, "helix_horizon": 15.0,
         "sweep_k": (1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0)}
@@ -61,6 +62,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--robust-gains", default=str(ROBUST_GAINS), help="robust GA gains JSON for the "
                    "robustness rows robust, fuzzy-robust and ibs (default assets/gains/ga_robust.json; "
                    "'none': leave those rows out)")
+    p.add_argument("--ibs-gains", default=str(IBS_GAINS), help="robust integral back-stepping gains JSON "
+                   "(k and integral_gains) for the robustness rows ibs-robust and fuzzy-ibs-robust (default "
+                   "assets/gains/ibs_robust.json; 'none': leave those rows out)")
     p.add_argument("--runs", type=int, help="Monte-Carlo runs per random condition (default 50, --quick 3)")
     p.add_seed(0, "seed of every random draw")
     p.add_argument("--no-video", action="store_true", help="skip the side-by-side video")
@@ -96,8 +100,20 @@ def config(ns) -> tuple[StudyConfig, dict]:
         rg = load_gains_file(rpath)
         robust_k = tuple(float(x) for x in rg["k"])
         robust_pos = None if rg["position"] is None else tuple(float(x) for x in rg["position"])
+    ibs_k = ibs_ki = None
+    if ns.ibs_gains != "none":
+        ipath = Path(ns.ibs_gains)
+        if not ipath.exists():
+            raise InputError(f"robust integral gains file '{ipath}' is missing; run python scripts/tune.py "
+                             "--controller integral-backstepping --robust --no-tail --horizon 5, or pass "
+                             "--ibs-gains FILE (or none)")
+        ig = load_gains_file(ipath)
+        if ig["integral"] is None:
+            raise InputError(f"robust integral gains file '{ipath}' has no \"integral_gains\" (6 numbers, 1/s)")
+        ibs_k, ibs_ki = (tuple(float(x) for x in ig[key]) for key in ("k", "integral"))
     cfg = StudyConfig(k=tuple(float(x) for x in g["k"]), position=position, seed=ns.seed, model=model,
-                      vehicle=vehicle, k_robust=robust_k, position_robust=robust_pos, **size)
+                      vehicle=vehicle, k_robust=robust_k, position_robust=robust_pos, k_ibs=ibs_k,
+                      integral_ibs=ibs_ki, **size)
     from mjquad.study.study import vehicle_conditions
     vehicle.check_flight(500.0, cfg.step_horizon, "the perturbed flights (steps and sweep)")
     for plant in ("ideal", "default"):
@@ -106,7 +122,9 @@ def config(ns) -> tuple[StudyConfig, dict]:
     shown = _shown(path)
     desc = {"path": shown, "k": list(cfg.k), "position": list(position), "cost": raw.get("cost"),
             "meta": raw.get("meta", {}),
-            "robust": None if robust_k is None else {"path": _shown(Path(ns.robust_gains)), "k": list(robust_k)}}
+            "robust": None if robust_k is None else {"path": _shown(Path(ns.robust_gains)), "k": list(robust_k)},
+            "ibs": None if ibs_k is None else {"path": _shown(Path(ns.ibs_gains)), "k": list(ibs_k),
+                                               "integral_gains": list(ibs_ki)}}
     return cfg, desc
 
 

@@ -182,7 +182,11 @@ def build(cfg: FlightConfig) -> Built:
         controller = (make_controller("iofl", params, position_gains=pos, mapped=True) if gains_file is None
                       else make_controller("iofl", params, gains=k, position_gains=pos, mapped=True))
     else:
-        controller = make_controller(cfg.controller, params, gains=k, position_gains=pos, scheduler=scheduler)
+        # a gains file of integral back-stepping (tune.py --controller integral-backstepping) has its ki too
+        extra = ({"integral_gains": tuning.integral}
+                 if cfg.controller == "integral-backstepping" and tuning.integral is not None else {})
+        controller = make_controller(cfg.controller, params, gains=k, position_gains=pos, scheduler=scheduler,
+                                     **extra)
     return Built(plant, controller, scenario, duration, float(rate), tuning.source,
                  np.asarray(controller.gains).tolist(), gains_file, disturbance)
 

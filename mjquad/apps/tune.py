@@ -27,6 +27,7 @@ before the GA starts: arguments, --out writable, the checkpoint), 3 when the res
 130 on SIGINT and 143 on SIGTERM (the workers stop with the run; rerun with --resume).
 """
 import argparse
+import dataclasses
 import os
 import shlex
 import sys
@@ -137,7 +138,8 @@ def robust_problem(a, problem: TuningProblem, seed: int):
         raise InputError("--robust flies its own plant set; drop the perturbation options (or tune for one "
                          "perturbed vehicle without --robust)")
     return RobustProblem(problem, risk=a.risk, alpha=a.cvar_alpha,
-                         sigma_min=SIGMA_MIN if a.sigma_min is None else a.sigma_min, seed=seed)
+                         sigma_min=SIGMA_MIN if a.sigma_min is None else a.sigma_min, seed=seed,
+                         controller=a.controller)
 
 
 def _run(argv: list) -> int:
@@ -154,8 +156,13 @@ def _run(argv: list) -> int:
     if a.controller != "backstepping":
         from mjquad.apps import tune_integral
         tune_integral.check_options(a, not flight_conditions.from_args(a).nominal)
-        tune_integral.run(a, problem, config, command)
-        return 0
+        if not a.robust:
+            tune_integral.run(a, problem, config, command)
+            return 0
+        from mjquad.tuning.families import family
+        fam = family(a.controller)
+        config = dataclasses.replace(config, n_genes=fam.n_genes, bounds=fam.bounds)
+        a.sigma_min = 0.0
     problem = robust_problem(a, problem, config.seed)
     out = check_writable_file(a.out, "--out", suffix=".json")
     ckpt = checkpoint_path(out)
@@ -199,7 +206,11 @@ def _run(argv: list) -> int:
     print(f"best cost J = {result['cost']:.5f} (hand-tuned defaults: {ref['cost']:.5f}), "
           f"{len(result['history']) - 1} generations, {result['meta']['wall_time_s']:.1f} s")
     print("gains: " + ", ".join(f"{n} = {v:.3f}" for n, v in zip(names, result["k"])))
-    print(f"inside the bounds [0.1, 100]: {', '.join(result['interior']) or 'none'}")
+    if "integral_rates" in result:
+        print("integral rates r = ki / ka (1/s): " + ", ".join(
+            f"{n} = {v:.3f}" for n, v in zip(("phi", "theta", "psi", "z"), result["integral_rates"]))
+            + "; ki (1/s): " + ", ".join(f"{v:.3f}" for v in result["integral_gains"][:4]))
+    print(f"inside the bounds (k [0.1, 100], r [0.01, 10] 1/s): {', '.join(result['interior']) or 'none'}")
     print("step ISE (unit^2 s)  " + "  ".join(f"{c}: {v:.4f} (defaults {ref['per_channel_ise'][c]:.4f})"
                                              for c, v in result["per_channel_ise"].items()))
     if "plant_cost" in result:

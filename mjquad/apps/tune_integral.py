@@ -1,9 +1,12 @@
 """``tune.py --controller integral-backstepping``: the GA of :mod:`mjquad.tuning.integral` (k1..k8 and the
-inner integral gains ki_phi, ki_theta, ki_psi, ki_z) on the four unit steps, finite horizon only, in this
-process (all candidates of a generation in one batched flight; no checkpoint).
+inner integral rates r = ki / ka of phi, theta, psi, z) on the four unit steps, finite horizon only, in this
+process (all candidates of a generation in one batched flight; no checkpoint). With ``--robust`` tune.py
+runs the robust plant set instead, through the GA driver (workers, checkpoints, --resume): see
+mjquad/tuning/robust.py.
 
 Writes FILE.json: {"controller": "integral-backstepping", "k": [k1..k8], "integral_gains": [ki_phi, ki_theta,
-ki_psi, ki_z, ki_x, ki_y] (1/s; x, y the defaults), "cost", "history": best cost per generation, "meta"},
+ki_psi, ki_z, ki_x, ki_y] (1/s; x, y the defaults), "integral_rates": [r_phi, r_theta, r_psi, r_z] (1/s,
+r = ki / ka, the GA's genes), "cost", "history": best cost per generation, "meta"},
 and the convergence plot FILE.convergence.png, together at the end (mjquad.io.OutputSet).
 """
 from __future__ import annotations
@@ -21,16 +24,23 @@ CONTROLLERS = ("backstepping", "integral-backstepping")
 
 
 def check_options(a, perturbed: bool) -> None:
-    """The tune.py options integral back-stepping does not support, as one InputError (exit 2)."""
+    """The tune.py options integral back-stepping does not support, as one InputError (exit 2). With --robust
+    it runs through the GA driver (workers, checkpoints, --resume) on the robust plant set, without the
+    margin term (no --sigma-min: the hold linearisation has no integrator states)."""
     if a.controller not in CONTROLLERS:
         raise InputError(f"--controller must be one of {', '.join(CONTROLLERS)}, got '{a.controller}'")
-    bad = [name for name, on in (("--robust", a.robust), ("--resume", a.resume), ("--overwrite", a.overwrite),
-                                 ("--scheduler", a.scheduler is not None), ("--chunk", a.chunk is not None),
-                                 ("--sigma-min", a.sigma_min is not None), ("perturbation options", perturbed))
-           if on]
+    if a.robust:
+        bad = [name for name, on in (("--sigma-min", a.sigma_min is not None), ("perturbation options", perturbed))
+               if on]
+        why = "its robust GA has no margin term and flies its own plant set"
+    else:
+        bad = [name for name, on in (("--resume", a.resume), ("--overwrite", a.overwrite),
+                                     ("--scheduler", a.scheduler is not None), ("--chunk", a.chunk is not None),
+                                     ("--sigma-min", a.sigma_min is not None), ("perturbation options", perturbed))
+               if on]
+        why = "its nominal GA runs in one process on the nominal plant; --robust runs through the GA driver"
     if bad:
-        raise InputError(f"--controller integral-backstepping does not support {', '.join(bad)} (its GA runs "
-                         "in one process on the nominal plant)")
+        raise InputError(f"--controller integral-backstepping does not support {', '.join(bad)} ({why})")
     if not a.no_tail:
         raise InputError("--controller integral-backstepping tunes on a finite horizon only: add --no-tail "
                          "(and a horizon of a few seconds, e.g. --horizon 5)")
@@ -38,14 +48,14 @@ def check_options(a, perturbed: bool) -> None:
 
 def run(a, problem, config, command: str) -> dict:
     """Tune, write --out and its plot, return the result dict."""
-    from mjquad.controllers.gains import integral_genes_to_gains
+    from mjquad.tuning.families import family
     from mjquad.tuning.integral import tune
     out = check_writable_file(a.out, "--out", suffix=".json")
     t0 = time.perf_counter()
     state = tune(problem, config)
-    k, ki = integral_genes_to_gains(state.best_x)
-    result = {"controller": "integral-backstepping", "k": [float(x) for x in k],
-              "integral_gains": [float(x) for x in ki], "cost": state.best_cost,
+    gains = family("integral-backstepping").gains(10.0 ** state.best_x)
+    ki = gains["integral_gains"]
+    result = {**gains, "cost": state.best_cost,
               "history": [float(x) for x in state.history],
               "meta": {"command": command, "population": config.population, "generations": config.generations,
                        "seed": config.seed, "plant": problem.plant, "ideal": problem.ideal,

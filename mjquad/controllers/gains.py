@@ -38,18 +38,30 @@ DEFAULT_INTEGRAL_BAND = (0.2, 0.2, 0.2, 0.2, 0.2, 0.2)
 #: positions). z: 0.5 g (a mass error up to +50 %), x, y: 2 m/s^2 (0.2 rad of tilt), attitude 10 rad/s^2.
 DEFAULT_INTEGRAL_LIMITS = (10.0, 10.0, 10.0, 4.905, 2.0, 2.0)
 #: The GA's genes for integral back-stepping (the four unit steps fly attitude and altitude, position loop off):
-#: k1..k8 then ki_phi, ki_theta, ki_psi, ki_z, each searched in log10 units within the bounds below.
-INTEGRAL_GENES = GAIN_NAMES + INTEGRAL_GAIN_NAMES[:4]
-#: log10 bounds of the genes: the pairs as the plain GA ([0.1, 100]), the integral gains [0.01, 10] 1/s.
+#: k1..k8 then the integral *rates* r = ki / ka of phi, theta, psi, z (1/s; ka = k1, k3, k5, k7: the zero of
+#: ka + ki / s sits at -r, so r is the integral's speed whatever ka is; mjquad/tuning/families.py says why).
+INTEGRAL_GENES = GAIN_NAMES + ("r_phi", "r_theta", "r_psi", "r_z")
+#: log10 bounds of the genes: the pairs as the plain GA ([0.1, 100]), the integral rates [0.01, 10] 1/s.
 INTEGRAL_GENE_BOUNDS = ((-1.0,) * 8 + (-2.0,) * 4, (2.0,) * 8 + (1.0,) * 4)
+#: The first gain of each inner pair (phi, theta, psi, z): k1, k3, k5, k7.
+_KA = slice(0, 8, 2)
+
+
+def integral_rates_to_gains(k, rates) -> np.ndarray:
+    """k (..., 8) and integral rates r (..., 4) of phi, theta, psi, z (1/s) -> ki (..., 6) in 1/s:
+    ki_c = r_c ka_c, ki_x and ki_y the defaults."""
+    k, r = np.asarray(k, dtype=float), np.asarray(rates, dtype=float)
+    shape = np.broadcast_shapes(k.shape[:-1], r.shape[:-1])
+    ki = np.broadcast_to(np.asarray(DEFAULT_INTEGRAL, dtype=float), shape + (6,)).copy()
+    ki[..., :4] = r * k[..., _KA]
+    return ki
 
 
 def integral_genes_to_gains(genes) -> tuple[np.ndarray, np.ndarray]:
-    """GA genes (..., 12) in log10 units -> (k (..., 8), ki (..., 6)) with ki_x = ki_y = the defaults."""
+    """GA genes (..., 12) in log10 units (INTEGRAL_GENES: k1..k8, r_phi..r_z) -> (k (..., 8), ki (..., 6))
+    with ki_c = r_c ka_c and ki_x = ki_y = the defaults."""
     g = 10.0 ** np.asarray(genes, dtype=float)
-    ki = np.broadcast_to(np.asarray(DEFAULT_INTEGRAL, dtype=float), g.shape[:-1] + (6,)).copy()
-    ki[..., :4] = g[..., 8:12]
-    return g[..., :8], ki
+    return g[..., :8], integral_rates_to_gains(g[..., :8], g[..., 8:12])
 
 
 def check_integral(values, what: str, *, positive: bool = False) -> np.ndarray:
@@ -115,7 +127,8 @@ def _all_numbers(values) -> bool:
 
 def load_gains_file(path: str | Path) -> dict:
     """Read and validate a gains JSON file. Returns {"k": (8,), "position": (4,) or None, "c": (8,) or None,
-    "raw": the parsed JSON}. Raises InputError naming the file and the problem."""
+    "integral": (6,) ki of phi, theta, psi, z, x, y in 1/s (the file's "integral_gains", integral
+    back-stepping) or None, "raw": the parsed JSON}. Raises InputError naming the file and the problem."""
     from mjquad.io import check_input_file
     p = check_input_file(path, "gains file", 'a JSON file with "k": [k1..k8]')
     try:
@@ -124,7 +137,12 @@ def load_gains_file(path: str | Path) -> dict:
         raise InputError(f"gains file '{p}' is not valid JSON: {exc}") from None
     if not isinstance(raw, dict) or "k" not in raw:
         raise InputError(f"gains file '{p}' must be a JSON object with key \"k\": [k1..k8]")
-    out = {"k": check_gains(raw["k"], 8, f"gains file '{p}': \"k\""), "raw": raw, "position": None, "c": None}
+    out = {"k": check_gains(raw["k"], 8, f"gains file '{p}': \"k\""), "raw": raw, "position": None, "c": None,
+           "integral": None}
+    if raw.get("integral_gains") is not None:
+        out["integral"] = check_integral(raw["integral_gains"], f"gains file '{p}': \"integral_gains\"")
+        if out["integral"].ndim != 1:
+            raise InputError(f"gains file '{p}': \"integral_gains\" must be 6 numbers, not a batch")
     if raw.get("position") is not None:
         out["position"] = check_gains(raw["position"], 4, f"gains file '{p}': \"position\"")
     if raw.get("c") is not None:

@@ -48,6 +48,15 @@ class IntegralBacksteppingController(CompiledController):
             setattr(self, what.replace(" ", "_"), a)
         super().__init__(params, gains, **options)
 
+    def set_integrals(self, chi) -> None:
+        """Set chi (N, 6) or (6,) (rad s, m s) for the next step, after reset (the linear analysis
+        differentiates the law with respect to the integrator states, mjquad.analysis.linear)."""
+        from mjquad.controllers import kernel as K
+        chi = np.asarray(chi, dtype=float)
+        if chi.shape[-1] != 6 or not np.all(np.isfinite(chi)):
+            raise InputError(f"integrals must be 6 finite numbers per vehicle, got shape {chi.shape}")
+        self._cs[:, K.CS_CHI:K.CS_CHI + 6] = chi
+
     @property
     def integrals(self) -> np.ndarray:
         """chi (N, 6): the integrals of the errors of phi, theta, psi, z, x, y (rad s, m s) for the next step."""

@@ -14,8 +14,10 @@ Methods (how a controller is built from the base back-stepping gains k = [k1..k8
 - ``"iofl-same"``: IOFL with (c1, c0) = (k_a, k_b), the same numbers as the back-stepping pair (the paper's
   Figs. 2-4 as we read them).
 - ``"iofl-mapped"``: IOFL with (c1, c0) = (k_a + k_b, 1 + k_a k_b) (§5): algebraically back-stepping.
-- ``"ibs"``: integral back-stepping (``integral-backstepping``) with k, the position gains and its default
-  integral gains (:data:`mjquad.controllers.gains.DEFAULT_INTEGRAL`).
+- ``"ibs"``: integral back-stepping (``integral-backstepping``) with k, the position gains and the job's
+  integral gains (``FlightJob.integral``; None: :data:`mjquad.controllers.gains.DEFAULT_INTEGRAL`).
+- ``"fuzzy-ibs"``: integral back-stepping as ``"ibs"`` with the Table 2 scheduler on k (the integral gains
+  are not scheduled).
 - ``"lqr"``, ``"se3"``: the field's baselines with their own default gains (k and the position gains are
   not used: they are not back-stepping gains).
 
@@ -40,7 +42,9 @@ from mjquad.references import get_scenario
 from mjquad.sim import metrics, simulate
 from mjquad.vehicle import state as S
 
-METHODS = ("bs", "fuzzy", "iofl-same", "iofl-mapped", "ibs", "lqr", "se3")
+METHODS = ("bs", "fuzzy", "iofl-same", "iofl-mapped", "ibs", "fuzzy-ibs", "lqr", "se3")
+#: Methods with the fuzzy scheduler (their summaries keep the multiplier).
+FUZZY = ("fuzzy", "fuzzy-ibs")
 #: Methods that ignore the base gains.
 GAINLESS = ("lqr", "se3")
 PLANTS = tuple(factory.PLANT_PRESETS)
@@ -68,7 +72,9 @@ class FlightJob:
     analytic model, ideal).  position: k9..k12.  duration: s (None: each scenario's; all must agree).
     keep_logs: return the vehicles' FlightLogs.  detail: compute flight_metrics per vehicle.  chunk:
     vehicles per batch.  model: MJCF file (None: assets/quadrotor.xml).  mu_series: keep the fuzzy multiplier's
-    time series in each summary's "mu" (fuzzy only; its max and mean deviation are always kept).  All vehicles must share one delay_steps (the control delay is one per batch).
+    time series in each summary's "mu" (fuzzy only; its max and mean deviation are always kept).  integral:
+    ki (6,) of phi, theta, psi, z, x, y in 1/s for the integral methods (None: the defaults).  All vehicles
+    must share one delay_steps (the control delay is one per batch).
     """
 
     key: str
@@ -82,10 +88,13 @@ class FlightJob:
     chunk: int = 8
     model: str | None = None
     mu_series: bool = False
+    integral: tuple | None = None
 
     def __post_init__(self):
         if self.method not in METHODS:
             raise InputError(f"method must be one of {METHODS}, got '{self.method}'")
+        if self.integral is not None and self.method not in ("ibs", "fuzzy-ibs"):
+            raise InputError(f"job '{self.key}': integral gains apply to the integral methods, not '{self.method}'")
         if self.plant not in PLANTS:
             raise InputError(f"plant must be one of {PLANTS}, got '{self.plant}'")
         if not self.vehicles:
@@ -129,9 +138,10 @@ def _scheduler():
     return FuzzyGainScheduler()
 
 
-def make_controller(method: str, params, gains: np.ndarray, position) -> object:
-    """The controller of ``method`` (module docstring) with base gains (8,) or one row per vehicle (N, 8),
-    through the one factory (:func:`mjquad.factory.make_controller`)."""
+def make_controller(method: str, params, gains: np.ndarray, position, integral=None) -> object:
+    """The controller of ``method`` (module docstring) with base gains (8,) or one row per vehicle (N, 8)
+    (and integral gains (6,) for the integral methods, None: the defaults), through the one factory
+    (:func:`mjquad.factory.make_controller`)."""
     gains = np.asarray(gains, dtype=float)
     position = np.asarray(position, dtype=float)
     if method not in METHODS:
@@ -139,8 +149,10 @@ def make_controller(method: str, params, gains: np.ndarray, position) -> object:
     if method in ("bs", "fuzzy"):
         return factory.make_controller("backstepping", params, gains=gains, position_gains=position,
                                        scheduler=_scheduler() if method == "fuzzy" else None)
-    if method == "ibs":
-        return factory.make_controller("integral-backstepping", params, gains=gains, position_gains=position)
+    if method in ("ibs", "fuzzy-ibs"):
+        extra = {} if integral is None else {"integral_gains": np.asarray(integral, dtype=float)}
+        return factory.make_controller("integral-backstepping", params, gains=gains, position_gains=position,
+                                       scheduler=_scheduler() if method == "fuzzy-ibs" else None, **extra)
     if method in GAINLESS:
         return factory.make_controller(method, params)
     if method == "iofl-same":   # the paper's reading: the same numbers as (c1, c0)
@@ -219,14 +231,14 @@ def run_job(job: FlightJob) -> JobResult:
                              "set the job's duration")
         dist = [v.disturbance for v in part]
         disturbance = VehicleDisturbances(dist) if any(d is not None for d in dist) else None
-        ctrl = make_controller(job.method, plant.params, [v.gains for v in part], job.position)
+        ctrl = make_controller(job.method, plant.params, [v.gains for v in part], job.position, job.integral)
         log = simulate(plant, ctrl, scen if chunk > 1 else scen[0], control_rate=rate,
                        disturbance=disturbance)
         for i in range(n):
             li = log.vehicle(i) if chunk > 1 else log
             li.meta.update(method=job.method, plant=job.plant, scenario=part[i].scenario)
             summaries.append(summarize(li, part[i].scenario, hover, detail=job.detail))
-            if job.method == "fuzzy":
+            if job.method in FUZZY:
                 mu = mu_summary(li, part[i].gains)
                 if not job.mu_series:
                     mu.pop("series")

@@ -15,12 +15,19 @@ NAMES = {"ga": "back-stepping, GA gains", "iofl-same": "IOFL, same numbers",
          "iofl-mapped": "IOFL, mapped gains", "fuzzy": "fuzzy on GA gains", "fixed": "hand-tuned fixed",
          "iofl": "IOFL, same numbers", "robust": "back-stepping, robust GA gains",
          "fuzzy-robust": "fuzzy on robust gains", "ibs": "integral BS, robust k1..k8",
-         "ibs-fixed": "integral BS, hand-tuned k1..k8", "lqr": "LQR", "se3": "SE(3)"}
+         "ibs-fixed": "integral BS, hand-tuned k1..k8", "lqr": "LQR", "se3": "SE(3)",
+         "ibs-robust": "integral BS, robust integral GA gains", "fuzzy-ibs-robust": "fuzzy on robust integral gains"}
 SWEEP_NAMES = {"bs": "back-stepping", "iofl-same": "IOFL same numbers", "fuzzy": "fuzzy"}
 SET_UNITS = {"helix": "position ISE ∫|p_d − p|² dt (m² s)", "steps": "§6 cost with ρ_sat = 0 (sum of ISE)"}
 HEADLINE_METHODS = ("ga", "iofl-same", "iofl-mapped", "fuzzy", "fixed")
 ROBUST_TUNERS = ("fixed", "ga", "fuzzy", "iofl")
 NEW_TUNERS = ("robust", "fuzzy-robust", "ibs", "ibs-fixed", "lqr", "se3")
+#: The robust integral back-stepping rows (present when the study flew them, after NEW_TUNERS).
+IBS_TUNERS = ("ibs-robust", "fuzzy-ibs-robust")
+IBS_INTRO = (
+    "Integral back-stepping with its own robust gains (`{path}`: k = {k}, integral gains ki = {ki} 1/s of "
+    "phi, theta, psi, z, x, y; `tune.py --controller integral-backstepping --robust`), and the fuzzy "
+    "scheduler on its k1..k8 (the integral gains are not scheduled).")
 NEW_INTRO = (
     "The same runs flown by the robust GA gains (`{path}`: k = {k}, back-stepping), the fuzzy "
     "scheduler on them, integral back-stepping (`integral-backstepping`) with its default integral gains on "
@@ -159,11 +166,11 @@ def _robust(res: dict, sset: str) -> list[str]:
                   + ["fuzzy vs GA: win rate · median ratio", "GA vs IOFL: win rate · median ratio"], rows)
 
 
-def _robust_new(res: dict, sset: str) -> list[str]:
+def _robust_new(res: dict, sset: str, tuners=NEW_TUNERS) -> list[str]:
     rows = []
     for cond, cell in res["robust"][sset].items():
-        rows.append([cond, str(cell["runs"])] + [_tuner_cell(cell["tuners"][t]) for t in NEW_TUNERS])
-    return _table(["condition", "runs"] + [f"{NAMES[t]}: success · median · worst" for t in NEW_TUNERS], rows)
+        rows.append([cond, str(cell["runs"])] + [_tuner_cell(cell["tuners"][t]) for t in tuners])
+    return _table(["condition", "runs"] + [f"{NAMES[t]}: success · median · worst" for t in tuners], rows)
 
 
 def _who_wins(st: dict) -> list[str]:
@@ -293,6 +300,12 @@ def render(res: dict) -> str:
             rg = m["gains"].get("robust") or {"path": "?", "k": []}
             intro = NEW_INTRO.format(path=rg["path"], k=[float(fmt(x)) for x in rg["k"]])
             L += [intro, ""] + _robust_new(res, sset)
+        ibs = [t for t in IBS_TUNERS if all(t in cell["tuners"] for cell in res["robust"][sset].values())]
+        if ibs:
+            ig = m["gains"].get("ibs") or {"path": "?", "k": [], "integral_gains": []}
+            intro = IBS_INTRO.format(path=ig["path"], k=[float(fmt(x)) for x in ig["k"]],
+                                     ki=[float(fmt(x)) for x in ig["integral_gains"]])
+            L += [intro, ""] + _robust_new(res, sset, ibs)
     if "standings" in res:
         st = res["standings"]
         L += ["### Who wins where", "", WHO_INTRO, ""] + _who_wins(st)

@@ -20,7 +20,8 @@ from mjquad.study.verdict import TIE, fmt, pct
 TARGET_CONDITIONS = ("nominal", "heavy", "light", "delay", "weak-motor", "combined")
 TARGET_COMBINED = 2
 #: The rows of the target table (present when the study flew them).
-TARGET_TUNERS = ("ga", "fuzzy", "robust", "fuzzy-robust", "ibs", "ibs-fixed", "lqr", "se3")
+TARGET_TUNERS = ("ga", "fuzzy", "robust", "fuzzy-robust", "ibs", "ibs-fixed", "ibs-robust", "fuzzy-ibs-robust",
+                 "lqr", "se3")
 
 
 def _median(c: dict) -> float:
@@ -122,7 +123,7 @@ def claims(rob: dict, claim1: dict, claim2: dict) -> dict:
         met = [t for t, r in tgt.items() if r["meets"]]
         out["target"] = (f"rows meeting the robustness target: {', '.join(met) if met else 'none'} of "
                          f"{len(tgt)} ({', '.join(tgt)})")
-        for t in ("robust", "ibs"):
+        for t in ("robust", "ibs", "ibs-robust"):
             if t in tgt:
                 c = tgt[t]["conditions"]
                 single = sum(c[k]["lost"] for k in TARGET_CONDITIONS[:-1])

@@ -13,7 +13,8 @@ Parts, each a set of jobs run through one Executor:
   ``implicitfast`` (preset "ideal-rk4"), for ga, iofl-same and fuzzy: how much of an ISE is the integrator.
 - ``robust``: the Monte-Carlo of :mod:`mjquad.study.robust` for the tuners of :data:`TUNERS` (the paper's
   fixed, ga, fuzzy and iofl, i.e. IOFL with the same numbers as the GA gains; and, when the config has
-  robust gains, robust, fuzzy-robust, ibs, ibs-fixed, lqr, se3), on the helix and on the step set.
+  robust gains, robust, fuzzy-robust, ibs, ibs-fixed, lqr, se3; when it has robust integral gains,
+  ibs-robust and fuzzy-ibs-robust), on the helix and on the step set.
 """
 from __future__ import annotations
 
@@ -25,7 +26,7 @@ from mjquad.controllers.gains import DEFAULT_BACKSTEPPING, DEFAULT_POSITION
 from mjquad.errors import InputError, check_seed
 from mjquad.plant.conditions import FlightConditions
 from mjquad.study import robust
-from mjquad.study.jobs import INNER, FlightJob, Vehicle, run_jobs
+from mjquad.study.jobs import FUZZY, INNER, FlightJob, Vehicle, run_jobs
 
 STEPS = robust.STEP_SET
 STEP_PLANTS = ("ideal", "default")
@@ -33,11 +34,13 @@ STEP_PLANTS = ("ideal", "default")
 STEP_METHODS = {"ga": ("bs", "ga"), "iofl-same": ("iofl-same", "ga"), "iofl-mapped": ("iofl-mapped", "ga"),
                 "fuzzy": ("fuzzy", "ga"), "fixed": ("bs", "fixed")}
 SWEEP_METHODS = ("bs", "iofl-same", "fuzzy")
-#: Monte-Carlo tuners: label -> (method, base gains: "ga" file, "robust" file, "fixed" hand-tuned defaults,
-#: or "none" for the baselines with their own gains). The paper's four come first.
+#: Monte-Carlo tuners: label -> (method, base gains: "ga" file, "robust" file, "ibs-robust" the robust
+#: integral back-stepping file (its k and integral gains), "fixed" hand-tuned defaults, or "none" for the
+#: baselines with their own gains). The paper's four come first.
 TUNERS = {"fixed": ("bs", "fixed"), "ga": ("bs", "ga"), "fuzzy": ("fuzzy", "ga"), "iofl": ("iofl-same", "ga"),
           "robust": ("bs", "robust"), "fuzzy-robust": ("fuzzy", "robust"), "ibs": ("ibs", "robust"),
-          "ibs-fixed": ("ibs", "fixed"), "lqr": ("lqr", "none"), "se3": ("se3", "none")}
+          "ibs-fixed": ("ibs", "fixed"), "lqr": ("lqr", "none"), "se3": ("se3", "none"),
+          "ibs-robust": ("ibs", "ibs-robust"), "fuzzy-ibs-robust": ("fuzzy-ibs", "ibs-robust")}
 #: Steps re-flown on the RK4 ideal plant (the integrator check).
 INTEGRATOR_METHODS = ("ga", "iofl-same", "fuzzy")
 #: Vehicles per batch of the plain-numpy baselines (their per-step cost is mostly Python overhead).
@@ -68,10 +71,15 @@ class StudyConfig:
     vehicle: FlightConditions = FlightConditions()
     k_robust: tuple | None = None
     position_robust: tuple | None = None
+    k_ibs: tuple | None = None
+    integral_ibs: tuple | None = None
 
     def __post_init__(self):
         if self.k_robust is not None and len(self.k_robust) != 8:
             raise InputError("the robust gains need 8 numbers k")
+        if (self.k_ibs is None) != (self.integral_ibs is None) or (
+                self.k_ibs is not None and (len(self.k_ibs) != 8 or len(self.integral_ibs) != 6)):
+            raise InputError("the robust integral gains need 8 numbers k and 6 integral gains")
         if len(self.k) != 8 or len(self.position) != 4:
             raise InputError("the study needs 8 gains k and 4 position gains")
         if int(self.runs) < 1:
@@ -85,7 +93,13 @@ class StudyConfig:
     def gains(self, which: str) -> tuple:
         if which == "robust":
             return tuple(self.k_robust)
+        if which == "ibs-robust":
+            return tuple(self.k_ibs)
         return tuple(self.k) if which == "ga" else tuple(DEFAULT_BACKSTEPPING)
+
+    def integral_gains(self, which: str) -> tuple | None:
+        """The integral gains (6,) of the base gains ``which`` (None: the controller's defaults)."""
+        return tuple(self.integral_ibs) if which == "ibs-robust" else None
 
     def position_gains(self, which: str) -> tuple:
         if which == "robust":
@@ -93,8 +107,10 @@ class StudyConfig:
         return tuple(self.position) if which == "ga" else tuple(DEFAULT_POSITION)
 
     def tuners(self) -> tuple:
-        """The Monte-Carlo tuners of this study: TUNERS without the robust-gain ones when k_robust is None."""
-        return tuple(t for t, (_, which) in TUNERS.items() if which != "robust" or self.k_robust is not None)
+        """The Monte-Carlo tuners of this study: TUNERS without the robust-gain ones when k_robust is None and
+        without the robust integral ones when k_ibs is None."""
+        have = {"robust": self.k_robust is not None, "ibs-robust": self.k_ibs is not None}
+        return tuple(t for t, (_, which) in TUNERS.items() if have.get(which, True))
 
 
 # ------------------------------------------------------------------------------------------------- plans
@@ -167,7 +183,8 @@ def robust_jobs(cfg: StudyConfig) -> list[FlightJob]:
                 chunk = max(cfg.chunk, NUMPY_CHUNK) if which == "none" else cfg.chunk
                 jobs.append(FlightJob(f"robust/{sset}/{cond}/{tuner}", method, "default", veh,
                                       cfg.position_gains(which), horizon, chunk=chunk, model=cfg.model,
-                                      mu_series=sset == "helix" and cond == "nominal"))
+                                      mu_series=sset == "helix" and cond == "nominal",
+                                      integral=cfg.integral_gains(which)))
     return jobs
 
 
@@ -289,10 +306,12 @@ def robust_table(results: dict, cfg: StudyConfig) -> dict:
                 scores[tuner] = sc
                 cells[tuner] = robust.statistics(sc, np.array([r[1] for r in runs]),
                                                  np.array([r[2] for r in runs]))
-                if TUNERS[tuner][0] == "fuzzy":
+                if TUNERS[tuner][0] in FUZZY:
                     mu[tuner] = _mu_cell(S, per_flight=sset == "helix")
             pairs = {"fuzzy_vs_ga": ("fuzzy", "ga"), "ga_vs_iofl": ("ga", "iofl"), "ga_vs_fixed": ("ga", "fixed"),
-                     "fuzzy-robust_vs_robust": ("fuzzy-robust", "robust"), "robust_vs_ga": ("robust", "ga")}
+                     "fuzzy-robust_vs_robust": ("fuzzy-robust", "robust"), "robust_vs_ga": ("robust", "ga"),
+                     "ibs-robust_vs_robust": ("ibs-robust", "robust"),
+                     "fuzzy-ibs-robust_vs_ibs-robust": ("fuzzy-ibs-robust", "ibs-robust")}
             out[sset][cond] = {
                 "runs": cells["ga"]["runs"], "tuners": cells, "mu": mu,
                 "paired": {name: robust.paired(scores[a], scores[b]) for name, (a, b) in pairs.items()

@@ -363,8 +363,14 @@ def tune(problem, config: GAConfig, *, out: str | Path, workers: int = 1, schedu
     import time
 
     import mjquad
-    from mjquad.controllers.gains import DEFAULT_BACKSTEPPING
     from mjquad.tuning.executor import chunk_size, evaluate_population, make_executor
+    from mjquad.tuning.families import family
+
+    # what a candidate is (k for back-stepping; k and integral rates for integral back-stepping)
+    fam = family(getattr(problem, "controller", "backstepping"))
+    if (config.n_genes, config.bounds) != (fam.n_genes, fam.bounds):
+        raise InputError(f"{fam.name} is tuned with {fam.n_genes} genes in {fam.bounds}, got {config.n_genes} "
+                         f"in {config.bounds}")
 
     out = Path(out)
     if not out.parent.is_dir():
@@ -396,7 +402,7 @@ def tune(problem, config: GAConfig, *, out: str | Path, workers: int = 1, schedu
 
     with make_executor(workers, scheduler, problem=problem, chunk=c) as ex:
         def cost_fn(x):
-            return evaluate_population(10.0 ** x, problem, executor=ex, chunk=c).cost
+            return evaluate_population(fam.decode(x), problem, executor=ex, chunk=c).cost
         try:
             final = run_ga(cost_fn, config, resume=start, on_generation=save)
         except KeyboardInterrupt:
@@ -409,17 +415,18 @@ def tune(problem, config: GAConfig, *, out: str | Path, workers: int = 1, schedu
             except InputError:
                 generation = last[0].generation
             raise TuningInterrupted(generation, ckpt) from None
-        k_best = 10.0 ** final.best_x
-        b = evaluate_population(np.array([k_best, DEFAULT_BACKSTEPPING]), problem, executor=ex, chunk=c)
+        k_best = fam.decode(final.best_x)
+        ref_row, ref_name = fam.reference
+        b = evaluate_population(np.array([k_best, ref_row]), problem, executor=ex, chunk=c)
     summarize = getattr(problem, "summary", None) or (lambda row: _summary(row, problem.scenarios))
     best, ref = summarize(b[0:1]), summarize(b[1:2])
     extra = {key: best[key] for key in ("plant_cost", "margin_penalty") if key in best}
     result = {
-        "k": [float(v) for v in k_best], "cost": final.best_cost, "history": list(final.history),
-        "per_channel_ise": best["per_channel_ise"], "interior": interior_gains(k_best, config.bounds),
+        **fam.gains(k_best), "cost": final.best_cost, "history": list(final.history),
+        "per_channel_ise": best["per_channel_ise"], "interior": fam.interior(final.best_x, INTERIOR_TOL),
         **extra, "run_cost": best["run_cost"], "saturation_s": best["saturation_s"],
         "hold_growth_per_s": best["hold_growth_per_s"],
-        "reference": {"k": list(DEFAULT_BACKSTEPPING), "name": "DEFAULT_BACKSTEPPING (hand-tuned)", **ref},
+        "reference": {**fam.gains(ref_row), "name": ref_name, **ref},
         "meta": {"seed": config.seed, "population": config.population, "generations": config.generations,
                  "plant": problem.plant, "ideal": problem.ideal, "scenario": list(problem.scenarios),
                  "horizon_s": problem.horizon, "problem": described, "ga": dataclasses.asdict(config),

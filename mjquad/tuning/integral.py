@@ -1,5 +1,7 @@
-"""The GA for integral back-stepping: k1..k8 and the inner integral gains ki_phi, ki_theta, ki_psi, ki_z
-(:data:`mjquad.controllers.gains.INTEGRAL_GENES`), on the paper's four unit steps.
+"""The GA for integral back-stepping on the nominal plant: k1..k8 and the inner integral rates r = ki / ka of
+phi, theta, psi, z (:data:`mjquad.controllers.gains.INTEGRAL_GENES`; mjquad/tuning/families.py says why
+rates), on the paper's four unit steps. The robust form (the plant set of mjquad.tuning.robust) is
+``RobustProblem(controller="integral-backstepping")``, through the GA driver :func:`mjquad.tuning.ga.tune`.
 
     from mjquad.tuning.integral import evaluate, tune
     costs = evaluate(genes, problem)              # genes (P, 12) in log10 units -> J (P,)
@@ -21,15 +23,14 @@ import dataclasses
 
 import numpy as np
 
-from mjquad.controllers.gains import INTEGRAL_GENE_BOUNDS, INTEGRAL_GENES, integral_genes_to_gains
+from mjquad.controllers.gains import INTEGRAL_GENES, integral_genes_to_gains
 from mjquad.controllers.integral_backstepping import IntegralBacksteppingController
 from mjquad.errors import InputError
 from mjquad.references import get_scenario
 from mjquad.sim import simulate
 from mjquad.tuning.cost import TuningProblem, run_costs
+from mjquad.tuning.families import family
 from mjquad.tuning.ga import GAConfig, GAState, run_ga
-
-_LO, _HI = (np.array(b) for b in INTEGRAL_GENE_BOUNDS)
 
 
 def _check(problem: TuningProblem) -> None:
@@ -63,7 +64,7 @@ def evaluate(genes, problem: TuningProblem) -> np.ndarray:
 
 def unit_to_genes(u: np.ndarray) -> np.ndarray:
     """GA coordinates u in [0, 1]^12 -> genes in log10 units within INTEGRAL_GENE_BOUNDS."""
-    return _LO + np.asarray(u, dtype=float) * (_HI - _LO)
+    return family("integral-backstepping").log_genes(u)
 
 
 def tune(problem: TuningProblem, config: GAConfig, *, on_generation=None) -> GAState:

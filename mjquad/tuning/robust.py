@@ -53,10 +53,10 @@ from mjquad.tuning.cost import (
     CostBreakdown,
     HoldLinearisation,
     TuningProblem,
-    _controller,
     _gramian,
     run_costs,
 )
+from mjquad.tuning.families import family as controller_family
 from mjquad.vehicle import state as S
 
 #: The margin: every linearised hold's slowest rate must be below -SIGMA_MIN, 1/s.
@@ -89,7 +89,10 @@ class RobustProblem:
     base: the per-plant problem (plant "mujoco").  cases: ((name, FlightConditions), ...) (None: robust_cases
     of the model).  risk: "worst" or "cvar"; alpha: the CVaR fraction in (0, 1].  sigma_min: 1/s (0: no
     margin term).  margin_cost: see the module doc.  seed: of the cases' noise and gusts, if any.
-    offset_horizon: s (0: off; module doc).
+    offset_horizon: s (0: off; module doc).  controller: the tuned controller (mjquad/tuning/families.py:
+    "backstepping", a candidate is k (8,); "integral-backstepping", [k (8,), integral rates (4,)], on a
+    finite horizon only, base.tail False: the hold linearisation has no integrator states, so this problem
+    has no margin term, and sigma_min must be 0).
     """
 
     base: TuningProblem = TuningProblem()
@@ -100,8 +103,14 @@ class RobustProblem:
     margin_cost: float = MARGIN_COST
     seed: int = 0
     offset_horizon: float = 0.0
+    controller: str = "backstepping"
 
     def __post_init__(self):
+        if self.controller != "backstepping":
+            controller_family(self.controller)        # InputError naming the tuned controllers
+            if self.base.tail or self.sigma_min != 0.0:
+                raise InputError(f"{self.controller} is tuned on a finite horizon without the margin term (the "
+                                 "hold linearisation has no integrator states): use --no-tail and no --sigma-min")
         if self.base.plant != "mujoco":
             raise InputError("the robust cost flies perturbed MuJoCo plants: use --plant mujoco")
         from mjquad.vehicle.params import QuadParams, load_model
@@ -135,6 +144,7 @@ class RobustProblem:
     model = property(lambda self: self.base.model)
     tail = property(lambda self: self.base.tail)
     default_chunk = DEFAULT_CHUNK
+    family = property(lambda self: controller_family(self.controller))
 
     @property
     def case_names(self) -> tuple:
@@ -149,10 +159,13 @@ class RobustProblem:
     def cost_text(self) -> str:
         risk = ("the worst plant's" if self.risk == "worst" else
                 f"CVaR over the worst {self.alpha:g} of the plants of the")
-        return (f"robust (mjquad/tuning/robust.py): {risk} MODEL_AND_CONTROL.md §6 cost over the plants "
-                f"{', '.join(self.case_names)} (the four unit steps on each, in one batched evaluation), + "
-                f"{self.margin_cost:g} (sigma + {self.sigma_min:g}) / {self.sigma_min:g} when the slowest "
-                f"linearised hold of any plant decays at a rate sigma > -{self.sigma_min:g} 1/s")
+        text = (f"robust (mjquad/tuning/robust.py): {risk} MODEL_AND_CONTROL.md §6 cost over the plants "
+                f"{', '.join(self.case_names)} (the four unit steps on each, in one batched evaluation)")
+        if self.controller != "backstepping":
+            return (f"{text}, of {self.controller}, over the finite horizon horizon_s (no tail, no margin term: "
+                    "the hold linearisation has no integrator states)")
+        return (f"{text}, + {self.margin_cost:g} (sigma + {self.sigma_min:g}) / {self.sigma_min:g} when the "
+                f"slowest linearised hold of any plant decays at a rate sigma > -{self.sigma_min:g} 1/s")
 
     def make_evaluator(self, chunk: int) -> RobustEvaluator:
         return RobustEvaluator(self, chunk)
@@ -176,7 +189,8 @@ class RobustProblem:
                 "alpha": self.alpha if self.risk == "cvar" else None, "sigma_min_per_s": self.sigma_min,
                 "margin_cost": self.margin_cost, "seed": self.seed, **({"offset_horizon_s": self.offset_horizon}
                                                                        if self.offset_horizon else {}),
-                "cases": {n: c.describe() for n, c in self.cases}}
+                "cases": {n: c.describe() for n, c in self.cases},
+                **({"controller": self.controller} if self.controller != "backstepping" else {})}
 
     def summary(self, b: RobustBreakdown) -> dict:
         """The result-file summary of one candidate (b: its breakdown, P = 1)."""
@@ -291,8 +305,10 @@ class RobustEvaluator:
     def __call__(self, k: np.ndarray) -> RobustBreakdown:
         k = np.asarray(k, dtype=float)
         n, R, Q = len(k), len(self.problem.base.scenarios), len(self.problem.cases)
-        if k.ndim != 2 or k.shape[1] != 8 or not 1 <= n <= self.chunk:
-            raise InputError(f"expected (n, 8) gains with 1 <= n <= {self.chunk}, got shape {k.shape}")
+        fam = self.problem.family
+        if k.ndim != 2 or k.shape[1] != fam.n_params or not 1 <= n <= self.chunk:
+            raise InputError(f"expected (n, {fam.n_params}) {fam.name} parameters with 1 <= n <= {self.chunk}, "
+                             f"got shape {k.shape}")
         padded = np.concatenate([k, np.repeat(k[-1:], self.chunk - n, axis=0)])
         base = self.problem.base
         shape = (self.chunk, Q, R)
@@ -300,7 +316,7 @@ class RobustEvaluator:
         t_sat, t_fail, growth = np.empty(shape), np.empty(shape), np.full(shape, np.nan)
         for g in self.groups:
             gains = np.repeat(padded, g.per, axis=0)
-            log = simulate(g.plant, _controller(g.plant.params, gains), self._runs * (self.chunk * len(g.cases)),
+            log = simulate(g.plant, fam.controller(g.plant.params, gains), self._runs * (self.chunk * len(g.cases)),
                            duration=base.horizon, control_rate=self._rate, limits=self._limits,
                            disturbance=g.disturbance)
             N = g.plant.n_vehicles

@@ -18,7 +18,8 @@ from mjquad.registry import Registry
 class Tuning:
     """What a tuner gives a built-in controller: base gains k (8,) in back-stepping form, position gains (4,)
     or None (the defaults), IOFL gains c (8,) or None (map k), a description of the source, the gains file
-    (None: none was read), and a gain scheduler or None."""
+    (None: none was read), a gain scheduler or None, and integral gains (6,) 1/s for integral back-stepping
+    or None (its defaults)."""
 
     k: np.ndarray
     position: np.ndarray | None = None
@@ -26,12 +27,13 @@ class Tuning:
     source: str = ""
     gains_file: str | None = None
     scheduler: object = None
+    integral: np.ndarray | None = None
 
 
 def _from_file(path: str) -> Tuning:
     from mjquad.controllers.gains import load_gains_file
     g = load_gains_file(path)
-    return Tuning(g["k"], g["position"], g["c"], path, path)
+    return Tuning(g["k"], g["position"], g["c"], path, path, integral=g["integral"])
 
 
 def _fixed(gains_file: str | None = None) -> Tuning:
