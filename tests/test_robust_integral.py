@@ -196,3 +196,26 @@ def test_compare_refuses_an_integral_gains_file_without_integral_gains(tmp_path,
     assert main(["--quick", "--out", str(tmp_path / "o"), "--ibs-gains", str(bad)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "integral_gains" in err and not (tmp_path / "o").exists()
+
+
+def test_a_warm_start_replaces_the_first_candidates_and_keeps_the_rest_of_the_draws():
+    from mjquad.tuning.ga import GAConfig, run_ga
+    seen = []
+
+    def cost(x):
+        seen.append(np.array(x))
+        return np.sum((x - 0.3) ** 2, axis=1)
+    cold = GAConfig(population=6, generations=1, seed=4, n_genes=12, bounds=(0.0, 1.0))
+    warm = GAConfig(population=6, generations=1, seed=4, n_genes=12, bounds=(0.0, 1.0), initial=((0.3,) * 12,))
+    run_ga(cost, cold)
+    run_ga(cost, warm)
+    first_cold, first_warm = seen[0], seen[2]
+    assert np.all(first_warm[0] == 0.3) and np.array_equal(first_warm[1:], first_cold[1:])
+    assert "initial" not in cold.describe() and warm.describe()["initial"] == [[0.3] * 12]
+    with pytest.raises(InputError):
+        GAConfig(n_genes=12, bounds=(0.0, 1.0), initial=((1.5,) * 12,))
+    # a gains file as genes: the robust back-stepping k with the rate box's centre, and back
+    g = load_gains_file(ROOT / "assets" / "gains" / "ga_robust.json")
+    row = IBS.decode(IBS.encode_file(g))
+    np.testing.assert_allclose(row[:8], g["k"], rtol=1e-12)
+    np.testing.assert_allclose(row[8:], 10.0 ** -0.5, rtol=1e-12)

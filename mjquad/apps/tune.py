@@ -3,9 +3,15 @@
     python scripts/tune.py --controller integral-backstepping --no-tail --horizon 5 [--population N]
                            [--generations G] [--seed S] [--plant P] [--ideal] [--model M] [--out FILE.json]
 
---controller integral-backstepping tunes k1..k8 and the integral gains ki_phi..ki_z instead
-(mjquad/apps/tune_integral.py: finite horizon only, one process, no checkpoint; --robust, --resume,
---scheduler and the perturbation options are refused).
+--controller integral-backstepping tunes k1..k8 and the integral rates r = ki / ka of phi, theta, psi, z
+instead (mjquad/tuning/families.py), on a finite horizon only (--no-tail): on the nominal plant in one
+process without a checkpoint (mjquad/apps/tune_integral.py; --resume, --scheduler and the perturbation
+options are refused), or with --robust on the robust plant set below, through the same GA driver as the
+back-stepping GA (workers, checkpoints, --resume), without the margin term (--sigma-min is refused: the
+hold linearisation has no integrator states). The shipped assets/gains/ibs_robust.json is
+
+    python scripts/tune.py --controller integral-backstepping --robust --no-tail --horizon 5 --population 24
+                           --generations 24 --workers 2 --out assets/gains/ibs_robust.json --no-progress
 
     python scripts/tune.py --method ga [--population N] [--generations G] [--seed S] [--workers N]
                            [--scheduler ADDRESS] [--plant mujoco|analytic] [--out FILE.json] [--resume]
@@ -53,7 +59,8 @@ def parser() -> argparse.ArgumentParser:
     p = ArgumentParser(prog="tune.py", description=__doc__.split("\n\n")[0])
     p.add_argument("--method", default="ga", choices=["ga"], help="tuning method (only ga)")
     p.add_argument("--controller", default="backstepping", help="controller whose gains are tuned: "
-                   "backstepping (default) or integral-backstepping (k1..k8 and ki_phi..ki_z; needs --no-tail)")
+                   "backstepping (default) or integral-backstepping (k1..k8 and the integral rates r = ki / ka "
+                   "of phi, theta, psi, z; needs --no-tail; with --robust: the robust plant set, no margin term)")
     p.add_argument("--population", type=int, default=DEFAULTS.population,
                    help=f"candidates per generation (default {DEFAULTS.population})")
     p.add_argument("--generations", type=int, help=f"generations after the initial population (default "
@@ -77,6 +84,9 @@ def parser() -> argparse.ArgumentParser:
                    "--horizon, e.g. 5)")
     p.add_argument("--chunk", type=int, help="candidates per batch of vehicles (default 5 for mujoco, "
                    "20 for analytic); does not change the result")
+    p.add_argument("--init-from", type=path_arg, help="gains file whose gains replace the first candidate of the "
+                   "random initial population (a warm start; integral back-stepping takes the file's integral "
+                   "rates, else its ki / ka, else 0.316 1/s)")
     p.add_argument("--out", type=path_arg, default="runs/tune/ga.json",
                    help="result JSON (default runs/tune/ga.json)")
     again = p.add_mutually_exclusive_group()
@@ -163,6 +173,11 @@ def _run(argv: list) -> int:
         fam = family(a.controller)
         config = dataclasses.replace(config, n_genes=fam.n_genes, bounds=fam.bounds)
         a.sigma_min = 0.0
+    if a.init_from is not None:
+        from mjquad.controllers.gains import load_gains_file
+        from mjquad.tuning.families import family
+        genes = family(a.controller).encode_file(load_gains_file(a.init_from))
+        config = dataclasses.replace(config, initial=(tuple(float(v) for v in genes),))
     problem = robust_problem(a, problem, config.seed)
     out = check_writable_file(a.out, "--out", suffix=".json")
     ckpt = checkpoint_path(out)

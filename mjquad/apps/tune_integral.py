@@ -35,6 +35,7 @@ def check_options(a, perturbed: bool) -> None:
         why = "its robust GA has no margin term and flies its own plant set"
     else:
         bad = [name for name, on in (("--resume", a.resume), ("--overwrite", a.overwrite),
+                                     ("--init-from", a.init_from is not None),
                                      ("--scheduler", a.scheduler is not None), ("--chunk", a.chunk is not None),
                                      ("--sigma-min", a.sigma_min is not None), ("perturbation options", perturbed))
                if on]

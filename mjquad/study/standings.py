@@ -118,21 +118,29 @@ def claims(rob: dict, claim1: dict, claim2: dict) -> dict:
             f"and scores higher than them in every run of {len(every)} of those"
             + (f" ({', '.join(every)})" if every else "")
             + (f"; its multiplier stays within {fmt(mu, 3)} of 1 in every helix flight" if mu is not None else ""))
-    tgt = target(rob)
-    if tgt:
-        met = [t for t, r in tgt.items() if r["meets"]]
-        out["target"] = (f"rows meeting the robustness target: {', '.join(met) if met else 'none'} of "
-                         f"{len(tgt)} ({', '.join(tgt)})")
-        for t in ("robust", "ibs", "ibs-robust"):
-            if t in tgt:
-                c = tgt[t]["conditions"]
-                single = sum(c[k]["lost"] for k in TARGET_CONDITIONS[:-1])
-                out[f"target_{t}"] = (
-                    f"{t} loses {single} of the {sum(c[k]['runs'] for k in TARGET_CONDITIONS[:-1])} single-"
-                    f"condition step runs ({c['weak-motor']['lost']} of {c['weak-motor']['runs']} weak-motor) "
-                    f"and {c['combined']['lost']} of {c['combined']['runs']} combined "
-                    f"({c['combined']['diverged']} diverged), at {fmt(tgt[t]['nominal_vs_ga'], 3)}× the GA "
-                    f"gains' nominal score")
+    out.update(target_claims(target(rob)))
+    return out
+
+
+def target_claims(tgt: dict) -> dict:
+    """The README's sentences on the target table (``target``): which rows meet it, and the robust, ibs and
+    ibs-robust rows' losses ({} without a table)."""
+    out = {}
+    if not tgt:
+        return out
+    met = [t for t, r in tgt.items() if r["meets"]]
+    out["target"] = (f"rows meeting the robustness target: {', '.join(met) if met else 'none'} of "
+                     f"{len(tgt)} ({', '.join(tgt)})")
+    for t in ("robust", "ibs", "ibs-robust"):
+        if t in tgt:
+            c = tgt[t]["conditions"]
+            single = sum(c[k]["lost"] for k in TARGET_CONDITIONS[:-1])
+            out[f"target_{t}"] = (
+                f"{t} loses {single} of the {sum(c[k]['runs'] for k in TARGET_CONDITIONS[:-1])} single-"
+                f"condition step runs ({c['weak-motor']['lost']} of {c['weak-motor']['runs']} weak-motor) "
+                f"and {c['combined']['lost']} of {c['combined']['runs']} combined "
+                f"({c['combined']['diverged']} diverged), at {fmt(tgt[t]['nominal_vs_ga'], 3)}× the GA "
+                f"gains' nominal score")
     return out
 
 

@@ -37,6 +37,11 @@ class Family:
         """GA genes (..., n_genes) -> controller parameters (..., n_params)."""
         raise NotImplementedError
 
+    def encode_file(self, gains: dict) -> np.ndarray:
+        """The genes (n_genes,) of a gains file (mjquad.controllers.gains.load_gains_file's dict), clipped to
+        the box: a warm start for the GA (tune.py --init-from)."""
+        raise NotImplementedError
+
     @property
     def n_params(self) -> int:
         return self.n_genes
@@ -63,6 +68,9 @@ class Family:
 class Backstepping(Family):
     def decode(self, x) -> np.ndarray:
         return 10.0 ** np.asarray(x, dtype=float)
+
+    def encode_file(self, gains):
+        return np.clip(np.log10(gains["k"]), *self.bounds)
 
     def controller(self, params, rows):
         from mjquad.controllers import BacksteppingController
@@ -98,6 +106,21 @@ class IntegralBackstepping(Family):
 
     def decode(self, x) -> np.ndarray:
         return 10.0 ** self.log_genes(x)
+
+    def encode_file(self, gains):
+        """k and the file's "integral_rates" (a file of this family), else its ki / ka where ki > 0, else the
+        rate box's geometric centre 10^-0.5 = 0.316 1/s (e.g. a back-stepping file: its k, slow integrals)."""
+        k = np.asarray(gains["k"], dtype=float)
+        lo, hi = self._box()
+        r = np.full(4, 10.0 ** (0.5 * (lo[8] + hi[8])))
+        raw = gains.get("raw", {}).get("integral_rates")
+        if raw is not None:
+            from mjquad.controllers.gains import check_gains
+            r = check_gains(raw, 4, "\"integral_rates\"")
+        elif gains.get("integral") is not None:
+            ki = np.asarray(gains["integral"][:4], dtype=float)
+            r = np.where(ki > 0, ki / k[0::2], r)
+        return np.clip(self.unit(np.log10(np.r_[k, r])), 0.0, 1.0)
 
     def split(self, rows) -> tuple[np.ndarray, np.ndarray]:
         """Parameter rows (..., 12) -> (k (..., 8), ki (..., 6) in 1/s: ki_c = r_c ka_c, x and y the defaults)."""

@@ -54,7 +54,10 @@ CHECKPOINT_VERSION = 1
 
 @dataclasses.dataclass(frozen=True)
 class GAConfig:
-    """GA settings (§6). population >= 2; generations >= 1; bounds in log10 units; p_mutation None: 1/n_genes."""
+    """GA settings (§6). population >= 2; generations >= 1; bounds in log10 units; p_mutation None: 1/n_genes.
+    initial: genes (m, n_genes) within the bounds that replace the first m rows of the random initial
+    population (a warm start, e.g. ``tune.py --init-from FILE``; the random draws are made all the same, so
+    the rest of the population is the one a cold start draws)."""
 
     population: int = 40
     generations: int = 60
@@ -67,6 +70,7 @@ class GAConfig:
     eta_crossover: float = 15.0
     p_mutation: float | None = None
     eta_mutation: float = 20.0
+    initial: tuple = ()
 
     def __post_init__(self):
         for name, lo in (("population", 2), ("generations", 1), ("n_genes", 1), ("tournament", 1)):
@@ -78,6 +82,21 @@ class GAConfig:
         if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
             raise InputError(f"bounds must be finite with low < high, got {self.bounds}")
         object.__setattr__(self, "bounds", (float(lo), float(hi)))
+        init = tuple(tuple(float(v) for v in row) for row in self.initial)
+        if init and (len(init) > self.population or any(len(r) != self.n_genes for r in init)
+                     or not np.all(np.isfinite(init)) or np.any(np.array(init) < lo) or np.any(np.array(init) > hi)):
+            raise InputError(f"initial genes must be at most {self.population} rows of {self.n_genes} finite "
+                             f"genes within [{lo:g}, {hi:g}]")
+        object.__setattr__(self, "initial", init)
+
+    def describe(self) -> dict:
+        """JSON-friendly settings (``initial`` only when set, so that cold-start files keep their form)."""
+        d = dataclasses.asdict(self)
+        if not self.initial:
+            d.pop("initial")
+        else:
+            d["initial"] = [list(r) for r in self.initial]
+        return d
 
     @property
     def mutation_rate(self) -> float:
@@ -186,6 +205,8 @@ def run_ga(cost_fn: Callable[[np.ndarray], np.ndarray], config: GAConfig, *, res
     legacy = np.random.RandomState(bitgen)      # PyGAD's draws, from the same stream
     if resume is None:
         pop = rng.uniform(lo, hi, size=(cfg.population, cfg.n_genes))
+        if cfg.initial:
+            pop[:len(cfg.initial)] = np.array(cfg.initial)
         cost = _costs(cost_fn, pop)
         state = GAState(0, pop, cost, [float(cost.min())], legacy.get_state(legacy=False))
         if on_generation is not None:
@@ -250,7 +271,7 @@ def _costs(cost_fn, x: np.ndarray) -> np.ndarray:
 # ------------------------------------------------------------------------------------------ checkpoints
 
 def state_to_json(state: GAState, config: GAConfig, extra: dict | None = None) -> dict:
-    return {"version": CHECKPOINT_VERSION, "config": dataclasses.asdict(config),
+    return {"version": CHECKPOINT_VERSION, "config": config.describe(),
             "generation": state.generation, "population": state.population.tolist(),
             "cost": state.cost.tolist(), "history": list(state.history), "rng_state": state.rng_state,
             "elapsed_s": state.elapsed_s, **(extra or {})}
@@ -269,6 +290,7 @@ def load_checkpoint(path: str | Path) -> tuple[GAState, GAConfig, dict]:
             raise ValueError(f"version {d.get('version')!r}, expected {CHECKPOINT_VERSION}")
         c = dict(d["config"])
         c["bounds"] = tuple(c["bounds"])
+        c["initial"] = tuple(tuple(r) for r in c.get("initial", ()))
         config = GAConfig(**c)
         state = GAState(int(d["generation"]), np.array(d["population"], dtype=float),
                         np.array(d["cost"], dtype=float), [float(h) for h in d["history"]], d["rng_state"],
@@ -429,7 +451,7 @@ def tune(problem, config: GAConfig, *, out: str | Path, workers: int = 1, schedu
         "reference": {**fam.gains(ref_row), "name": ref_name, **ref},
         "meta": {"seed": config.seed, "population": config.population, "generations": config.generations,
                  "plant": problem.plant, "ideal": problem.ideal, "scenario": list(problem.scenarios),
-                 "horizon_s": problem.horizon, "problem": described, "ga": dataclasses.asdict(config),
+                 "horizon_s": problem.horizon, "problem": described, "ga": config.describe(),
                  "wall_time_s": round(prior + time.perf_counter() - t0, 3), "workers": workers,
                  "scheduler": scheduler, "chunk": c, "version": mjquad.__version__, "command": command,
                  "provenance": provenance(model=problem.model, seed=config.seed, command=command),
