@@ -53,6 +53,22 @@ def test_target_counts_lost_and_diverged_runs_and_judges_the_allowance():
     assert not standings.target(rob)["robust"]["meets"]
 
 
+def test_the_robust_integral_row_enters_the_target_table_and_its_sentences():
+    conds = standings.TARGET_CONDITIONS
+    rob = {"steps": {c: _cell({"ga": [2.0] * (50 if c == "combined" else 1),
+                               "ibs-robust": [1.5] * (50 if c == "combined" else 1)},
+                              success={"ibs-robust": [c != "weak-motor"] * (50 if c == "combined" else 1)})
+                     for c in conds}}
+    t = standings.target(rob)
+    assert list(t) == ["ga", "ibs-robust"] and not t["ibs-robust"]["meets"]
+    claims = standings.target_claims(t)
+    assert claims["target"] == "rows meeting the robustness target: ga of 2 (ga, ibs-robust)"
+    assert claims["target_ibs-robust"] == ("ibs-robust loses 1 of the 5 single-condition step runs (1 of 1 "
+                                           "weak-motor) and 0 of 50 combined (0 diverged), at 0.75× the GA "
+                                           "gains' nominal score")
+    assert "integral BS, robust integral GA gains" in "\n".join(report._target({"target": t}))
+
+
 # ------------------------------------------------------------------------------ the committed results
 def test_committed_report_and_standings_are_functions_of_results_json():
     assert report.render(RES) == (OUT / "report.md").read_text()

@@ -67,6 +67,12 @@ LIMITS = [
     ("- The robustness study is on the default plant only; the paper's ideal plant has no lag to be "
      "robust to."),
 ]
+#: LIMITS[1] when the study flew the robust integral rows (their gains integrate the attitude errors too).
+LIMIT_IBS = ("- Back-stepping, IOFL and the fuzzy scheduler have no integral action, so a mass error leaves a "
+             "steady altitude offset whatever the tuner, and a weak rotor an attitude offset; integral "
+             "back-stepping integrates the z, x and y errors (the ibs and ibs-fixed rows, its default integral "
+             "gains) and, with its robust integral gains (ibs-robust, fuzzy-ibs-robust), the attitude errors "
+             "too; LQR and SE(3) have no integral.")
 
 
 def _robust_intro() -> str:
@@ -321,5 +327,8 @@ def render(res: dict) -> str:
               f"{fmt(video['seconds'], 3)} s)."), ""]
     else:
         L += [f"No video: {video['reason']}.", ""]
-    L += ["## Limits of this study", ""] + LIMITS + [""]
+    limits = list(LIMITS)
+    if any(t in cell["tuners"] for cells in res["robust"].values() for cell in cells.values() for t in IBS_TUNERS):
+        limits[1] = LIMIT_IBS
+    L += ["## Limits of this study", ""] + limits + [""]
     return "\n".join(L)
