@@ -20,6 +20,12 @@ default: also over [T, H], as o^2 (H - T) + 2 o sum(decay) dt, o the equilibrium
 approximates the ISE of a flight of H s). A delayed plant's hold is linearised with
 the pending rotor command as four more states (16 in all), so its poles are those of the delayed loop.
 
+**The tuned controller** (``controller``, :mod:`mjquad.tuning.families`): back-stepping (a candidate is
+k (8,)) or integral back-stepping (k (8,) and the integral rates r = ki / ka of phi, theta, psi, z, 1/s), the
+same plant set, batching and risk measure for both; integral back-stepping is scored on the finite horizon
+only (``base.tail`` False: the hold linearisation below has no integrator states) and without the margin
+term (sigma_min 0); its tuned gains are analysed afterwards with mjquad.analysis.linear, integrators included.
+
 **Risk measure** (``risk``): ``"worst"`` (the default): J = max_q J_q, the worst plant of the set;
 ``"cvar"``: the conditional value at risk, the mean of the ceil(alpha Q) largest J_q (alpha = 1/Q is the
 worst case, alpha = 1 the mean).
