@@ -145,6 +145,13 @@ def test_robust_integral_tuner_on_a_tiny_population_is_seeded_resumable_and_resc
                       controller="integral-backstepping")
     b = evaluate_population(np.array([np.r_[straight["k"], r]]), P)
     assert b.cost[0] == straight["cost"] and straight["reference"]["integral_gains"] == list(DEFAULT_INTEGRAL)
+    # a warm start from the robust back-stepping gains: the first candidate of generation 0 (recorded)
+    source = ROOT / "assets" / "gains" / "ga_robust.json"
+    warm = _tune(tmp_path, "c.json", "--generations", "1", "--init-from", str(source))
+    assert warm["meta"]["ga"]["initial"] == [IBS.encode_file(load_gains_file(source)).tolist()]
+    from mjquad.apps.tune import main
+    assert main(["--controller", "integral-backstepping", "--no-tail", "--init-from", str(source), "--out",
+                 str(tmp_path / "d.json")]) == 2                           # the nominal integral GA has none
 
 
 # ------------------------------------------------------------------------------ the shipped file
