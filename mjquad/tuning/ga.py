@@ -54,7 +54,10 @@ CHECKPOINT_VERSION = 1
 
 @dataclasses.dataclass(frozen=True)
 class GAConfig:
-    """GA settings (§6). population >= 2; generations >= 1; bounds in log10 units; p_mutation None: 1/n_genes."""
+    """GA settings (§6). population >= 2; generations >= 1; bounds in log10 units; p_mutation None: 1/n_genes.
+    initial: genes (m, n_genes) within the bounds that replace the first m rows of the random initial
+    population (a warm start, e.g. ``tune.py --init-from FILE``; the random draws are made all the same, so
+    the rest of the population is the one a cold start draws)."""
 
     population: int = 40
     generations: int = 60
@@ -67,6 +70,7 @@ class GAConfig:
     eta_crossover: float = 15.0
     p_mutation: float | None = None
     eta_mutation: float = 20.0
+    initial: tuple = ()
 
     def __post_init__(self):
         for name, lo in (("population", 2), ("generations", 1), ("n_genes", 1), ("tournament", 1)):
@@ -78,6 +82,21 @@ class GAConfig:
         if not (np.isfinite(lo) and np.isfinite(hi) and lo < hi):
             raise InputError(f"bounds must be finite with low < high, got {self.bounds}")
         object.__setattr__(self, "bounds", (float(lo), float(hi)))
+        init = tuple(tuple(float(v) for v in row) for row in self.initial)
+        if init and (len(init) > self.population or any(len(r) != self.n_genes for r in init)
+                     or not np.all(np.isfinite(init)) or np.any(np.array(init) < lo) or np.any(np.array(init) > hi)):
+            raise InputError(f"initial genes must be at most {self.population} rows of {self.n_genes} finite "
+                             f"genes within [{lo:g}, {hi:g}]")
+        object.__setattr__(self, "initial", init)
+
+    def describe(self) -> dict:
+        """JSON-friendly settings (``initial`` only when set, so that cold-start files keep their form)."""
+        d = dataclasses.asdict(self)
+        if not self.initial:
+            d.pop("initial")
+        else:
+            d["initial"] = [list(r) for r in self.initial]
+        return d
 
     @property
     def mutation_rate(self) -> float:
@@ -186,6 +205,8 @@ def run_ga(cost_fn: Callable[[np.ndarray], np.ndarray], config: GAConfig, *, res
     legacy = np.random.RandomState(bitgen)      # PyGAD's draws, from the same stream
     if resume is None:
         pop = rng.uniform(lo, hi, size=(cfg.population, cfg.n_genes))
+        if cfg.initial:
+            pop[:len(cfg.initial)] = np.array(cfg.initial)
         cost = _costs(cost_fn, pop)
         state = GAState(0, pop, cost, [float(cost.min())], legacy.get_state(legacy=False))
         if on_generation is not None:
@@ -250,7 +271,7 @@ def _costs(cost_fn, x: np.ndarray) -> np.ndarray:
 # ------------------------------------------------------------------------------------------ checkpoints
 
 def state_to_json(state: GAState, config: GAConfig, extra: dict | None = None) -> dict:
-    return {"version": CHECKPOINT_VERSION, "config": dataclasses.asdict(config),
+    return {"version": CHECKPOINT_VERSION, "config": config.describe(),
             "generation": state.generation, "population": state.population.tolist(),
             "cost": state.cost.tolist(), "history": list(state.history), "rng_state": state.rng_state,
             "elapsed_s": state.elapsed_s, **(extra or {})}
@@ -269,6 +290,7 @@ def load_checkpoint(path: str | Path) -> tuple[GAState, GAConfig, dict]:
             raise ValueError(f"version {d.get('version')!r}, expected {CHECKPOINT_VERSION}")
         c = dict(d["config"])
         c["bounds"] = tuple(c["bounds"])
+        c["initial"] = tuple(tuple(r) for r in c.get("initial", ()))
         config = GAConfig(**c)
         state = GAState(int(d["generation"]), np.array(d["population"], dtype=float),
                         np.array(d["cost"], dtype=float), [float(h) for h in d["history"]], d["rng_state"],
@@ -363,8 +385,14 @@ def tune(problem, config: GAConfig, *, out: str | Path, workers: int = 1, schedu
     import time
 
     import mjquad
-    from mjquad.controllers.gains import DEFAULT_BACKSTEPPING
     from mjquad.tuning.executor import chunk_size, evaluate_population, make_executor
+    from mjquad.tuning.families import family
+
+    # what a candidate is (k for back-stepping; k and integral rates for integral back-stepping)
+    fam = family(getattr(problem, "controller", "backstepping"))
+    if (config.n_genes, config.bounds) != (fam.n_genes, fam.bounds):
+        raise InputError(f"{fam.name} is tuned with {fam.n_genes} genes in {fam.bounds}, got {config.n_genes} "
+                         f"in {config.bounds}")
 
     out = Path(out)
     if not out.parent.is_dir():
@@ -396,7 +424,7 @@ def tune(problem, config: GAConfig, *, out: str | Path, workers: int = 1, schedu
 
     with make_executor(workers, scheduler, problem=problem, chunk=c) as ex:
         def cost_fn(x):
-            return evaluate_population(10.0 ** x, problem, executor=ex, chunk=c).cost
+            return evaluate_population(fam.decode(x), problem, executor=ex, chunk=c).cost
         try:
             final = run_ga(cost_fn, config, resume=start, on_generation=save)
         except KeyboardInterrupt:
@@ -409,20 +437,21 @@ def tune(problem, config: GAConfig, *, out: str | Path, workers: int = 1, schedu
             except InputError:
                 generation = last[0].generation
             raise TuningInterrupted(generation, ckpt) from None
-        k_best = 10.0 ** final.best_x
-        b = evaluate_population(np.array([k_best, DEFAULT_BACKSTEPPING]), problem, executor=ex, chunk=c)
+        k_best = fam.decode(final.best_x)
+        ref_row, ref_name = fam.reference
+        b = evaluate_population(np.array([k_best, ref_row]), problem, executor=ex, chunk=c)
     summarize = getattr(problem, "summary", None) or (lambda row: _summary(row, problem.scenarios))
     best, ref = summarize(b[0:1]), summarize(b[1:2])
     extra = {key: best[key] for key in ("plant_cost", "margin_penalty") if key in best}
     result = {
-        "k": [float(v) for v in k_best], "cost": final.best_cost, "history": list(final.history),
-        "per_channel_ise": best["per_channel_ise"], "interior": interior_gains(k_best, config.bounds),
+        **fam.gains(k_best), "cost": final.best_cost, "history": list(final.history),
+        "per_channel_ise": best["per_channel_ise"], "interior": fam.interior(final.best_x, INTERIOR_TOL),
         **extra, "run_cost": best["run_cost"], "saturation_s": best["saturation_s"],
         "hold_growth_per_s": best["hold_growth_per_s"],
-        "reference": {"k": list(DEFAULT_BACKSTEPPING), "name": "DEFAULT_BACKSTEPPING (hand-tuned)", **ref},
+        "reference": {**fam.gains(ref_row), "name": ref_name, **ref},
         "meta": {"seed": config.seed, "population": config.population, "generations": config.generations,
                  "plant": problem.plant, "ideal": problem.ideal, "scenario": list(problem.scenarios),
-                 "horizon_s": problem.horizon, "problem": described, "ga": dataclasses.asdict(config),
+                 "horizon_s": problem.horizon, "problem": described, "ga": config.describe(),
                  "wall_time_s": round(prior + time.perf_counter() - t0, 3), "workers": workers,
                  "scheduler": scheduler, "chunk": c, "version": mjquad.__version__, "command": command,
                  "provenance": provenance(model=problem.model, seed=config.seed, command=command),
