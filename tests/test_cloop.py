@@ -276,6 +276,20 @@ def test_which_path_and_why():
         simulate(p, BacksteppingController(p.params), get_scenario("hover"), duration=0.1, path="fast")
 
 
+def test_a_rotor_body_that_carries_another_body_flies_per_step(tmp_path):
+    """The hook updates the velocity of leaf rotor bodies only (parent's + cdof * hinge speed): a rotor that
+    carries a body (here a propeller hub welded to rotor 1) gets the per-step path, with the reason."""
+    spec = mujoco.MjSpec.from_file(str(MujocoPlant().model_path))
+    hub = spec.body("rotor1").add_body(name="hub1_extra", pos=[0, 0, 0.04])
+    hub.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.005, 0, 0], mass=0.0, contype=0, conaffinity=0)
+    path = tmp_path / "hub.xml"
+    path.write_text(spec.to_xml())
+    p = MujocoPlant(path)
+    assert "rotor body" in cloop.unsupported(p)
+    log = simulate(p, BacksteppingController(p.params), get_scenario("hover"), duration=0.1)
+    assert log.meta["path"] == "compiled" and "rotor body" in log.meta["path_reason"]
+
+
 # ------------------------------------------------------------------------------------------ hook safety
 def test_the_hook_is_installed_only_for_the_run_and_restored_on_interrupt(monkeypatch):
     assert mujoco.get_mjcb_passive() is None and mujoco.get_mjcb_control() is None

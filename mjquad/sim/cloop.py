@@ -13,8 +13,10 @@ Which MuJoCo hook, and why. ``mjcb_control`` runs after the velocity stage, but 
 (the gyroscopic torque) must be set before the bias forces are computed; re-running the velocity stage from
 the control callback cost about 30 % of a physics step (measured). ``mjcb_passive`` (same signature,
 ``void(const mjModel*, mjData*)``) runs inside the velocity stage after ``mj_comVel`` and before the RNE, so
-the hook sets the hinge speeds there, recomputes ``mj_comVel`` (about 3 % of a step) and writes ctrl, act
-and the applied force, which are read only later in the step. Nothing computed before the hook depends on
+the hook sets the hinge speeds there, redoes the one part of ``mj_comVel`` they change (the rotor bodies'
+spatial velocities, leaf bodies on their hinge: parent's + cdof * hinge speed, MuJoCo's arithmetic; the
+whole ``mj_comVel`` again cost about 3 % of a step) and writes ctrl, act and the applied force, which are
+read only later in the step. Nothing computed before the hook depends on
 the hinge speeds for the models this path accepts (:func:`unsupported` lists what it refuses).
 
 Events the hook does not handle: a vehicle that fails (a single flight ends, a batch parks the vehicle, which
@@ -33,8 +35,6 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
-import glob
-import os
 import threading
 
 import mujoco
@@ -89,11 +89,6 @@ class _Hook:
     address and that of ``mj_comVel`` are constants of the compiled code, so it is built once per process)."""
 
     def __init__(self):
-        libs = sorted(glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco.so*")))
-        if not libs:
-            raise RuntimeError("the MuJoCo shared library was not found next to the mujoco package")
-        comvel = ctypes.CDLL(libs[0]).mj_comVel
-        comvel.argtypes, comvel.restype = [ctypes.c_void_p, ctypes.c_void_p], None
         self.ci = np.zeros(CI_SIZE, dtype=np.int64)
         ctx = int(self.ci.ctypes.data)
         # the body is a cached C function of its own; the hook calls it through its address, so building the
@@ -103,8 +98,7 @@ class _Hook:
 
         @numba.cfunc(nbt.void(nbt.voidptr, nbt.voidptr))
         def hook(m, d):
-            if body(d, ctx):
-                comvel(m, d)
+            body(d, ctx)
         self.cfunc = hook
         self.lock = threading.Lock()
 
@@ -141,11 +135,13 @@ def unsupported(plant) -> str | None:
     if m.opt.density > 0 or m.opt.viscosity > 0:
         return "the model has fluid forces (density or viscosity > 0), computed before the hook"
     if plant.rotor_bodies:
-        N, vs = plant.n_vehicles, m.nv // plant.n_vehicles
-        s0 = plant._spin_offset
-        dofs = (np.arange(N)[:, None] * vs + s0 + np.arange(4)).ravel()
+        dofs = _rotor_dofs(plant)
         if np.any(m.dof_damping[dofs] != 0):
             return "the rotor hinges have damping, computed before the hook"
+        bodies = m.dof_bodyid[dofs]
+        if np.any(m.body_dofnum[bodies] != 1) or np.isin(m.body_parentid, bodies).any():
+            return ("a rotor body has joints besides its hinge or carries other bodies (the hook updates the "
+                    "velocity of leaf rotor bodies only)")
     off = [getattr(mujoco.mjtDisableBit, f, None) for f in ("mjDSBL_PASSIVE", "mjDSBL_SPRING", "mjDSBL_DAMPER")]
     if any(f is not None and m.opt.disableflags & int(f) for f in off):
         return "passive forces are disabled in the model (MuJoCo might not call the hook)"
@@ -285,6 +281,21 @@ class CLoop:
         d.time = t
 
 
+def _rotor_dofs(plant) -> np.ndarray:
+    """(4 N,) the rotor hinge dofs of every vehicle, vehicle by vehicle."""
+    N, vs = plant.n_vehicles, plant.model.nv // plant.n_vehicles
+    return (np.arange(N)[:, None] * vs + plant._spin_offset + np.arange(4)).ravel()
+
+
+def _rotor_rows(plant) -> np.ndarray:
+    """(4 N, 3) int64: each rotor's body, its parent body and its hinge dof (a (1, 3) dummy without rotor bodies)."""
+    if not plant.rotor_bodies:
+        return np.zeros((1, 3), dtype=np.int64)
+    m, dofs = plant.model, _rotor_dofs(plant)
+    bodies = m.dof_bodyid[dofs]
+    return np.ascontiguousarray(np.stack([bodies, m.body_parentid[bodies], dofs], axis=1), dtype=np.int64)
+
+
 def prepare(plant, controller, mixer, *, N: int, rows: int, every: int, scratch: int, X, OUT, OMA, REF, R,
             noise, wind, codes, values, lim, pend, n_sub: int) -> CLoop | str:
     """The flight's C-side loop, or the reason it cannot fly on it (a string)."""
@@ -311,7 +322,7 @@ def prepare(plant, controller, mixer, *, N: int, rows: int, every: int, scratch:
         pend=pend if pend is not None else np.zeros((1, N, 4)), meas=np.empty((N, 12)), cmd=np.empty((N, 4)),
         snap=np.empty(size), signs=c(plant._signs, dtype=float), hover=c(plant.params.hover_speeds, dtype=float),
         fp=np.array([plant._w_max]), spin=np.zeros((N, 4)) if not plant.rotor_bodies else np.zeros((1, 4)),
-        tcodes=np.zeros(N, dtype=np.int64), tvals=np.zeros(N),
+        tcodes=np.zeros(N, dtype=np.int64), tvals=np.zeros(N), cvel=d.cvel, cdof=d.cdof, rbody=_rotor_rows(plant),
         gains=gains, pv=pv, Ainv=Ainv, A=A, wlim=wlim, cfg=cfg, Phi=Phi, Gam=Gam, table=table, sched=sched, cs=cs)
     for name, a in arrays.items():
         if not (isinstance(a, np.ndarray) and a.flags.c_contiguous):

@@ -20,10 +20,11 @@ REFSEP, IDEAL, LAGGED, GYRO, ROTORS, QS, VS, S0, DELAY, FAILED, NOISE, WIND, PRI
 KSTOP, CALLS = 28, 30
 _ARRAYS = ("qpos", "qvel", "act_raw", "ctrl", "warm", "xfrc", "X", "OUT", "OMA", "REF", "R", "noise", "wind",
            "ids", "codes", "values", "lim", "pend", "meas", "cmd", "snap", "signs", "hover", "fp", "spin",
-           "tcodes", "tvals", "gains", "pv", "Ainv", "A", "wlim", "cfg", "Phi", "Gam", "table", "sched", "cs")
+           "tcodes", "tvals", "gains", "pv", "Ainv", "A", "wlim", "cfg", "Phi", "Gam", "table", "sched", "cs",
+           "cvel", "cdof", "rbody")
 (A_QPOS, A_QVEL, A_ACT, A_CTRL, A_WARM, A_XFRC, A_X, A_OUT, A_OMA, A_REF, A_R, A_NOISE, A_WIND, A_IDS, A_CODES,
  A_VALUES, A_LIM, A_PEND, A_MEAS, A_CMD, A_SNAP, A_SIGNS, A_HOVER, A_FP, A_SPIN, A_TCODES, A_TVALS, A_GAINS, A_PV,
- A_AINV, A_A, A_WLIM, A_CFG, A_PHI, A_GAM, A_TABLE, A_SCHED, A_CS) = range(len(_ARRAYS))
+ A_AINV, A_A, A_WLIM, A_CFG, A_PHI, A_GAM, A_TABLE, A_SCHED, A_CS, A_CVEL, A_CDOF, A_RBODY) = range(len(_ARRAYS))
 A_BASE = 32
 CI_SIZE = A_BASE + 4 * len(_ARRAYS)
 @intrinsic
@@ -64,6 +65,28 @@ def _f3(ci, s):
 def _i1(ci, s):
     b = A_BASE + 4 * s
     return numba.carray(_as_ptr(ci[b]), (ci[b + 1],), np.int64)
+
+
+@numba.njit(cache=True, inline="always")
+def _block(ci, s, rows, cols):
+    """The float array of slot s seen as (rows, cols) (its C-contiguous memory; no reshape call)."""
+    return numba.carray(_as_ptr(ci[A_BASE + 4 * s]), (rows, cols), np.float64)
+
+
+@numba.njit(cache=True)
+def _rotor_velocities(ci):
+    """The part of mj_comVel that depends on the rotor hinge speeds, redone after the hook set them: the
+    spatial velocity of each rotor body (a leaf body whose only dof is its hinge, see cloop.unsupported) is
+    its parent's plus cdof * qvel of the hinge, in MuJoCo's order of operations (bit for bit: tested). The
+    hinge dof's cdof_dot uses the parent's velocity only, and no other body moves with a hinge."""
+    b = A_BASE + 4 * A_RBODY
+    rb = numba.carray(_as_ptr(ci[b]), (ci[b + 1], ci[b + 2]), np.int64)     # rows: body, parent, dof
+    cvel, cdof, qvel = _f2(ci, A_CVEL), _f2(ci, A_CDOF), _f1(ci, A_QVEL)
+    for r in range(rb.shape[0]):
+        body, parent, dof = rb[r, 0], rb[r, 1], rb[r, 2]
+        w = qvel[dof]
+        for i in range(6):
+            cvel[body, i] = cvel[parent, i] + cdof[dof, i] * w
 
 
 @numba.njit(cache=True)
@@ -149,7 +172,7 @@ def _control(ci, qpos2, qvel2, ctrl, act, spin):
 
 def _hook_body(dptr, ctx):
     """One physics step of the flight in ci = the context at address ctx; True when the rotor hinge speeds were
-    written (the caller then recomputes mj_comVel)."""
+    written (and the rotor bodies' velocities updated, :func:`_rotor_velocities`)."""
     ci = numba.carray(_as_ptr(ctx), (CI_SIZE,), np.int64)
     if ci[ACTIVE] == 0 or _as_int(dptr) != ci[DATA]:
         return False
@@ -163,10 +186,10 @@ def _hook_body(dptr, ctx):
     if ci[KSTEP] >= ci[KSTOP]:    # never past the chunk (MuJoCo's reset of a bad state runs mj_forward again)
         return False
     N = ci[NV_]
-    qpos2 = _f1(ci, A_QPOS).reshape((N, ci[QS]))
-    qvel2 = _f1(ci, A_QVEL).reshape((N, ci[VS]))
-    ctrl = _f1(ci, A_CTRL).reshape((N, 4))
-    act = _f1(ci, A_ACT).reshape((N, 4)) if ci[LAGGED] != 0 else ctrl
+    qpos2 = _block(ci, A_QPOS, N, ci[QS])
+    qvel2 = _block(ci, A_QVEL, N, ci[VS])
+    ctrl = _block(ci, A_CTRL, N, 4)
+    act = _block(ci, A_ACT, N, 4) if ci[LAGGED] != 0 else ctrl
     s0 = ci[S0]
     spin = qvel2[:, s0:s0 + 4] if ci[ROTORS] != 0 else _f2(ci, A_SPIN)[:, 0:4]
     sub = ci[SUB]
@@ -183,4 +206,7 @@ def _hook_body(dptr, ctx):
         sub = 0
         ci[KSTEP] += 1
     ci[SUB] = sub
-    return wrote and ci[ROTORS] != 0
+    if wrote and ci[ROTORS] != 0:
+        _rotor_velocities(ci)
+        return True
+    return False
