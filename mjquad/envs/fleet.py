@@ -8,7 +8,9 @@ rate (:func:`mjquad.factory.default_control_rate`: 500 Hz at 1 ms steps). Every 
 state (true state + the episode's sensor noise) goes to the action map, whose rotor speeds pass the
 episode's control delay, the episode's gust force is applied, and the plant holds the speeds
 (``MujocoPlant.step``). After the step the failure rules of the flight loop (:mod:`mjquad.sim.failure`)
-and the reward (:mod:`mjquad.envs.tasks`) are evaluated on the true state.
+and the reward (:mod:`mjquad.envs.tasks`) are evaluated on the true state. On a MujocoPlant that inner loop
+runs inside MuJoCo's step (:mod:`mjquad.envs.inner`, the C-side loop's machinery), bit for bit the same;
+``Fleet.inner_loop`` is None where it cannot (the Python loop below flies every agent step).
 """
 from __future__ import annotations
 
@@ -16,6 +18,7 @@ import mujoco
 import numpy as np
 from dm_control.utils import rewards
 
+from mjquad.envs import inner as _inner
 from mjquad.envs.actions import RotorAction, make_action
 from mjquad.envs.randomize import check_randomize, draw
 from mjquad.envs.tasks import (
@@ -121,6 +124,8 @@ class Fleet:
         self.weights = np.asarray(self.spec.weights, dtype=float)
         self.seeds = np.zeros(N, dtype=np.int64)
         self._true: tuple | None = None
+        #: the C-side inner loop of the agent steps (mjquad.envs.inner), None where it cannot fly them
+        self.inner_loop = _inner.prepare(self)
 
     # --- episodes -------------------------------------------------------------------------------------
     def hover_action(self) -> np.ndarray:
@@ -193,6 +198,9 @@ class Fleet:
         """One agent step of every vehicle (module docstring); then the failure rules and the reward."""
         self.plant.data.warning.number[_BAD_STATE] = 0    # counted afresh each agent step (an episode does not
         #                                                  reset the data, so earlier counts would persist)
+        if self.inner_loop is not None and self.inner_loop.run():
+            self._after_step()
+            return
         plant, rows = self.plant, self._rows
         if self.action_map.constant and self.wind is None and not self.delay.any():
             # the speeds do not change over the agent's period: one hold, the same arithmetic as inner ones

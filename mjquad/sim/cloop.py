@@ -84,37 +84,75 @@ from mjquad.sim.cloop_kernel import (
 CHUNK_MIN, CHUNK_MAX = 16, 2048
 
 
-class _Hook:
-    """The process's compiled hook: a numba cfunc for ``mjcb_passive`` bound to one context array (its
-    address and that of ``mj_comVel`` are constants of the compiled code, so it is built once per process)."""
+#: One passive callback at a time in a process: every C-side hook (a flight's, an environment's) takes this lock
+#: for the time it is installed.
+_LOCK = threading.Lock()
 
-    def __init__(self):
-        self.ci = np.zeros(CI_SIZE, dtype=np.int64)
+
+class _Hook:
+    """A compiled hook: a numba cfunc for ``mjcb_passive`` bound to one context array of ``size`` int64 (its
+    address is a constant of the compiled code, so a hook is built once per process and body).
+
+    body: a plain function ``body(d: voidptr, ctx: int64) -> bool`` compiled as a cached C function; slot 0 of
+    every context layout is its ACTIVE flag (0: the hook passes every mjData through untouched)."""
+
+    def __init__(self, body, size: int):
+        self.ci = np.zeros(size, dtype=np.int64)
         ctx = int(self.ci.ctypes.data)
         # the body is a cached C function of its own; the hook calls it through its address, so building the
         # hook compiles a few lines, not the body again (3 s)
-        self.body = numba.cfunc(nbt.boolean(nbt.voidptr, nbt.int64), cache=True)(_hook_body)
-        body = ctypes.CFUNCTYPE(ctypes.c_bool, ctypes.c_void_p, ctypes.c_int64)(self.body.address)
+        self.body = numba.cfunc(nbt.boolean(nbt.voidptr, nbt.int64), cache=True)(body)
+        fn = ctypes.CFUNCTYPE(ctypes.c_bool, ctypes.c_void_p, ctypes.c_int64)(self.body.address)
 
         @numba.cfunc(nbt.void(nbt.voidptr, nbt.voidptr))
         def hook(m, d):
-            body(d, ctx)
+            fn(d, ctx)
         self.cfunc = hook
-        self.lock = threading.Lock()
+        self.lock = _LOCK
 
 
 #: Why a flight did not get the hook that another flight of the process holds.
 BUSY = "another flight of this process is on the C-side loop (threads): this one flies per step"
-_HOOK: list = []          # the process's one _Hook (built on first use), or the reason it cannot be built
+_HOOKS: dict = {}         # the process's hooks by body (built on first use), or the reason one cannot be built
+
+
+def hook_for(body, size: int) -> _Hook | str:
+    """The process's hook of ``body`` (see :class:`_Hook`), or why it cannot be built (a string)."""
+    key = f"{body.__module__}.{body.__qualname__}"
+    if key not in _HOOKS:
+        try:
+            _HOOKS[key] = _Hook(body, size)
+        except Exception as exc:      # no cfunc support: the per-step path, with why
+            _HOOKS[key] = f"the C-side hook could not be built ({type(exc).__name__}: {exc})"
+    return _HOOKS[key]
 
 
 def _hook() -> _Hook | str:
-    if not _HOOK:
-        try:
-            _HOOK.append(_Hook())
-        except Exception as exc:      # no shared library, no cfunc support: the per-step path, with why
-            _HOOK.append(f"the C-side hook could not be built ({type(exc).__name__}: {exc})")
-    return _HOOK[0]
+    return hook_for(_hook_body, CI_SIZE)
+
+
+@contextlib.contextmanager
+def holding(hook: _Hook, fill):
+    """Install ``hook`` as MuJoCo's passive callback for the block after ``fill()`` (yields True), or yield False
+    when another C-side loop of this process holds the hook lock or a passive callback is installed; always
+    restore the previous callback and clear the ACTIVE slot, also on exceptions and KeyboardInterrupt."""
+    lock = hook.lock
+    if not lock.acquire(blocking=False):
+        yield False
+        return
+    previous = mujoco.get_mjcb_passive()
+    if previous is not None:
+        lock.release()
+        yield False
+        return
+    try:
+        fill()
+        mujoco.set_mjcb_passive(hook.cfunc.ctypes)
+        yield True
+    finally:
+        hook.ci[ACTIVE] = 0
+        mujoco.set_mjcb_passive(previous)
+        lock.release()
 
 
 def unsupported(plant) -> str | None:
@@ -188,23 +226,10 @@ class CLoop:
         for q, n in enumerate(dims):
             self.ci[b + 1 + q] = n
 
-    @contextlib.contextmanager
     def installed(self):
         """Install the hook for the flight (yields True), or yield False when another flight of this process
         holds it; always restore the previous passive callback, also on exceptions and KeyboardInterrupt."""
-        lock = self.hook.lock
-        if not lock.acquire(blocking=False):
-            yield False
-            return
-        previous = mujoco.get_mjcb_passive()
-        try:
-            self._fill()
-            mujoco.set_mjcb_passive(self.hook.cfunc.ctypes)
-            yield True
-        finally:
-            self.ci[ACTIVE] = 0
-            mujoco.set_mjcb_passive(previous)
-            lock.release()
+        return holding(self.hook, self._fill)
 
     def checkpoint(self, failed_any: bool, k_fail: np.ndarray, n_valid: np.ndarray) -> tuple:
         """What a chunk changes besides the log rows it rewrites: MuJoCo's integration state, the controller

@@ -25,7 +25,7 @@ _ARRAYS = ("qpos", "qvel", "act_raw", "ctrl", "warm", "xfrc", "X", "OUT", "OMA",
 (A_QPOS, A_QVEL, A_ACT, A_CTRL, A_WARM, A_XFRC, A_X, A_OUT, A_OMA, A_REF, A_R, A_NOISE, A_WIND, A_IDS, A_CODES,
  A_VALUES, A_LIM, A_PEND, A_MEAS, A_CMD, A_SNAP, A_SIGNS, A_HOVER, A_FP, A_SPIN, A_TCODES, A_TVALS, A_GAINS, A_PV,
  A_AINV, A_A, A_WLIM, A_CFG, A_PHI, A_GAM, A_TABLE, A_SCHED, A_CS, A_CVEL, A_CDOF, A_RBODY) = range(len(_ARRAYS))
-A_BASE = 32
+A_BASE = 40                  # int slots 32..39 are free for other layouts (mjquad.envs.inner)
 CI_SIZE = A_BASE + 4 * len(_ARRAYS)
 @intrinsic
 def _as_ptr(typingctx, addr):
@@ -185,6 +185,20 @@ def _hook_body(dptr, ctx):
     ci[CALLS] += 1
     if ci[KSTEP] >= ci[KSTOP]:    # never past the chunk (MuJoCo's reset of a bad state runs mj_forward again)
         return False
+    qpos2, qvel2, ctrl, act, spin = _views(ci)
+    wrote = True
+    if ci[SUB] == 0:
+        if not _control(ci, qpos2, qvel2, ctrl, act, spin):
+            return False
+    else:
+        wrote = _follow(ci, ctrl, act, spin)
+    return _substep_done(ci, wrote, NSUB, KSTEP)
+
+
+@numba.njit(cache=True)
+def _views(ci):
+    """(qpos (N, nq / N), qvel (N, nv / N), ctrl (N, 4), act (N, 4), rotor hinge speeds (N, 4)): the vehicles'
+    blocks of MuJoCo's arrays (act is ctrl without motor lag; the hinge speeds a scratch without rotor bodies)."""
     N = ci[NV_]
     qpos2 = _block(ci, A_QPOS, N, ci[QS])
     qvel2 = _block(ci, A_QVEL, N, ci[VS])
@@ -192,19 +206,26 @@ def _hook_body(dptr, ctx):
     act = _block(ci, A_ACT, N, 4) if ci[LAGGED] != 0 else ctrl
     s0 = ci[S0]
     spin = qvel2[:, s0:s0 + 4] if ci[ROTORS] != 0 else _f2(ci, A_SPIN)[:, 0:4]
-    sub = ci[SUB]
-    wrote = False
-    if sub == 0:
-        if not _control(ci, qpos2, qvel2, ctrl, act, spin):
-            return False
-        wrote = True
-    elif ci[IDEAL] == 0:          # the lagged speeds move: the hinges follow at every physics step
-        _prepare(None, ctrl, act, spin, _f1(ci, A_SIGNS), 0.0, False, ci[GYRO] != 0)
-        wrote = True
-    sub += 1
-    if sub == ci[NSUB]:
+    return qpos2, qvel2, ctrl, act, spin
+
+
+@numba.njit(cache=True)
+def _follow(ci, ctrl, act, spin):
+    """A physics step inside a hold: the lagged speeds move, so the hinges follow (True: they were written)."""
+    if ci[IDEAL] != 0:
+        return False
+    _prepare(None, ctrl, act, spin, _f1(ci, A_SIGNS), 0.0, False, ci[GYRO] != 0)
+    return True
+
+
+@numba.njit(cache=True)
+def _substep_done(ci, wrote, nsub, count):
+    """Count the physics step in ci[SUB] (a hold is ci[nsub] of them; ci[count] counts the holds) and update
+    the rotor bodies' velocities when the hinge speeds were written; returns whether they were."""
+    sub = ci[SUB] + 1
+    if sub == ci[nsub]:
         sub = 0
-        ci[KSTEP] += 1
+        ci[count] += 1
     ci[SUB] = sub
     if wrote and ci[ROTORS] != 0:
         _rotor_velocities(ci)
