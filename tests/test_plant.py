@@ -452,3 +452,35 @@ def test_a_foreign_mjcf_is_an_input_error_with_exit_2(tmp_path):
     assert proc.returncode == 2, proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
     assert not (tmp_path / "o").exists()
+
+
+def test_the_empty_collision_and_constraint_stages_are_skipped_with_the_same_flights(tmp_path):
+    """Nothing of the default vehicle collides and nothing constrains it: the plant switches both stages off,
+    and a flight (gusts included, a batch of 3) is the same bit for bit with them switched back on. A model in
+    which two geoms can touch keeps its contacts; one with a limited joint keeps its constraints."""
+    from mjquad.controllers import BacksteppingController
+    from mjquad.plant.perturbations import Disturbance, Gusts
+    from mjquad.references import get_scenario
+    from mjquad.sim import simulate
+    off = int(mujoco.mjtDisableBit.mjDSBL_CONTACT) | int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+    logs = []
+    for skip in (True, False):
+        p = MujocoPlant(n_vehicles=3)
+        assert p.model.opt.disableflags & off == off
+        if not skip:
+            p.model.opt.disableflags &= ~off
+        logs.append((simulate(p, BacksteppingController(p.params), get_scenario("helix"), duration=1.0,
+                              disturbance=Disturbance(gusts=Gusts(), seed=1)), p.data.qpos.copy()))
+    (a, qa), (b, qb) = logs
+    assert np.array_equal(qa, qb) and np.array_equal(a.state, b.state) and np.array_equal(a.omegas, b.omegas)
+    spec = mujoco.MjSpec.from_file(str(DEFAULT_MODEL))
+    spec.geom("floor").contype = 1
+    spec.geom("hull").conaffinity = 1
+    (tmp_path / "touch.xml").write_text(spec.to_xml())
+    assert MujocoPlant(tmp_path / "touch.xml").model.opt.disableflags & off == 0
+    spec = mujoco.MjSpec.from_file(str(DEFAULT_MODEL))
+    spec.joint("spin1").range = [-1e9, 1e9]
+    spec.joint("spin1").limited = mujoco.mjtLimited.mjLIMITED_TRUE
+    (tmp_path / "limited.xml").write_text(spec.to_xml())
+    flags = MujocoPlant(tmp_path / "limited.xml").model.opt.disableflags
+    assert flags & off == int(mujoco.mjtDisableBit.mjDSBL_CONTACT)

@@ -31,6 +31,25 @@ def _prepare(omegas, ctrl, act, spin, signs, w_max, ideal, gyro):
                     act[n, i] = ctrl[n, i]
             spin[n, i] = signs[i] * np.sqrt(act[n, i]) if gyro else 0.0
 
+def skip_empty_stages(m: mujoco.MjModel) -> None:
+    """Disable MuJoCo's collision stage where no contact can occur, and its constraint stage where there is
+    no constraint either; they run even then (the collision's bounding volumes of every body cost about 10 %
+    of the default vehicle's physics step, more in a tilted, turning flight than in a level hover: measured),
+    and find nothing. No contact: no explicit contact pair, no flex, and no two geoms whose contype and
+    conaffinity bits meet. No constraint besides: no equality, no limited joint or tendon, no friction loss.
+    Flights are the same bit for bit (tests)."""
+    ct, ca = m.geom_contype.astype(np.int64), m.geom_conaffinity.astype(np.int64)
+    meet = (ct[:, None] & ca[None, :]) != 0
+    np.fill_diagonal(meet, False)
+    if m.npair or m.nflex or meet.any():
+        return
+    m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+    limited = bool(np.any(m.jnt_limited)) or (m.ntendon > 0 and bool(np.any(m.tendon_limited)))
+    friction = bool(np.any(m.dof_frictionloss > 0)) or (m.ntendon > 0 and bool(np.any(m.tendon_frictionloss > 0)))
+    if not (m.neq or limited or friction):
+        m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONSTRAINT)
+
+
 def _com_shift(qpos: np.ndarray, qvel: np.ndarray, c: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(R c, R (omega x c)) (N, 3) each, world frame: centre of mass minus body origin and its velocity, for
     free-joint qpos (N, 7), qvel (N, 6) (omega in the body frame) and the body-frame offset c (3,), m."""
@@ -51,6 +70,8 @@ class MujocoPlant(_PlantBase):
     integrator: override the model's integrator ("euler", "implicitfast", "rk4", ...).
     perturbation: scale masses, inertias and rotor thrusts of the compiled model (robustness studies);
     ``params`` stay those of the nominal vehicle (what a controller is designed with).
+    The collision and constraint stages are switched off where they cannot find anything
+    (:func:`skip_empty_stages`: the default vehicle collides with nothing).
     """
 
     def __init__(self, model_path: str | Path | None = None, *, ideal: bool = False, gyro: bool = True,
@@ -73,6 +94,7 @@ class MujocoPlant(_PlantBase):
             if integrator not in names:
                 raise InputError(f"integrator must be one of {sorted(names)}, got '{integrator}'")
             self.model.opt.integrator = names[integrator]
+        skip_empty_stages(self.model)
         self.params = QuadParams.from_model(self.model, prefix=prefixes[0], source=str(self.model_path))
         self.perturbation = perturbation
         if perturbation is not None:
