@@ -201,8 +201,9 @@ class CLoop:
         self.ints = ints
         self.n_sub = ints["n_sub"]
         self.chunk = CHUNK_MIN
-        self._warn = [mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
-                      mujoco.mjtWarning.mjWARN_BADQACC]
+        self._warn = [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                                       mujoco.mjtWarning.mjWARN_BADQACC)]
+        self._counts = plant.data.warning.number      # a view of MuJoCo's warning counts (cheap to read)
         self._spec = mujoco.mjtState.mjSTATE_INTEGRATION
 
     def _fill(self) -> None:
@@ -250,13 +251,11 @@ class CLoop:
         return failed_any
 
     def warnings(self) -> tuple:
-        d = self.plant.data
-        return tuple(int(d.warning[w].number) for w in self._warn)
+        c, (a, b, q) = self._counts, self._warn
+        return int(c[a]), int(c[b]), int(c[q])
 
     def _set_warnings(self, counts) -> None:
-        d = self.plant.data
-        for w, c in zip(self._warn, counts):
-            d.warning[w].number = c
+        self._counts[self._warn] = counts
 
     def run(self, k0: int, k1: int, R: np.ndarray, c0: int, failed_any: bool) -> int:
         """Fly control steps k0..k1-1 in C; the first step not flown (see the class doc), or -1 when MuJoCo
