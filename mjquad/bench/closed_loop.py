@@ -75,19 +75,17 @@ def closed_loop(*, duration: float = 10.0, repeats: int = 3, model=None) -> dict
     plant = MujocoPlant(model)
     rate = default_control_rate(plant, ideal=False)
     scenario = get_scenario("helix")
-    out, paths = {}, {}
+    paths = {}
     fuzzy = FuzzyGainScheduler()
-    for label, ctrl, path in (("fixed", BacksteppingController(plant.params), "auto"),
-                              ("fuzzy", BacksteppingController(plant.params, scheduler=fuzzy), "auto"),
-                              ("per_step", BacksteppingController(plant.params), "per-step"),
-                              ("per_step_fuzzy", BacksteppingController(plant.params, scheduler=fuzzy), "per-step"),
-                              ("contract", _ThroughTheContract(plant.params), "auto"),
-                              ("python", CascadedPD(plant.params), "auto")):
+    flights = (("fixed", BacksteppingController(plant.params), "auto"),
+               ("fuzzy", BacksteppingController(plant.params, scheduler=fuzzy), "auto"),
+               ("per_step", BacksteppingController(plant.params), "per-step"),
+               ("per_step_fuzzy", BacksteppingController(plant.params, scheduler=fuzzy), "per-step"),
+               ("contract", _ThroughTheContract(plant.params), "auto"),
+               ("python", CascadedPD(plant.params), "auto"))
+    for label, ctrl, path in flights:
         log = simulate(plant, ctrl, scenario, duration=1.0, control_rate=rate, path=path)  # compile / warm up
         paths[label] = log.meta["path"]
-        wall = _best(lambda c=ctrl, pa=path: simulate(plant, c, scenario, duration=duration, control_rate=rate,
-                                                      path=pa), repeats)
-        out[label] = wall
     refused = unsupported(plant)
     built_in = "c-loop" if refused is None else "compiled"
     expect = {"fixed": built_in, "fuzzy": built_in, "per_step": "compiled", "per_step_fuzzy": "compiled",
@@ -108,8 +106,17 @@ def closed_loop(*, duration: float = 10.0, repeats: int = 3, model=None) -> dict
     def floor():
         reset_data(m, d)
         mujoco.mj_step(m, d, n_steps)
-    bare_wall = _best(bare, repeats)
-    floor_wall = _best(floor, repeats)
+    # every repeat times each flight and both references once, so that a change of the machine's load
+    # between them moves all of them alike (the ratios are what this reports)
+    out: dict = {}
+    for _ in range(repeats):
+        for label, ctrl, path in flights:
+            wall = _best(lambda c=ctrl, pa=path: simulate(plant, c, scenario, duration=duration, control_rate=rate,
+                                                          path=pa), 1)
+            out[label] = min(out.get(label, np.inf), wall)
+        out["bare"] = min(out.get("bare", np.inf), _best(bare, 1))
+        out["floor"] = min(out.get("floor", np.inf), _best(floor, 1))
+    bare_wall, floor_wall = out["bare"], out["floor"]
     return {"rtf": duration / out["fixed"], "rtf_fuzzy": duration / out["fuzzy"],
             "rtf_python_controller": duration / out["python"],
             "floor_ratio": out["fixed"] / floor_wall, "floor_ratio_fuzzy": out["fuzzy"] / floor_wall,
