@@ -206,3 +206,18 @@ def test_which_fleets_get_the_c_side_inner_loop():
     g = Fleet("hover")
     g.action_map = Mine(g.mixer, 1, g.inner_dt)
     assert "Mine" in inner.unsupported(g)
+
+
+def test_a_copied_fleet_flies_its_own_physics_on_its_own_inner_loop():
+    """copy.deepcopy (and pickle) of a fleet copies its inner loop as data: the copy flies its own mjData on
+    the C-side, the same agent steps as the original."""
+    import copy
+    import pickle
+    f = Fleet("hover", action="attitude")
+    f.reset(np.ones(1, bool), [3])
+    g, h = copy.deepcopy(f), pickle.loads(pickle.dumps(f))
+    for x in (f, g, h):
+        x.set_action(np.array([0.1, -0.2, 0.3, 0.1]))
+        assert x.inner_loop.run() is True
+    assert g.plant.data is not f.plant.data
+    assert np.array_equal(f.plant.data.qpos, g.plant.data.qpos) and np.array_equal(f.plant.data.qpos, h.plant.data.qpos)

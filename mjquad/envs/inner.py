@@ -222,6 +222,18 @@ class InnerLoop:
 
     def __init__(self, fleet):
         self.fleet = fleet
+        self._build()
+
+    def __getstate__(self) -> dict:
+        """A copy (copy.deepcopy, pickle) keeps only its fleet and builds the rest on its first agent step: the
+        process's hook is not data."""
+        return {"fleet": self.fleet}
+
+    def __setstate__(self, state: dict) -> None:
+        self.fleet, self.hook = state["fleet"], None
+
+    def _build(self) -> None:
+        fleet = self.fleet
         self.hook = cloop.hook_for(_inner_body, SIZE)
         self.ci = self.hook.ci
         self.kind = _KINDS[type(fleet.action_map)]
@@ -304,6 +316,8 @@ class InnerLoop:
 
     def run(self) -> bool:
         """Fly the fleet's agent step (False: it was not flown, the caller flies it with the Python loop)."""
+        if self.hook is None:
+            self._build()
         f, plant = self.fleet, self.fleet.plant
         m, d = plant.model, plant.data
         if f.noise is not None or f.wind is not None:
