@@ -4,6 +4,8 @@ the randomisation's noise, gusts, delays and perturbed vehicles; and the process
 only for an agent step and is given up where it cannot hold."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import mujoco
 import numpy as np
 import pytest
@@ -12,13 +14,21 @@ import mjquad.envs as envs
 from mjquad.envs import inner
 from mjquad.envs.fleet import Fleet
 from mjquad.plant import MujocoPlant
+from mjquad.plant.perturbations import Perturber
 from mjquad.sim import cloop
 
+CRAZYFLIE = Path(__file__).parent / "airframes" / "crazyflie.xml"
 
-def _episodes(task, action, randomize, n, c_side, steps, seed=3):
+
+def _episodes(task, action, randomize, n, c_side, steps, seed=3, model=None, ideal=False):
     """Agent steps of a fleet of n under seeded random actions, episodes restarted as they end; per step the
-    observations, rewards, failure codes and the plant's whole integration state."""
-    f = Fleet(task, n=n, action=action, randomize=randomize, time_limit=0.25)
+    observations, rewards, failure codes and the plant's whole integration state. ideal: the fleet's plant
+    replaced by one without motor lag."""
+    f = Fleet(task, n=n, model=model, action=action, randomize=randomize, time_limit=0.25)
+    if ideal:
+        f.plant = MujocoPlant(model, ideal=True, n_vehicles=n)
+        f.perturber = Perturber(f.plant)
+        f.inner_loop = inner.prepare(f)
     assert f.inner_loop is not None
     if not c_side:
         f.inner_loop = None
@@ -68,6 +78,17 @@ def test_every_task_and_action_bit_for_bit(task, action):
         b, _ = _episodes(task, action, randomize, n, False, 40)
         assert len(flown) == 40 and all(flown)
         _same(a, b)
+
+
+@pytest.mark.parametrize("model, ideal", [(CRAZYFLIE, False), (None, True)])
+@pytest.mark.parametrize("action", ["rotors", "attitude"])
+def test_an_airframe_without_rotor_bodies_and_ideal_motors_bit_for_bit(model, ideal, action):
+    """The Crazyflie (no rotor bodies: the hinge speeds are a scratch) and a plant without motor lag (the
+    speeds set once a hold): the same episodes on both loops, every randomisation, a fleet of 2."""
+    a, flown = _episodes("recover", action, "all", 2, True, 30, model=model, ideal=ideal)
+    b, _ = _episodes("recover", action, "all", 2, False, 30, model=model, ideal=ideal)
+    assert all(flown)
+    _same(a, b)
 
 
 @pytest.mark.parametrize("action", envs.ACTIONS)
