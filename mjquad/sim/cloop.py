@@ -13,8 +13,10 @@ Which MuJoCo hook, and why. ``mjcb_control`` runs after the velocity stage, but 
 (the gyroscopic torque) must be set before the bias forces are computed; re-running the velocity stage from
 the control callback cost about 30 % of a physics step (measured). ``mjcb_passive`` (same signature,
 ``void(const mjModel*, mjData*)``) runs inside the velocity stage after ``mj_comVel`` and before the RNE, so
-the hook sets the hinge speeds there, recomputes ``mj_comVel`` (about 3 % of a step) and writes ctrl, act
-and the applied force, which are read only later in the step. Nothing computed before the hook depends on
+the hook sets the hinge speeds there, redoes the one part of ``mj_comVel`` they change (the rotor bodies'
+spatial velocities, leaf bodies on their hinge: parent's + cdof * hinge speed, MuJoCo's arithmetic; the
+whole ``mj_comVel`` again cost about 3 % of a step) and writes ctrl, act and the applied force, which are
+read only later in the step. Nothing computed before the hook depends on
 the hinge speeds for the models this path accepts (:func:`unsupported` lists what it refuses).
 
 Events the hook does not handle: a vehicle that fails (a single flight ends, a batch parks the vehicle, which
@@ -33,8 +35,6 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
-import glob
-import os
 import threading
 
 import mujoco
@@ -84,43 +84,75 @@ from mjquad.sim.cloop_kernel import (
 CHUNK_MIN, CHUNK_MAX = 16, 2048
 
 
-class _Hook:
-    """The process's compiled hook: a numba cfunc for ``mjcb_passive`` bound to one context array (its
-    address and that of ``mj_comVel`` are constants of the compiled code, so it is built once per process)."""
+#: One passive callback at a time in a process: every C-side hook (a flight's, an environment's) takes this lock
+#: for the time it is installed.
+_LOCK = threading.Lock()
 
-    def __init__(self):
-        libs = sorted(glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco.so*")))
-        if not libs:
-            raise RuntimeError("the MuJoCo shared library was not found next to the mujoco package")
-        comvel = ctypes.CDLL(libs[0]).mj_comVel
-        comvel.argtypes, comvel.restype = [ctypes.c_void_p, ctypes.c_void_p], None
-        self.ci = np.zeros(CI_SIZE, dtype=np.int64)
+
+class _Hook:
+    """A compiled hook: a numba cfunc for ``mjcb_passive`` bound to one context array of ``size`` int64 (its
+    address is a constant of the compiled code, so a hook is built once per process and body).
+
+    body: a plain function ``body(d: voidptr, ctx: int64) -> bool`` compiled as a cached C function; slot 0 of
+    every context layout is its ACTIVE flag (0: the hook passes every mjData through untouched)."""
+
+    def __init__(self, body, size: int):
+        self.ci = np.zeros(size, dtype=np.int64)
         ctx = int(self.ci.ctypes.data)
         # the body is a cached C function of its own; the hook calls it through its address, so building the
         # hook compiles a few lines, not the body again (3 s)
-        self.body = numba.cfunc(nbt.boolean(nbt.voidptr, nbt.int64), cache=True)(_hook_body)
-        body = ctypes.CFUNCTYPE(ctypes.c_bool, ctypes.c_void_p, ctypes.c_int64)(self.body.address)
+        self.body = numba.cfunc(nbt.boolean(nbt.voidptr, nbt.int64), cache=True)(body)
+        fn = ctypes.CFUNCTYPE(ctypes.c_bool, ctypes.c_void_p, ctypes.c_int64)(self.body.address)
 
         @numba.cfunc(nbt.void(nbt.voidptr, nbt.voidptr))
         def hook(m, d):
-            if body(d, ctx):
-                comvel(m, d)
+            fn(d, ctx)
         self.cfunc = hook
-        self.lock = threading.Lock()
+        self.lock = _LOCK
 
 
 #: Why a flight did not get the hook that another flight of the process holds.
 BUSY = "another flight of this process is on the C-side loop (threads): this one flies per step"
-_HOOK: list = []          # the process's one _Hook (built on first use), or the reason it cannot be built
+_HOOKS: dict = {}         # the process's hooks by body (built on first use), or the reason one cannot be built
+
+
+def hook_for(body, size: int) -> _Hook | str:
+    """The process's hook of ``body`` (see :class:`_Hook`), or why it cannot be built (a string)."""
+    key = f"{body.__module__}.{body.__qualname__}"
+    if key not in _HOOKS:
+        try:
+            _HOOKS[key] = _Hook(body, size)
+        except Exception as exc:      # no cfunc support: the per-step path, with why
+            _HOOKS[key] = f"the C-side hook could not be built ({type(exc).__name__}: {exc})"
+    return _HOOKS[key]
 
 
 def _hook() -> _Hook | str:
-    if not _HOOK:
-        try:
-            _HOOK.append(_Hook())
-        except Exception as exc:      # no shared library, no cfunc support: the per-step path, with why
-            _HOOK.append(f"the C-side hook could not be built ({type(exc).__name__}: {exc})")
-    return _HOOK[0]
+    return hook_for(_hook_body, CI_SIZE)
+
+
+@contextlib.contextmanager
+def holding(hook: _Hook, fill):
+    """Install ``hook`` as MuJoCo's passive callback for the block after ``fill()`` (yields True), or yield False
+    when another C-side loop of this process holds the hook lock or a passive callback is installed; always
+    restore the previous callback and clear the ACTIVE slot, also on exceptions and KeyboardInterrupt."""
+    lock = hook.lock
+    if not lock.acquire(blocking=False):
+        yield False
+        return
+    previous = mujoco.get_mjcb_passive()
+    if previous is not None:
+        lock.release()
+        yield False
+        return
+    try:
+        fill()
+        mujoco.set_mjcb_passive(hook.cfunc.ctypes)
+        yield True
+    finally:
+        hook.ci[ACTIVE] = 0
+        mujoco.set_mjcb_passive(previous)
+        lock.release()
 
 
 def unsupported(plant) -> str | None:
@@ -141,11 +173,13 @@ def unsupported(plant) -> str | None:
     if m.opt.density > 0 or m.opt.viscosity > 0:
         return "the model has fluid forces (density or viscosity > 0), computed before the hook"
     if plant.rotor_bodies:
-        N, vs = plant.n_vehicles, m.nv // plant.n_vehicles
-        s0 = plant._spin_offset
-        dofs = (np.arange(N)[:, None] * vs + s0 + np.arange(4)).ravel()
+        dofs = _rotor_dofs(plant)
         if np.any(m.dof_damping[dofs] != 0):
             return "the rotor hinges have damping, computed before the hook"
+        bodies = m.dof_bodyid[dofs]
+        if np.any(m.body_dofnum[bodies] != 1) or np.isin(m.body_parentid, bodies).any():
+            return ("a rotor body has joints besides its hinge or carries other bodies (the hook updates the "
+                    "velocity of leaf rotor bodies only)")
     off = [getattr(mujoco.mjtDisableBit, f, None) for f in ("mjDSBL_PASSIVE", "mjDSBL_SPRING", "mjDSBL_DAMPER")]
     if any(f is not None and m.opt.disableflags & int(f) for f in off):
         return "passive forces are disabled in the model (MuJoCo might not call the hook)"
@@ -167,8 +201,9 @@ class CLoop:
         self.ints = ints
         self.n_sub = ints["n_sub"]
         self.chunk = CHUNK_MIN
-        self._warn = [mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
-                      mujoco.mjtWarning.mjWARN_BADQACC]
+        self._warn = [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                                       mujoco.mjtWarning.mjWARN_BADQACC)]
+        self._counts = plant.data.warning.number      # a view of MuJoCo's warning counts (cheap to read)
         self._spec = mujoco.mjtState.mjSTATE_INTEGRATION
 
     def _fill(self) -> None:
@@ -192,23 +227,10 @@ class CLoop:
         for q, n in enumerate(dims):
             self.ci[b + 1 + q] = n
 
-    @contextlib.contextmanager
     def installed(self):
         """Install the hook for the flight (yields True), or yield False when another flight of this process
         holds it; always restore the previous passive callback, also on exceptions and KeyboardInterrupt."""
-        lock = self.hook.lock
-        if not lock.acquire(blocking=False):
-            yield False
-            return
-        previous = mujoco.get_mjcb_passive()
-        try:
-            self._fill()
-            mujoco.set_mjcb_passive(self.hook.cfunc.ctypes)
-            yield True
-        finally:
-            self.ci[ACTIVE] = 0
-            mujoco.set_mjcb_passive(previous)
-            lock.release()
+        return holding(self.hook, self._fill)
 
     def checkpoint(self, failed_any: bool, k_fail: np.ndarray, n_valid: np.ndarray) -> tuple:
         """What a chunk changes besides the log rows it rewrites: MuJoCo's integration state, the controller
@@ -229,13 +251,11 @@ class CLoop:
         return failed_any
 
     def warnings(self) -> tuple:
-        d = self.plant.data
-        return tuple(int(d.warning[w].number) for w in self._warn)
+        c, (a, b, q) = self._counts, self._warn
+        return int(c[a]), int(c[b]), int(c[q])
 
     def _set_warnings(self, counts) -> None:
-        d = self.plant.data
-        for w, c in zip(self._warn, counts):
-            d.warning[w].number = c
+        self._counts[self._warn] = counts
 
     def run(self, k0: int, k1: int, R: np.ndarray, c0: int, failed_any: bool) -> int:
         """Fly control steps k0..k1-1 in C; the first step not flown (see the class doc), or -1 when MuJoCo
@@ -285,6 +305,21 @@ class CLoop:
         d.time = t
 
 
+def _rotor_dofs(plant) -> np.ndarray:
+    """(4 N,) the rotor hinge dofs of every vehicle, vehicle by vehicle."""
+    N, vs = plant.n_vehicles, plant.model.nv // plant.n_vehicles
+    return (np.arange(N)[:, None] * vs + plant._spin_offset + np.arange(4)).ravel()
+
+
+def _rotor_rows(plant) -> np.ndarray:
+    """(4 N, 3) int64: each rotor's body, its parent body and its hinge dof (a (1, 3) dummy without rotor bodies)."""
+    if not plant.rotor_bodies:
+        return np.zeros((1, 3), dtype=np.int64)
+    m, dofs = plant.model, _rotor_dofs(plant)
+    bodies = m.dof_bodyid[dofs]
+    return np.ascontiguousarray(np.stack([bodies, m.body_parentid[bodies], dofs], axis=1), dtype=np.int64)
+
+
 def prepare(plant, controller, mixer, *, N: int, rows: int, every: int, scratch: int, X, OUT, OMA, REF, R,
             noise, wind, codes, values, lim, pend, n_sub: int) -> CLoop | str:
     """The flight's C-side loop, or the reason it cannot fly on it (a string)."""
@@ -311,7 +346,7 @@ def prepare(plant, controller, mixer, *, N: int, rows: int, every: int, scratch:
         pend=pend if pend is not None else np.zeros((1, N, 4)), meas=np.empty((N, 12)), cmd=np.empty((N, 4)),
         snap=np.empty(size), signs=c(plant._signs, dtype=float), hover=c(plant.params.hover_speeds, dtype=float),
         fp=np.array([plant._w_max]), spin=np.zeros((N, 4)) if not plant.rotor_bodies else np.zeros((1, 4)),
-        tcodes=np.zeros(N, dtype=np.int64), tvals=np.zeros(N),
+        tcodes=np.zeros(N, dtype=np.int64), tvals=np.zeros(N), cvel=d.cvel, cdof=d.cdof, rbody=_rotor_rows(plant),
         gains=gains, pv=pv, Ainv=Ainv, A=A, wlim=wlim, cfg=cfg, Phi=Phi, Gam=Gam, table=table, sched=sched, cs=cs)
     for name, a in arrays.items():
         if not (isinstance(a, np.ndarray) and a.flags.c_contiguous):
