@@ -484,3 +484,19 @@ def test_the_empty_collision_and_constraint_stages_are_skipped_with_the_same_fli
     (tmp_path / "limited.xml").write_text(spec.to_xml())
     flags = MujocoPlant(tmp_path / "limited.xml").model.opt.disableflags
     assert flags & off == int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
+
+
+def test_the_contact_test_is_the_pairwise_one_without_its_table():
+    """_bits_meet (O(32 n)) says what the n x n table of contype[i] & conaffinity[j], i != j, says, over random
+    bit patterns, including a geom meeting only itself (which collides with nothing)."""
+    from mjquad.plant.mujoco import _bits_meet
+    rng = np.random.default_rng(0)
+    for _ in range(2000):
+        n = int(rng.integers(1, 8))
+        ct = rng.integers(0, 1 << 31, n) * (rng.random(n) < 0.3) >> rng.integers(0, 31, n)
+        ca = rng.integers(0, 1 << 31, n) * (rng.random(n) < 0.3) >> rng.integers(0, 31, n)
+        meet = (ct[:, None] & ca[None, :]) != 0
+        np.fill_diagonal(meet, False)
+        assert _bits_meet(ct, ca) == bool(meet.any()), (ct, ca)
+    assert not _bits_meet(np.array([1, 0]), np.array([1, 0]))     # geom 0 meets only itself
+    assert _bits_meet(np.array([1, 0]), np.array([0, 1]))

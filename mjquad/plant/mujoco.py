@@ -31,6 +31,17 @@ def _prepare(omegas, ctrl, act, spin, signs, w_max, ideal, gyro):
                     act[n, i] = ctrl[n, i]
             spin[n, i] = signs[i] * np.sqrt(act[n, i]) if gyro else 0.0
 
+def _bits_meet(contype: np.ndarray, conaffinity: np.ndarray) -> bool:
+    """Whether two different geoms i != j have contype[i] & conaffinity[j] != 0, in O(32 n) (a composed model
+    of many vehicles has thousands of geoms: no n x n table): per bit, the ordered pairs (i, j) with the bit in
+    contype[i] and in conaffinity[j], less the i == j ones."""
+    bits = 1 << np.arange(32, dtype=np.int64)
+    t = (contype.astype(np.int64)[:, None] & bits) != 0        # (n, 32)
+    a = (conaffinity.astype(np.int64)[:, None] & bits) != 0
+    pairs = t.sum(axis=0) * a.sum(axis=0) - (t & a).sum(axis=0)
+    return bool(np.any(pairs > 0))
+
+
 def skip_empty_stages(m: mujoco.MjModel) -> None:
     """Disable MuJoCo's collision stage where no contact can occur, and its constraint stage where there is
     no constraint either; they run even then (the collision's bounding volumes of every body cost about 10 %
@@ -38,10 +49,7 @@ def skip_empty_stages(m: mujoco.MjModel) -> None:
     and find nothing. No contact: no explicit contact pair, no flex, and no two geoms whose contype and
     conaffinity bits meet. No constraint besides: no equality, no limited joint or tendon, no friction loss.
     Flights are the same bit for bit (tests)."""
-    ct, ca = m.geom_contype.astype(np.int64), m.geom_conaffinity.astype(np.int64)
-    meet = (ct[:, None] & ca[None, :]) != 0
-    np.fill_diagonal(meet, False)
-    if m.npair or m.nflex or meet.any():
+    if m.npair or m.nflex or _bits_meet(m.geom_contype, m.geom_conaffinity):
         return
     m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)
     limited = bool(np.any(m.jnt_limited)) or (m.ntendon > 0 and bool(np.any(m.tendon_limited)))
