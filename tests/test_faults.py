@@ -506,3 +506,47 @@ def test_a_flight_mujoco_resets_exits_1_diverged(args, tmp_path, monkeypatch):
     assert code == 1 and s["status"] == "diverged", s["reason"]
     assert s["reason"].startswith("MuJoCo's mjWARN_BADQACC warning (NaN, Inf or huge value in QACC at DOF ")
     assert " at t = " in s["reason"] and s["duration_s"] < 0.01
+
+
+# ------------------------------------------------------------------------- the trial of the robust integral gains
+def test_integral_gains_files_are_for_integral_backstepping_and_malformed_ones_are_bad_input(tmp_path, capsys):
+    out = tmp_path / "D"
+    ibs = ROOT / "assets" / "gains" / "ibs_robust.json"
+    assert fly("--gains", ibs, "--duration", "0.1", "--out", out, "--no-video") == 2   # backstepping: ki dropped?
+    assert "--controller integral-backstepping" in one_line(capsys.readouterr().err)
+    k = json.loads(ibs.read_text())["k"]
+    for bad in ([[1.0], 1, 1, 1, 0.5, 0.5], [1, 1, 1], [1, 1, 1, 1, 1, float("nan")]):
+        f = tmp_path / "bad.json"
+        f.write_text(json.dumps({"k": k, "integral_gains": bad}))
+        assert fly("--controller", "integral-backstepping", "--gains", f, "--out", out, "--no-video") == 2
+        assert "integral_gains" in one_line(capsys.readouterr().err)
+    f.write_text(json.dumps({"k": k, "integral_gains": [1, 1, 1, 1, 0.5, 0.5], "integral_rates": [1, 2]}))
+    assert fly("--controller", "integral-backstepping", "--gains", f, "--out", out, "--no-video") == 2
+    assert "integral_rates" in one_line(capsys.readouterr().err)
+    assert not out.exists()
+    assert fly("--controller", "integral-backstepping", "--gains", ibs, "--duration", "0.1", "--out", out,
+               "--no-video") == 0
+    flown = json.loads((out / "summary.json").read_text())["config"]["integral_gains"]
+    assert flown == json.loads(ibs.read_text())["integral_gains"]       # the ki flown are recorded
+
+
+def test_a_failed_flight_says_so_in_one_line_on_stderr_and_writes_its_outputs(tmp_path):
+    out = tmp_path / "D"
+    code, _, err = run_script("fly", "--gains", ROOT / "assets" / "gains" / "ga.json", "--scenario", "step-roll",
+                              "--delay", "0.002", "--out", out, "--no-video")
+    assert code == 1
+    line = one_line(err)
+    assert line.startswith("fly.py: the flight diverged: ") and str(out) in line
+    assert json.loads((out / "summary.json").read_text())["status"] == "diverged"
+
+
+def test_a_reader_that_goes_away_does_not_stop_the_run(tmp_path):
+    """`fly.py | head -1`: stdout's reader closes; the flight still writes its set, exits 0, no traceback."""
+    out = tmp_path / "D"
+    p = script("fly", "--scenario", "hover", "--duration", "0.5", "--out", out, "--no-video")
+    p.stdout.close()                                   # the reader is gone before the first line
+    err = p.stderr.read()
+    p.wait(timeout=120)
+    assert p.returncode == 0, err
+    assert "Traceback" not in err and err.strip() == ""
+    assert sorted(f.name for f in out.iterdir()) == ["flight.npz", "summary.json", "tracking.png"]

@@ -18,6 +18,7 @@ Exit codes of every command (``EXIT_CODES``, printed in each --help):
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import signal
 import sys
@@ -115,10 +116,46 @@ def run_command(prog: str, body: Callable[[], int]) -> int:
     if _active:
         return body()
     _active.append(prog)
+    out = sys.stdout
+    sys.stdout = _PipeSafe(out)       # `cmd | head -1`: the run goes on and writes its files
     try:
         return _run_command(prog, body)
     finally:
+        sys.stdout = out
         _active.pop()
+
+
+class _PipeSafe:
+    """A text stream that goes quiet, instead of raising, once its reader has gone (BrokenPipeError, e.g.
+    `fly.py | head -1`): the command's report is for a reader; its files and its exit code still matter."""
+
+    def __init__(self, stream):
+        self._stream, self._closed = stream, False
+
+    def write(self, text):
+        if not self._closed:
+            try:
+                return self._stream.write(text)
+            except BrokenPipeError:
+                self._gone()
+        return len(text)
+
+    def flush(self):
+        if not self._closed:
+            try:
+                self._stream.flush()
+            except BrokenPipeError:
+                self._gone()
+
+    def _gone(self):
+        self._closed = True
+        with contextlib.suppress(OSError):      # the interpreter's final flush must not fail either
+            devnull = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(devnull, self._stream.fileno())
+            os.close(devnull)
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
 
 
 def _run_command(prog: str, body: Callable[[], int]) -> int:

@@ -10,6 +10,7 @@ The cases and their tolerances are in mjquad.verify.crosscheck.
 from __future__ import annotations
 
 import argparse
+import sys
 
 from mjquad.apps.cli import ArgumentParser, path_arg, run_command
 from mjquad.factory import check_model_path
@@ -50,4 +51,8 @@ def _main(argv) -> int:
         write_json_atomic(out, crosscheck.to_json(results, neglected))
     print(crosscheck.summary(results))
     n = crosscheck.counts(results)
-    return 0 if n["failed"] == 0 and n["passed"] > 0 else 1
+    if n["failed"] == 0 and n["passed"] > 0:
+        return 0
+    print(f"crosscheck.py: {n['failed']} case(s) failed, {n['passed']} passed (the table above says which)",
+          file=sys.stderr)
+    return 1

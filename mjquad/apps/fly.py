@@ -80,7 +80,9 @@ def parser() -> argparse.ArgumentParser:
                    "module:Class of your own controller (built as Class(params), see the README's contract)")
     p.add_argument("--tuner", default="fixed", help="fixed (hand-tuned), ga (assets/gains/ga.json) or "
                    "fuzzy (Table 2 scheduler on the GA gains; what make fly uses)")
-    p.add_argument("--gains", help="gains JSON {\"k\": [k1..k8]} (overrides the tuner's base gains)")
+    p.add_argument("--gains", help="gains JSON {\"k\": [k1..k8]} (overrides the tuner's base gains); a file "
+                   "with \"integral_gains\" (ki of phi, theta, psi, z, x, y; e.g. assets/gains/ibs_robust.json) "
+                   "is for --controller integral-backstepping")
     p.add_argument("--scenario", default=DEFAULT_SCENARIO, help=f"one of {', '.join(scenario_names())}")
     p.add_argument("--duration", type=float, help="seconds of flight (default: the scenario's)")
     p.add_argument("--model", help="MJCF vehicle file (default assets/quadrotor.xml)")
@@ -182,6 +184,10 @@ def build(cfg: FlightConfig) -> Built:
         controller = (make_controller("iofl", params, position_gains=pos, mapped=True) if gains_file is None
                       else make_controller("iofl", params, gains=k, position_gains=pos, mapped=True))
     else:
+        if tuning.integral is not None and cfg.controller != "integral-backstepping":
+            raise InputError(f"gains file '{cfg.gains}' has \"integral_gains\" (integral back-stepping's): fly "
+                             f"it with --controller integral-backstepping, or use a file without them to fly "
+                             f"its k1..k8 with {cfg.controller}")
         # a gains file of integral back-stepping (tune.py --controller integral-backstepping) has its ki too
         extra = ({"integral_gains": tuning.integral}
                  if cfg.controller == "integral-backstepping" and tuning.integral is not None else {})
@@ -201,6 +207,8 @@ def summarize(cfg: FlightConfig, b: Built, log: FlightLog) -> dict:
                 base_gains=b.base_gains, gains_source=b.gains_source,
                 position_gains=(np.asarray(b.controller.position_gains).tolist()
                                 if hasattr(b.controller, "position_gains") else None),
+                integral_gains=(np.asarray(b.controller.integral_gains, dtype=float).tolist()
+                                if cfg.controller == "integral-backstepping" else None),
                 params=dataclasses.asdict(b.plant.params), version=__version__)
     summary_prov = provenance(model=b.plant.model_path, gains=b.gains_file, seed=cfg.seed,
                               command=command_line("fly.py", list(cfg.argv)))
@@ -312,7 +320,10 @@ def run(cfg: FlightConfig, *, stdout=None) -> int:
         raise OutputError(f"the video was not written ({shot['video_error']}); summary.json, flight.npz and "
                           f"tracking.png in {out} are this flight's (status {log.status}); rerun with "
                           "--no-video or fix the OpenGL setup (MUJOCO_GL=egl)")
-    return 0 if log.ok else 1
+    if not log.ok:       # the summary says it on stdout; the contract's one line goes to stderr
+        print(f"fly.py: the flight {log.status}: {log.reason}; outputs in {out}", file=sys.stderr)
+        return 1
+    return 0
 
 
 def main(argv=None) -> int:

@@ -68,7 +68,10 @@ def check_integral(values, what: str, *, positive: bool = False) -> np.ndarray:
     """Validate integral gains or limits: 6 finite numbers >= 0 (> 0 when positive), or a batch (N, 6)."""
     if not _all_numbers(values):
         raise InputError(f"{what} must be 6 numbers, got {values!r}")
-    a = np.asarray(values, dtype=float)
+    try:
+        a = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):          # ragged nesting, e.g. [[1], 1, 1, 1, 0.5, 0.5]
+        raise InputError(f"{what} must be 6 numbers, got {values!r}") from None
     if a.ndim not in (1, 2) or a.shape[-1] != 6 or not np.all(np.isfinite(a)) or np.any(a < 0) \
             or (positive and np.any(a <= 0)):
         raise InputError(f"{what} must be 6 finite numbers {'> 0' if positive else '>= 0'} "
@@ -143,6 +146,8 @@ def load_gains_file(path: str | Path) -> dict:
         out["integral"] = check_integral(raw["integral_gains"], f"gains file '{p}': \"integral_gains\"")
         if out["integral"].ndim != 1:
             raise InputError(f"gains file '{p}': \"integral_gains\" must be 6 numbers, not a batch")
+    if raw.get("integral_rates") is not None:     # written beside integral_gains by the integral GA
+        check_gains(raw["integral_rates"], 4, f"gains file '{p}': \"integral_rates\"")
     if raw.get("position") is not None:
         out["position"] = check_gains(raw["position"], 4, f"gains file '{p}': \"position\"")
     if raw.get("c") is not None:
