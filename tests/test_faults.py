@@ -386,6 +386,16 @@ def test_empty_output_paths_are_refused(tmp_path, monkeypatch, capsys, name, arg
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize("option", ["--gains", "--robust-gains", "--ibs-gains"])
+def test_compare_refuses_an_empty_gains_path_by_its_option(tmp_path, monkeypatch, capsys, option):
+    """An empty gains path is not the current folder ('.' is a directory): the option is named."""
+    monkeypatch.chdir(tmp_path)
+    assert _main("compare")([option, "", "--quick", "--out", str(tmp_path / "c")]) == 2
+    line = one_line(capsys.readouterr().err)
+    assert line.startswith(f"compare.py: error: {option} must name a gains file") and "'.'" not in line
+    assert list(tmp_path.iterdir()) == []
+
+
 @pytest.mark.parametrize("args, words", [
     (["--ideal", "--control-rate", "250"], "--ideal is the paper's plant"),
     (["--duration", "0.001"], "shorter than one control period"),

@@ -226,3 +226,21 @@ def test_a_warm_start_replaces_the_first_candidates_and_keeps_the_rest_of_the_dr
     row = IBS.decode(IBS.encode_file(g))
     np.testing.assert_allclose(row[:8], g["k"], rtol=1e-12)
     np.testing.assert_allclose(row[8:], 10.0 ** -0.5, rtol=1e-12)
+
+
+def test_a_warm_start_outside_the_box_is_clipped_and_said(tmp_path, capsys):
+    """--init-from with gains outside the GA's box: the genes are clipped to it (encode_file) and tune.py names
+    each moved gain, from -> to, in one note (else a silent change of the user's start)."""
+    from mjquad.apps.tune import _clipped
+    from mjquad.tuning.families import family
+    f = tmp_path / "k.json"
+    f.write_text(json.dumps({"k": [1, 1, 150, 1, 1, 1, 0.05, 1]}))
+    bs = family("backstepping")
+    loaded = load_gains_file(f)
+    assert _clipped(loaded, bs.decode(bs.encode_file(loaded))) == "k3 150 -> 100, k7 0.05 -> 0.1"
+    f.write_text(json.dumps({"k": [1] * 8, "integral_gains": [1, 1, 1, 1, 0.5, 0.5],
+                             "integral_rates": [1, 20, 1, 0.001]}))
+    loaded = load_gains_file(f)
+    assert _clipped(loaded, IBS.decode(IBS.encode_file(loaded))) == "r_theta 20 -> 10, r_z 0.001 -> 0.01"
+    shipped = load_gains_file(SHIPPED)                                  # inside the box: nothing said
+    assert _clipped(shipped, IBS.decode(IBS.encode_file(shipped))) == ""

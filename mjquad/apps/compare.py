@@ -80,6 +80,10 @@ def config(ns) -> tuple[StudyConfig, dict]:
         raise InputError(f"--workers must be >= 1, got {ns.workers}")
     if ns.runs is not None and ns.runs < 1:
         raise InputError(f"--runs must be >= 1, got {ns.runs}")
+    for opt, value in (("--gains", ns.gains), ("--robust-gains", ns.robust_gains), ("--ibs-gains", ns.ibs_gains)):
+        if value.strip() == "":             # Path("") would be the current folder
+            raise InputError(f"{opt} must name a gains file{'' if opt == '--gains' else ', or none to leave its rows out'}"
+                             "; got ''")
     path = Path(ns.gains)
     if not path.exists():
         raise InputError(f"gains file '{path}' is missing; run python scripts/tune.py --method ga --out "

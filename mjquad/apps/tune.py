@@ -127,6 +127,18 @@ def _interrupted(ckpt: Path, command: str, resume: bool, generations: int) -> In
                        f"(valid); resume with: {again}")
 
 
+def _clipped(loaded: dict, row) -> str:
+    """The gains of a loaded gains file that the GA's box moved (k1..k8, and the integral rates where the file
+    has them), as 'k3 150 -> 100, ...'; '' when none."""
+    import numpy as np
+    named = [(f"k{i + 1}", v) for i, v in enumerate(loaded["k"])]
+    rates = loaded.get("raw", {}).get("integral_rates")
+    if rates is not None and len(row) >= 12:
+        named += [(f"r_{c}", v) for c, v in zip(("phi", "theta", "psi", "z"), rates)]
+    return ", ".join(f"{n} {float(v):.4g} -> {float(u):.4g}" for (n, v), u in zip(named, row)
+                     if not np.isclose(float(v), float(u), rtol=1e-9, atol=0))
+
+
 def robust_problem(a, problem: TuningProblem, seed: int):
     """The problem the options ask for: the nominal TuningProblem, the robust plant set (--robust), or the one
     perturbed vehicle of the perturbation options (a RobustProblem of that one case). Raises InputError."""
@@ -176,7 +188,12 @@ def _run(argv: list) -> int:
     if a.init_from is not None:
         from mjquad.controllers.gains import load_gains_file
         from mjquad.tuning.families import family
-        genes = family(a.controller).encode_file(load_gains_file(a.init_from))
+        fam = family(a.controller)
+        loaded = load_gains_file(a.init_from)
+        genes = fam.encode_file(loaded)
+        clipped = _clipped(loaded, fam.decode(genes))
+        if clipped:
+            print(f"tune.py: note: --init-from '{a.init_from}': outside the GA's box, clipped to it: {clipped}")
         config = dataclasses.replace(config, initial=(tuple(float(v) for v in genes),))
     problem = robust_problem(a, problem, config.seed)
     out = check_writable_file(a.out, "--out", suffix=".json")
