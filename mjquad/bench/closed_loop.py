@@ -60,7 +60,8 @@ def closed_loop(*, duration: float = 10.0, repeats: int = 3, model=None) -> dict
     the fixed and the fuzzy tuner, the cost per physics step of the whole flight (the ``simulate`` call)
     relative to a Python loop of bare ``mj_step`` calls on the same model (step_cost_ratio) and to C-side
     ``mj_step(m, d, nstep=N)`` (floor_ratio), and the same for the per-step compiled path, for back-stepping
-    through the contract path and for the plain-numpy cascaded PD.
+    through the contract path and for the plain-numpy cascaded PD. Ratios: the median over the repeats of each
+    repeat's own ratio (floor_ratio_spread: the smallest and largest of floor_ratio's); timings: the best.
     model: another vehicle MJCF (its own timestep; control at the default rate, the largest <= 500 Hz that
     divides its physics rate). A model the C-side loop refuses flies the built-ins per step (``paths`` and
     ``c_loop_refused`` say so)."""
@@ -106,25 +107,32 @@ def closed_loop(*, duration: float = 10.0, repeats: int = 3, model=None) -> dict
     def floor():
         reset_data(m, d)
         mujoco.mj_step(m, d, n_steps)
-    # every repeat times each flight and both references once, so that a change of the machine's load
-    # between them moves all of them alike (the ratios are what this reports)
-    out: dict = {}
+    # every repeat times each flight and both references once, in turn. A ratio is the median over the repeats
+    # of each repeat's own ratio (a flight against the references timed beside it), so that a change of the
+    # machine's load between repeats cancels; the timings are the best of the repeats.
+    walls: dict = {}
     for _ in range(repeats):
         for label, ctrl, path in flights:
             wall = _best(lambda c=ctrl, pa=path: simulate(plant, c, scenario, duration=duration, control_rate=rate,
                                                           path=pa), 1)
-            out[label] = min(out.get(label, np.inf), wall)
-        out["bare"] = min(out.get("bare", np.inf), _best(bare, 1))
-        out["floor"] = min(out.get("floor", np.inf), _best(floor, 1))
+            walls.setdefault(label, []).append(wall)
+        walls.setdefault("bare", []).append(_best(bare, 1))
+        walls.setdefault("floor", []).append(_best(floor, 1))
+    w = {label: np.asarray(v) for label, v in walls.items()}
+    out = {label: float(v.min()) for label, v in w.items()}
     bare_wall, floor_wall = out["bare"], out["floor"]
+
+    def ratio(label: str, ref: str) -> float:
+        return float(np.median(w[label] / w[ref]))
     return {"rtf": duration / out["fixed"], "rtf_fuzzy": duration / out["fuzzy"],
             "rtf_python_controller": duration / out["python"],
-            "floor_ratio": out["fixed"] / floor_wall, "floor_ratio_fuzzy": out["fuzzy"] / floor_wall,
-            "step_cost_ratio": out["fixed"] / bare_wall, "step_cost_ratio_fuzzy": out["fuzzy"] / bare_wall,
-            "per_step_cost_ratio": out["per_step"] / bare_wall,
-            "per_step_cost_ratio_fuzzy": out["per_step_fuzzy"] / bare_wall,
-            "contract_path_cost_ratio": out["contract"] / bare_wall,
-            "python_controller_cost_ratio": out["python"] / bare_wall,
+            "floor_ratio": ratio("fixed", "floor"), "floor_ratio_fuzzy": ratio("fuzzy", "floor"),
+            "floor_ratio_spread": [float(r) for r in np.sort(w["fixed"] / w["floor"])[[0, -1]]],
+            "step_cost_ratio": ratio("fixed", "bare"), "step_cost_ratio_fuzzy": ratio("fuzzy", "bare"),
+            "per_step_cost_ratio": ratio("per_step", "bare"),
+            "per_step_cost_ratio_fuzzy": ratio("per_step_fuzzy", "bare"),
+            "contract_path_cost_ratio": ratio("contract", "bare"),
+            "python_controller_cost_ratio": ratio("python", "bare"),
             "contract_overhead_us_per_control_step": 1e6 * (out["contract"] - out["per_step"]) / n_control,
             "python_controller_us_per_control_step": 1e6 * (out["python"] - out["per_step"]) / n_control,
             "bare_mj_step_us": 1e6 * bare_wall / n_steps, "floor_mj_step_us": 1e6 * floor_wall / n_steps,

@@ -51,7 +51,7 @@ def ga_bench(quick: bool = False, model=None) -> dict:
         out[f"batch_candidates{label}"] = n
         out[f"batch_eval_s{label}"] = t_batch
     workers = os.cpu_count() or 1
-    out.update(floor_ratio(workers=workers, population=20 if quick else 40, repeats=1 if quick else 3, model=model))
+    out.update(floor_ratio(workers=workers, population=20 if quick else 40, repeats=1 if quick else 5, model=model))
     with tempfile.TemporaryDirectory() as tmp:
         cfg = GAConfig(generations=5) if quick else GAConfig()
         t0 = time.perf_counter()
@@ -72,7 +72,8 @@ def floor_ratio(*, workers: int, population: int = 40, repeats: int = 3, seed: i
     local processes, warmed up) over its physics floor: vehicle-steps x the cost of a bare ``mj_step`` of
     one single-vehicle model / workers. Vehicle-steps count the flights (population x runs x horizon /
     timestep; a failed vehicle is parked and stepped on in its batch) and the linearised holds of the cost's
-    tail (24 vehicles x one control period per run). Best of ``repeats``. The flights take the C-side loop
+    tail (24 vehicles x one control period per run). Each of ``repeats`` times the floor beside an evaluation;
+    the ratios are the median of the repeats' own, the times the best. The flights take the C-side loop
     (``path``, checked in this process on one chunk); floor_ratio_c is the same wall time over C-side
     ``mj_step(m, d, nstep)`` as the floor. model: another vehicle MJCF (one the C-side loop refuses is
     measured on the per-step path, ``path`` and ``c_loop_refused`` say so)."""
@@ -102,25 +103,28 @@ def floor_ratio(*, workers: int, population: int = 40, repeats: int = 3, seed: i
         reset_data(m, d)
         for _ in range(20000):
             mujoco.mj_step(m, d)
-    t_step = _best(bare, repeats) / 20000
 
     def bare_c():
         reset_data(m, d)
         mujoco.mj_step(m, d, 20000)
-    t_step_c = _best(bare_c, repeats) / 20000
     ev = BatchEvaluator(problem, c)
     ev(k[:c])
     refused = unsupported(single)
     if ev.last_path != ("c-loop" if refused is None else "compiled"):
         raise RuntimeError(f"the GA's batches flew the {ev.last_path!r} path, not the C-side loop")
+    walls, t_step, t_step_c = [], [], []
     with make_executor(workers, problem=problem, chunk=c) as ex:
         evaluate_population(k[:c * workers], problem, executor=ex, chunk=c)          # warm the workers
-        walls = []
-        for _ in range(repeats):
+        for _ in range(repeats):       # the floor timed beside each evaluation: the median ratio is reported
+            t_step.append(_best(bare, 1) / 20000)
+            t_step_c.append(_best(bare_c, 1) / 20000)
             t0 = time.perf_counter()
             evaluate_population(k, problem, executor=ex, chunk=c)
             walls.append(time.perf_counter() - t0)
+    walls, t_step, t_step_c = np.array(walls), np.array(t_step), np.array(t_step_c)
     floor = vehicle_steps * t_step / workers
-    return {"floor_ratio": min(walls) / floor, "floor_ratio_c": min(walls) / (vehicle_steps * t_step_c / workers),
-            "path": ev.last_path, "c_loop_refused": refused, "population_eval_s": min(walls), "physics_floor_s": floor,
-            "vehicle_steps": int(vehicle_steps), "bare_mj_step_us": 1e6 * t_step, "floor_workers": workers}
+    return {"floor_ratio": float(np.median(walls / floor)),
+            "floor_ratio_c": float(np.median(walls / (vehicle_steps * t_step_c / workers))),
+            "path": ev.last_path, "c_loop_refused": refused, "population_eval_s": float(walls.min()),
+            "physics_floor_s": float(floor.min()),
+            "vehicle_steps": int(vehicle_steps), "bare_mj_step_us": 1e6 * float(t_step.min()), "floor_workers": workers}
