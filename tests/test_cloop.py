@@ -219,6 +219,33 @@ def test_a_state_mujoco_resets_is_flown_again_per_step_and_diverges(monkeypatch,
     assert 0.0 < log.t_fail < SHORT
 
 
+def test_mujocos_warning_is_said_once_on_the_c_side_loop_and_its_handler_restored(monkeypatch, tmp_path):
+    """The rolled-back chunk and its per-step replay meet the same bad state: MuJoCo's warning is printed and
+    logged once (as on the per-step path), not twice; the user's warning handler is back after the flight."""
+    monkeypatch.chdir(tmp_path)       # MuJoCo appends its warning to MUJOCO_LOG.TXT in the working folder
+    dist = Disturbance(gusts=Gusts(count=1, peak=1e20, length=0.1), seed=0)
+    seen = []
+    mujoco.set_mju_user_warning(None)
+    for path in ("per-step", "c-loop"):
+        log = simulate(MujocoPlant(), BacksteppingController(MujocoPlant().params), get_scenario("hover"),
+                       duration=SHORT, disturbance=dist, path=path)
+        assert log.status == "diverged"
+        seen.append((tmp_path / "MUJOCO_LOG.TXT").read_text().count("QACC"))
+    assert seen == [1, 2], seen                  # one line each: the per-step flight's and the C-side one's
+    assert mujoco.get_mju_user_warning() is None
+    mine = []
+
+    def handler(message):
+        mine.append(message)
+    mujoco.set_mju_user_warning(handler)
+    try:
+        simulate(MujocoPlant(), BacksteppingController(MujocoPlant().params), get_scenario("hover"),
+                 duration=SHORT, disturbance=dist, path="c-loop")
+        assert mujoco.get_mju_user_warning() is handler and len(mine) == 1 and "QACC" in mine[0], mine
+    finally:
+        mujoco.set_mju_user_warning(None)
+
+
 def test_a_1e308_gust_diverges_on_both_paths_at_the_second_sample(monkeypatch, tmp_path):
     """fly.py --gusts 3:1e308:1 (the hostile trial): the gust starts at once, the first physics step of
     the hold of control step 1 (t = 2 ms) resets, so the flight fails at the sample t = 4 ms."""

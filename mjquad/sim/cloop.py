@@ -155,6 +155,25 @@ def holding(hook: _Hook, fill):
         lock.release()
 
 
+@contextlib.contextmanager
+def replay_quietly():
+    """For the per-step replay of a chunk in which MuJoCo reset a bad state: MuJoCo printed that warning (and
+    wrote it to MUJOCO_LOG.TXT) in the chunk, and the replay from the chunk's start meets the same state again
+    with the counts it had before the chunk, so MuJoCo would print it a second time. Its warning messages are
+    dropped for the block (the flight's log records the failure and its reason), and the previous handler is
+    restored after it, also on exceptions."""
+    previous = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(_drop)
+    try:
+        yield
+    finally:
+        mujoco.set_mju_user_warning(previous)
+
+
+def _drop(message: str) -> None:
+    pass
+
+
 def unsupported(plant) -> str | None:
     """Why a flight on ``plant`` cannot take the C-side loop (None: it can)."""
     if not isinstance(plant, MujocoPlant):

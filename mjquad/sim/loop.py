@@ -312,7 +312,7 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
 
     t0 = _time.perf_counter()
     j_end = T_log
-    k, replay_until = 0, 0
+    k, replay_until, replay = 0, 0, None
     with contextlib.ExitStack() as stack:
         if cl is not None and not stack.enter_context(cl.installed()):
             cl, why = None, _cloop.BUSY
@@ -320,6 +320,9 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
             if k == c_end:            # the next chunk of the reference
                 c0, c_end = k, k + chunk
                 R = reference_chunk(c0)
+            if replay is not None and k >= replay_until:     # the replay is over
+                replay.close()
+                replay = None
             if cl is not None and k < T - 1 and k >= replay_until:
                 k1 = min(c_end, T - 1, k + cl.chunk)
                 if progress is not None:          # stop where the per-step path reports progress
@@ -329,6 +332,8 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
                 if k_next < 0:        # MuJoCo reset a bad state inside the chunk: fly it again per step
                     failed_any = cl.rollback(saved, k_fail, n_valid)
                     replay_until = k1
+                    replay = stack.enter_context(contextlib.ExitStack())
+                    replay.enter_context(_cloop.replay_quietly())     # MuJoCo said it once, in the chunk
                     continue
                 if progress is not None:
                     for kk in range(k, k_next):
