@@ -27,14 +27,14 @@ $(error $(PYTHON) is Python $(PYVER). mjquad supports Python $(SUPPORTED_TEXT): 
 endif
 endif
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml constraints.txt
 	@if [ -x $(PY) ] && [ "$$($(PY) -c 'import sys; print("%d.%d" % sys.version_info[:2])')" != "$(PYVER)" ]; then \
 	  echo "make: $(VENV) was made by another Python version; making it anew with Python $(PYVER)"; rm -rf $(VENV); fi
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e ".[dev,distributed]"
+	$(PY) -m pip install --quiet -c constraints.txt -e ".[dev,distributed]"
 	case " $(DM_CONTROL_NO_DEPS) " in *" $(PYVER) "*) \
-	  $(PY) -m pip install --quiet --no-deps "dm-control==$(DM_CONTROL)";; esac
+	  $(PY) -m pip install --quiet --no-deps -c constraints.txt "dm-control==$(DM_CONTROL)";; esac
 	rm -f $(VENV)/.installed*
 	touch $(STAMP)
 
