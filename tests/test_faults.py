@@ -560,3 +560,33 @@ def test_a_reader_that_goes_away_does_not_stop_the_run(tmp_path):
     assert p.returncode == 0, err
     assert "Traceback" not in err and err.strip() == ""
     assert sorted(f.name for f in out.iterdir()) == ["flight.npz", "summary.json", "tracking.png"]
+
+
+# ------------------------------------------------------------------------------ the second hostile trial
+def test_a_full_stdout_is_exit_3_in_one_line(tmp_path):
+    """`fly.py > /dev/full`: the report cannot be written; exit 3 with one line, no traceback, nothing
+    half-written (the flight's set is not committed)."""
+    out = tmp_path / "D"
+    with open("/dev/full", "w") as full:
+        p = subprocess.run([sys.executable, str(SCRIPTS / "fly.py"), "--scenario", "hover", "--duration",
+                            "0.5", "--no-video", "--out", str(out)], stdout=full, stderr=subprocess.PIPE,
+                           text=True, timeout=120, cwd=ROOT)
+    assert p.returncode == 3, p.stderr
+    assert one_line(p.stderr).startswith("fly.py: error: the report could not be written to stdout")
+    assert not out.exists()
+
+
+def test_compare_refuses_integral_gains_as_back_stepping_gains(tmp_path, capsys):
+    ibs = str(ROOT / "assets" / "gains" / "ibs_robust.json")
+    for option in ("--gains", "--robust-gains"):
+        assert _main("compare")([option, ibs, "--quick", "--out", str(tmp_path / "c")]) == 2
+        assert "--ibs-gains" in one_line(capsys.readouterr().err)
+    assert not (tmp_path / "c").exists()
+
+
+def test_gains_too_large_to_fly_are_bad_input(tmp_path, capsys):
+    """k = 1e300 made every command inf * 0 = NaN (the vehicle fell on the compiled paths); refused at load."""
+    f = tmp_path / "k.json"
+    f.write_text(json.dumps({"k": [1e300] + [1.0] * 7}))
+    assert fly("--gains", f, "--duration", "0.1", "--out", tmp_path / "D", "--no-video") == 2
+    assert "at most 1e+06" in one_line(capsys.readouterr().err)

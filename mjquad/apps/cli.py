@@ -127,7 +127,9 @@ def run_command(prog: str, body: Callable[[], int]) -> int:
 
 class _PipeSafe:
     """A text stream that goes quiet, instead of raising, once its reader has gone (BrokenPipeError, e.g.
-    `fly.py | head -1`): the command's report is for a reader; its files and its exit code still matter."""
+    `fly.py | head -1`): the command's report is for a reader; its files and its exit code still matter. Any
+    other failed write (a full disk) is an OutputError (exit 3), and the stream goes quiet too, so that the
+    interpreter's last flush does not fail again."""
 
     def __init__(self, stream):
         self._stream, self._closed = stream, False
@@ -138,6 +140,8 @@ class _PipeSafe:
                 return self._stream.write(text)
             except BrokenPipeError:
                 self._gone()
+            except OSError as exc:      # e.g. a full disk under `> file`: exit 3, one line
+                self._failed(exc)
         return len(text)
 
     def flush(self):
@@ -146,6 +150,13 @@ class _PipeSafe:
                 self._stream.flush()
             except BrokenPipeError:
                 self._gone()
+            except OSError as exc:
+                self._failed(exc)
+
+    def _failed(self, exc: OSError):
+        from mjquad.io import OutputError
+        self._gone()
+        raise OutputError(f"the report could not be written to stdout ({exc.strerror or exc})") from None
 
     def _gone(self):
         self._closed = True

@@ -74,6 +74,13 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def _no_integral(gains: dict, path, option: str) -> None:
+    """A gains file with "integral_gains" is integral back-stepping's: its rows are --ibs-gains, not back-stepping's."""
+    if gains["integral"] is not None:
+        raise InputError(f"{option}: gains file '{path}' has \"integral_gains\" (integral back-stepping's); pass it "
+                         "as --ibs-gains, or use a file without them for the back-stepping rows")
+
+
 def config(ns) -> tuple[StudyConfig, dict]:
     """The study configuration and the gains-file description from parsed arguments. Raises InputError."""
     if ns.workers < 1:
@@ -89,6 +96,7 @@ def config(ns) -> tuple[StudyConfig, dict]:
         raise InputError(f"gains file '{path}' is missing; run python scripts/tune.py --method ga --out "
                          f"assets/gains/ga.json, or pass --gains FILE")
     g = load_gains_file(path)
+    _no_integral(g, path, "--gains")
     position = tuple(float(x) for x in (g["position"] if g["position"] is not None else DEFAULT_POSITION))
     size = dict(QUICK if ns.quick else FULL)
     if ns.runs is not None:
@@ -102,6 +110,7 @@ def config(ns) -> tuple[StudyConfig, dict]:
             raise InputError(f"robust gains file '{rpath}' is missing; run python scripts/tune.py --method ga "
                              "--robust, or pass --robust-gains FILE (or none)")
         rg = load_gains_file(rpath)
+        _no_integral(rg, rpath, "--robust-gains")
         robust_k = tuple(float(x) for x in rg["k"])
         robust_pos = None if rg["position"] is None else tuple(float(x) for x in rg["position"])
     ibs_k = ibs_ki = None

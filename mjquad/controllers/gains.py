@@ -115,7 +115,15 @@ def check_gains(values, n: int, what: str) -> np.ndarray:
         raise InputError(f"{what} must be finite numbers, got {a.tolist()}")
     if np.any(a <= 0):
         raise InputError(f"{what} must all be > 0 (stability of each channel needs positive gains), got {a.tolist()}")
+    if np.any(a > MAX_GAIN):
+        raise InputError(f"{what} must all be at most {MAX_GAIN:g} (products of such gains overflow to a NaN "
+                         f"command), got {a.tolist()}")
     return a
+
+
+#: The largest gain a gains file or a controller takes (the GA's box ends at 100; a gain of 1e300 makes the
+#: command inf * 0 = NaN).
+MAX_GAIN = 1e6
 
 
 def _all_numbers(values) -> bool:
