@@ -256,6 +256,42 @@ def test_a_1e308_gust_diverges_on_both_paths_at_the_second_sample(monkeypatch, t
     assert log.t_fail == 2 * log.dt_control and log.meta["control_steps"] == 3
 
 
+class _ContractBS(BacksteppingController):
+    """Back-stepping through its public compute (the contract path)."""
+
+    def compute(self, t, X, ref):
+        return super().compute(t, X, ref)
+
+
+def _runaway_yaw(t0):
+    """A finite reference whose yaw rate and acceleration are +-1e308 from t0 on: the law's yaw input
+    -kb z2 + ka e' + r'' is inf - inf, so a built-in controller's command is NaN there (the state is fine)."""
+    def ref(t):
+        R = np.zeros((len(t), 6, 3))
+        R[:, 3, 0] = 1.0
+        R[:, 2, 1] = np.where(t >= t0, 1e308, 0.0)
+        R[:, 2, 2] = np.where(t >= t0, -1e308, 0.0)
+        return R
+    return ref
+
+
+def test_a_command_that_is_not_finite_ends_the_flight_alike_on_every_path():
+    """The compiled paths apply the contract path's rule: the flight ends "diverged" at that sample with
+    the command's reason (they used to fly on with stopped rotors and end "crashed")."""
+    log = both(MujocoPlant, BacksteppingController, _runaway_yaw(0.5), duration=2.0)
+    contract = simulate(MujocoPlant(), _ContractBS(MujocoPlant().params), _runaway_yaw(0.5), duration=2.0)
+    assert contract.meta["path"] == "contract"
+    for a in (log, contract):
+        assert a.status == "diverged" and a.t_fail == 0.5, (a.status, a.reason)
+        assert a.reason.startswith("the controller's command is not finite"), a.reason
+        assert a.meta["control_steps"] == 251 and np.isfinite(a.state).all()
+    # in a batch only that vehicle fails there; the other flies the whole flight
+    batch = both(lambda: MujocoPlant(n_vehicles=2), BacksteppingController,
+                 [_runaway_yaw(0.3), _runaway_yaw(np.inf)], duration=1.0)
+    assert batch.status == ["diverged", "ok"] and batch.t_fail[0] == 0.3 and np.isnan(batch.t_fail[1])
+    assert batch.reason[0].startswith("the controller's command is not finite")
+
+
 def test_mujocos_reset_fails_every_vehicle_of_a_batch(monkeypatch, tmp_path):
     """One mjData for the batch: MuJoCo's reset moves every vehicle, so every vehicle still flying fails
     at that sample with the warning (also the one no gust has touched); the same on both paths."""

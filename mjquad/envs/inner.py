@@ -79,6 +79,8 @@ from mjquad.vehicle import state as S
 from mjquad.vehicle.state import _from_mujoco
 
 # --- the context: the C-side loop's layout (shared slots) plus the inner loop's own ---------------------------
+# (numba's cache of this file's compiled code does not see a change of cloop_kernel's layout: after one, change
+# this file too, or clear its __pycache__; a fresh install compiles afresh)
 KIND, INNER, NIN, J, CAP, MAXD, TOTAL = range(32, 39)
 ROTORS_KIND, WRENCH_KIND, ATTITUDE_KIND = 0, 1, 2
 _OWN = ("action", "xtrue", "kbase", "hist", "delays", "par", "out", "psi", "last", "eref", "appl", "wbuf")

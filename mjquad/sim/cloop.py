@@ -366,7 +366,8 @@ def prepare(plant, controller, mixer, *, N: int, rows: int, every: int, scratch:
         snap=np.empty(size), signs=c(plant._signs, dtype=float), hover=c(plant.params.hover_speeds, dtype=float),
         fp=np.array([plant._w_max]), spin=np.zeros((N, 4)) if not plant.rotor_bodies else np.zeros((1, 4)),
         tcodes=np.zeros(N, dtype=np.int64), tvals=np.zeros(N), cvel=d.cvel, cdof=d.cdof, rbody=_rotor_rows(plant),
-        gains=gains, pv=pv, Ainv=Ainv, A=A, wlim=wlim, cfg=cfg, Phi=Phi, Gam=Gam, table=table, sched=sched, cs=cs)
+        gains=gains, pv=pv, Ainv=Ainv, A=A, wlim=wlim, cfg=cfg, Phi=Phi, Gam=Gam, table=table, sched=sched, cs=cs,
+        csave=np.empty_like(cs))
     for name, a in arrays.items():
         if not (isinstance(a, np.ndarray) and a.flags.c_contiguous):
             return f"internal: the array {name} is not contiguous"

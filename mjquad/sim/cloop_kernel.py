@@ -11,7 +11,7 @@ from numba.extending import intrinsic
 
 from mjquad.controllers import kernel as K
 from mjquad.plant.mujoco import _prepare
-from mjquad.sim.failure import _check
+from mjquad.sim.failure import _check, _check_command
 from mjquad.vehicle.state import _from_mujoco
 
 # --- the context: one int64 array; slots below, then (address, 3 dims) per array --------------------------
@@ -21,10 +21,10 @@ KSTOP, CALLS = 28, 30
 _ARRAYS = ("qpos", "qvel", "act_raw", "ctrl", "warm", "xfrc", "X", "OUT", "OMA", "REF", "R", "noise", "wind",
            "ids", "codes", "values", "lim", "pend", "meas", "cmd", "snap", "signs", "hover", "fp", "spin",
            "tcodes", "tvals", "gains", "pv", "Ainv", "A", "wlim", "cfg", "Phi", "Gam", "table", "sched", "cs",
-           "cvel", "cdof", "rbody")
+           "cvel", "cdof", "rbody", "csave")
 (A_QPOS, A_QVEL, A_ACT, A_CTRL, A_WARM, A_XFRC, A_X, A_OUT, A_OMA, A_REF, A_R, A_NOISE, A_WIND, A_IDS, A_CODES,
  A_VALUES, A_LIM, A_PEND, A_MEAS, A_CMD, A_SNAP, A_SIGNS, A_HOVER, A_FP, A_SPIN, A_TCODES, A_TVALS, A_GAINS, A_PV,
- A_AINV, A_A, A_WLIM, A_CFG, A_PHI, A_GAM, A_TABLE, A_SCHED, A_CS, A_CVEL, A_CDOF, A_RBODY) = range(len(_ARRAYS))
+ A_AINV, A_A, A_WLIM, A_CFG, A_PHI, A_GAM, A_TABLE, A_SCHED, A_CS, A_CVEL, A_CDOF, A_RBODY, A_CSAVE) = range(len(_ARRAYS))
 A_BASE = 40                  # int slots 32..39 are free for other layouts (mjquad.envs.inner)
 CI_SIZE = A_BASE + 4 * len(_ARRAYS)
 @intrinsic
@@ -114,15 +114,7 @@ def _control(ci, qpos2, qvel2, ctrl, act, spin):
     if _check(xk, rk[:, 3, 0], _f1(ci, A_LIM), tcodes, tvals):
         for n in range(N):
             if tcodes[n] != 0 and codes[n] == 0:      # a new failure: simulate takes this step
-                snap = _f1(ci, A_SNAP)
-                i = 0
-                xfrc = _f2(ci, A_XFRC)
-                for a in (_f1(ci, A_QPOS), _f1(ci, A_QVEL), _f1(ci, A_ACT), _f1(ci, A_CTRL), _f1(ci, A_WARM),
-                          xfrc.reshape(xfrc.size)):
-                    snap[i:i + a.size] = a
-                    i += a.size
-                ci[STATUS] = 1
-                ci[ABORT_K] = k
+                _stop(ci, k)
                 return False
     xin = xk
     if ci[NOISE] != 0:
@@ -136,9 +128,15 @@ def _control(ci, qpos2, qvel2, ctrl, act, spin):
         REF = numba.carray(_as_ptr(ci[A_BASE + 4 * A_REF]), (N, ci[ROWS], 6, 3), np.float64)
         REF[:, j] = rk
     out = OUT[:, j]
+    cs, csave = _f2(ci, A_CS), _f2(ci, A_CSAVE)
+    csave[:, :] = cs
     K.control_step(xin, rk, _f2(ci, A_GAINS), _f1(ci, A_PV), _f2(ci, A_AINV), _f2(ci, A_A), _f1(ci, A_WLIM),
                    ci[PRIORITY] != 0, _f1(ci, A_CFG), _f2(ci, A_PHI), _f1(ci, A_GAM), _f2(ci, A_TABLE),
-                   _f1(ci, A_SCHED), _f2(ci, A_CS), out)
+                   _f1(ci, A_SCHED), cs, out)
+    if _check_command(out[:, K.OUT_U:K.OUT_U + 4], tcodes, tvals):
+        cs[:, :] = csave          # a command that is not finite: simulate takes this step from the same state
+        _stop(ci, k)
+        return False
     oma = OMA[:, j]
     for n in range(N):
         for i in range(4):
@@ -168,6 +166,20 @@ def _control(ci, qpos2, qvel2, ctrl, act, spin):
                 xfrc[ids[n], i] = wind[n, k, i]
     _prepare(cmd, ctrl, act, spin, _f1(ci, A_SIGNS), _f1(ci, A_FP)[0], ideal, gyro)
     return True
+
+
+@numba.njit(cache=True)
+def _stop(ci, k):
+    """Stop the flight for simulate at control step k: save the integration state (restored by CLoop._restore)."""
+    snap = _f1(ci, A_SNAP)
+    i = 0
+    xfrc = _f2(ci, A_XFRC)
+    for a in (_f1(ci, A_QPOS), _f1(ci, A_QVEL), _f1(ci, A_ACT), _f1(ci, A_CTRL), _f1(ci, A_WARM),
+              xfrc.reshape(xfrc.size)):
+        snap[i:i + a.size] = a
+        i += a.size
+    ci[STATUS] = 1
+    ci[ABORT_K] = k
 
 
 def _hook_body(dptr, ctx):

@@ -68,6 +68,21 @@ def _check(X, zref, lim, codes, value):
     return failed
 
 
+@numba.njit(cache=True)
+def _check_command(W, codes, value):
+    """The contract path's rule on the compiled paths: each vehicle still flying whose commanded wrench W[n]
+    (N, 4) is not finite fails with CODE_COMMAND (value NaN); returns whether one did."""
+    hit = False
+    for n in range(W.shape[0]):
+        if codes[n] == 0:
+            for i in range(W.shape[1]):
+                if not np.isfinite(W[n, i]):
+                    codes[n], value[n] = CODE_COMMAND, np.nan
+                    hit = True
+                    break
+    return hit
+
+
 def _reason(code: int, value: float, t: float, lim: Limits) -> str:
     if code == 0:
         return ""

@@ -16,8 +16,9 @@ MuJoCo reset). ``log.meta["path"]`` says which path a flight used ("c-loop", "co
 
 Divergence (§6): a NaN or infinite state, |phi| or |theta| > 1.4 rad, cos(phi) cos(theta) < 0.2,
 |z - z_d| > 20 m end the flight with status "diverged"; the centre of mass below the floor ends it with
-"crashed". A single flight's log stops at that sample; in a batch the failed vehicle is parked (held level
-and at rest) and its rows after the failure are NaN. MuJoCo's instability warning (a NaN, infinite or huge
+"crashed"; a controller's command that is not finite ends it "diverged" at that sample on every path (the
+contract's and the built-ins' compiled ones). A single flight's log stops at that sample; in a batch the
+failed vehicle is parked (held level and at rest) and its rows after the failure are NaN. MuJoCo's instability warning (a NaN, infinite or huge
 qpos, qvel or qacc, on which MuJoCo resets its data inside mj_step) ends the flight with "diverged" at the
 next control sample, its reason naming the warning and the DOF; that sample's state is NaN (MuJoCo replaced
 the state). In a batch all vehicles share one mjData and MuJoCo's reset moved every one of them, so every
@@ -38,7 +39,15 @@ from mjquad.plant import hover_state
 from mjquad.plant.perturbations import Disturbance
 from mjquad.sim import cloop as _cloop
 from mjquad.sim.contract_step import _ContractStep
-from mjquad.sim.failure import _CODES, CODE_COMMAND, Limits, _check, _reason, mujoco_instability
+from mjquad.sim.failure import (
+    _CODES,
+    CODE_COMMAND,
+    Limits,
+    _check,
+    _check_command,
+    _reason,
+    mujoco_instability,
+)
 from mjquad.sim.log import FlightLog
 from mjquad.vehicle.mixer import Mixer
 
@@ -208,6 +217,7 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
         plant.read_state(X[:, 0])     # with the very array layouts of the loop (strided views when N > 1)
         fast(mixer)(X[:, 0], R[:, 0], OUT[:, 0])
         _check(X[:, 0], R[:, 0, 3, 0], limits.vector(), np.zeros(N, dtype=np.int64), np.zeros(N))
+        _check_command(OUT[:, 0, K.OUT_U:K.OUT_U + 4], np.zeros(N, dtype=np.int64), np.zeros(N))
         gains_log = None
         step = None
     else:
@@ -268,6 +278,7 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
             codes[flying], values[flying] = hit
         if fast is not None:
             fast(xin, rk, out)
+            _check_command(out[:, K.OUT_U:K.OUT_U + 4], codes, values)
         else:
             step(float(t[k]), xin.copy(), rk.copy(), out, gains_log[:, j], bad)
             if bad.any():
