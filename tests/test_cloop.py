@@ -510,3 +510,36 @@ def test_fly_says_which_path_flew(tmp_path):
     assert main(["--scenario", "hover", "--duration", "0.2", "--out", str(tmp_path), "--no-video"]) == 0
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["path"] == "c-loop" and summary["path_reason"] is None
+
+
+# ------------------------------------------------------------------------------------------ the bench's law floor
+@pytest.mark.parametrize("tuner", ["fixed", "fuzzy"])
+def test_the_law_floor_runs_the_control_step_once_a_period_and_leaves_the_physics_alone(tuner, sched):
+    """bench's law floor (mjquad.bench.law_floor): over 10 control periods the hook runs the compiled control
+    step 10 times (its output and controller state equal 10 calls of the fast path, bit for bit: the integral
+    of the 0.1 m altitude error counts the calls), MuJoCo steps as without it, and the previous passive
+    callback is back afterwards."""
+    from mjquad.bench import reset_data
+    from mjquad.bench.law_floor import LawFloor
+    from mjquad.controllers import kernel as K
+    plant = MujocoPlant()
+    m, n_sub, dt = plant.model, 2, 2 * plant.timestep
+    sc = get_scenario("helix")
+    x0, r0 = sc.initial_state.copy(), sc.reference(0.0)
+    x0[6] -= 0.1
+    make = lambda: IntegralBacksteppingController(plant.params, scheduler=sched if tuner == "fuzzy" else None)  # noqa: E731
+    law = LawFloor(make(), Mixer(plant.params), mujoco.MjData(m), x0, r0, n_sub, dt)
+    law.time(m, 10 * n_sub)
+    ref = make()
+    ref.reset(1, dt=dt)
+    fast = ref._fast_path(Mixer(plant.params))
+    out = np.zeros_like(law.arrays["out"])
+    for _ in range(10):
+        fast(x0.reshape(1, 12).copy(), r0.reshape(1, 6, 3).copy(), out)
+    assert ref._cs[0, K.CS_CHI + 3] != 0.0
+    assert np.array_equal(out, law.arrays["out"]) and np.array_equal(ref._cs, law.arrays["cs"])
+    bare = mujoco.MjData(m)
+    reset_data(m, bare)
+    mujoco.mj_step(m, bare, 10 * n_sub)
+    assert np.array_equal(bare.qpos, law.data.qpos) and np.array_equal(bare.qvel, law.data.qvel)
+    assert mujoco.get_mjcb_passive() is None

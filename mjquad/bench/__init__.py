@@ -44,7 +44,7 @@ def reset_data(m, d) -> None:
 
 def _closed_loop(quick: bool, model=None) -> dict:
     from mjquad.bench.closed_loop import closed_loop
-    return closed_loop(duration=10.0, repeats=1 if quick else 5, model=model)
+    return closed_loop(duration=10.0, repeats=1 if quick else 9, model=model)
 
 
 def _fuzzy(quick: bool, model=None) -> dict:

@@ -60,8 +60,12 @@ def closed_loop(*, duration: float = 10.0, repeats: int = 3, model=None) -> dict
     the fixed and the fuzzy tuner, the cost per physics step of the whole flight (the ``simulate`` call)
     relative to a Python loop of bare ``mj_step`` calls on the same model (step_cost_ratio) and to C-side
     ``mj_step(m, d, nstep=N)`` (floor_ratio), and the same for the per-step compiled path, for back-stepping
-    through the contract path and for the plain-numpy cascaded PD. Ratios: the median over the repeats of each
-    repeat's own ratio (floor_ratio_spread: the smallest and largest of floor_ratio's); timings: the best.
+    through the contract path and for the plain-numpy cascaded PD (the floor is timed between any two of
+    these, and each is against the floors just before and after it); law_floor_ratio: C-side stepping with only
+    the built-in control step in the hook (:mod:`mjquad.bench.law_floor`, fixed and fuzzy gains) over the floor,
+    what no C-side loop with that controller can go below, and loop_over_law_ratio: the flight over it. Ratios:
+    the median over the repeats of each repeat's own ratio (floor_ratio_spread: the smallest and largest of
+    floor_ratio's); timings: the best.
     model: another vehicle MJCF (its own timestep; control at the default rate, the largest <= 500 Hz that
     divides its physics rate). A model the C-side loop refuses flies the built-ins per step (``paths`` and
     ``c_loop_refused`` say so)."""
@@ -107,28 +111,50 @@ def closed_loop(*, duration: float = 10.0, repeats: int = 3, model=None) -> dict
     def floor():
         reset_data(m, d)
         mujoco.mj_step(m, d, n_steps)
-    # every repeat times each flight and both references once, in turn. A ratio is the median over the repeats
-    # of each repeat's own ratio (a flight against the references timed beside it), so that a change of the
-    # machine's load between repeats cancels; the timings are the best of the repeats.
+    laws = {}
+    if refused is None:            # the law's floor: the physics and the built-in control step alone (law_floor.py)
+        from mjquad.bench.law_floor import LawFloor
+        from mjquad.vehicle.mixer import Mixer
+        x0, r0 = scenario.initial_state, scenario.reference(0.0)
+        for label, sch in (("law", None), ("law_fuzzy", fuzzy)):
+            laws[label] = LawFloor(BacksteppingController(plant.params, scheduler=sch), Mixer(plant.params), d, x0,
+                                   r0, int(round(1.0 / (rate * plant.timestep))), 1.0 / rate)
+            laws[label].time(m, 10)
+    # every repeat times the floor between any two other timings (flights, laws, the Python loop), so that
+    # each has a floor just before and just after it; its own ratio is to the mean of those two (a change of
+    # the machine's speed between timings, which swings by tens of % within seconds here, mostly cancels). A
+    # ratio is the median over the repeats of those; a ratio of two timings (step_cost_ratio: the flight over
+    # the Python loop) the median of the quotients of their own ratios; the timings are the best.
+    runs = [(label, lambda c=ctrl, pa=path: simulate(plant, c, scenario, duration=duration, control_rate=rate,
+                                                      path=pa)) for label, ctrl, path in flights]
+    runs += [("bare", bare)] + [(label, lambda lw=law: lw.time(m, n_steps)) for label, law in laws.items()]
     walls: dict = {}
+    rel: dict = {}
     for _ in range(repeats):
-        for label, ctrl, path in flights:
-            wall = _best(lambda c=ctrl, pa=path: simulate(plant, c, scenario, duration=duration, control_rate=rate,
-                                                          path=pa), 1)
+        before = _best(floor, 1)
+        walls.setdefault("floor", []).append(before)
+        for label, fn in runs:
+            wall = _best(fn, 1)
+            after = _best(floor, 1)
             walls.setdefault(label, []).append(wall)
-        walls.setdefault("bare", []).append(_best(bare, 1))
-        walls.setdefault("floor", []).append(_best(floor, 1))
+            walls["floor"].append(after)
+            rel.setdefault(label, []).append(wall / (0.5 * (before + after)))
+            before = after
     w = {label: np.asarray(v) for label, v in walls.items()}
+    r = {label: np.asarray(v) for label, v in rel.items()}
     out = {label: float(v.min()) for label, v in w.items()}
     bare_wall, floor_wall = out["bare"], out["floor"]
 
     def ratio(label: str, ref: str) -> float:
-        return float(np.median(w[label] / w[ref]))
+        return float(np.median(r[label] if ref == "floor" else r[label] / r[ref]))
     return {"rtf": duration / out["fixed"], "rtf_fuzzy": duration / out["fuzzy"],
             "rtf_python_controller": duration / out["python"],
             "floor_ratio": ratio("fixed", "floor"), "floor_ratio_fuzzy": ratio("fuzzy", "floor"),
-            "floor_ratio_spread": [float(r) for r in np.sort(w["fixed"] / w["floor"])[[0, -1]]],
+            "floor_ratio_spread": [float(x) for x in np.sort(r["fixed"])[[0, -1]]], "repeats": repeats,
             "step_cost_ratio": ratio("fixed", "bare"), "step_cost_ratio_fuzzy": ratio("fuzzy", "bare"),
+            **({"law_floor_ratio": ratio("law", "floor"), "law_floor_ratio_fuzzy": ratio("law_fuzzy", "floor"),
+                "loop_over_law_ratio": ratio("fixed", "law"), "loop_over_law_ratio_fuzzy": ratio("fuzzy", "law")}
+               if laws else {}),
             "per_step_cost_ratio": ratio("per_step", "bare"),
             "per_step_cost_ratio_fuzzy": ratio("per_step_fuzzy", "bare"),
             "contract_path_cost_ratio": ratio("contract", "bare"),

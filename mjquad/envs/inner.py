@@ -285,14 +285,7 @@ class InnerLoop:
             arrays = self._arrays()
             ci[:] = 0
             for name, arr in arrays.items():
-                if not (isinstance(arr, np.ndarray) and arr.flags.c_contiguous):
-                    raise RuntimeError(f"C-side inner loop array {name} is not contiguous")
-                b = A_BASE + 4 * _SLOTS[name]
-                ci[b] = arr.ctypes.data
-                dims = arr.shape[:3] if arr.ndim <= 3 else (arr.shape[0], arr.shape[1], -1)
-                ci[b + 1:b + 4] = 1
-                for q, n in enumerate(dims):
-                    ci[b + 1 + q] = n
+                cloop.set_array(ci, _SLOTS[name], arr, name)
             self._keep = list(arrays.values())
             m, N = plant.model, f.n
             for slot, value in ((DATA, plant.data._address), (NV_, N), (QS, m.nq // N), (VS, m.nv // N),

@@ -80,8 +80,11 @@ from mjquad.sim.cloop_kernel import (
 
 #: Control steps per chunk of mj_step(nstep=...): from CHUNK_MIN, doubling after each chunk flown to its end up
 #: to CHUNK_MAX, back to CHUNK_MIN after a failure stopped one (the physics after a stop is wasted; failures in
-#: a batch come at any time, so a chunk is short again right after one).
-CHUNK_MIN, CHUNK_MAX = 16, 2048
+#: a batch come at any time, so a chunk is short again right after one). A single flight ends at its failure
+#: and starts at CHUNK_FIRST_SINGLE: fewer chunks, each of which costs Python work on caches MuJoCo's stepping
+#: has left cold (measured: ~0.1 ms a chunk), against at most that many control steps of physics wasted by
+#: a failure in the first chunk.
+CHUNK_MIN, CHUNK_MAX, CHUNK_FIRST_SINGLE = 16, 2048, 256
 
 
 #: One passive callback at a time in a process: every C-side hook (a flight's, an environment's) takes this lock
@@ -219,11 +222,13 @@ class CLoop:
         self.ci = hook.ci
         self.ints = ints
         self.n_sub = ints["n_sub"]
-        self.chunk = CHUNK_MIN
+        self.chunk = CHUNK_FIRST_SINGLE if ints["N"] == 1 else CHUNK_MIN
         self._warn = [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
                                        mujoco.mjtWarning.mjWARN_BADQACC)]
         self._counts = plant.data.warning.number      # a view of MuJoCo's warning counts (cheap to read)
         self._spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        self._state = np.empty(mujoco.mj_stateSize(plant.model, self._spec))    # the checkpoint's, reused
+        self._R = None                                 # the reference chunk whose address the context holds
 
     def _fill(self) -> None:
         ci, a, i = self.ci, self.arrays, self.ints
@@ -237,14 +242,7 @@ class CLoop:
             ci[slot] = int(i[key])
 
     def _set(self, s: int, arr: np.ndarray) -> None:
-        if not arr.flags.c_contiguous:
-            raise RuntimeError(f"C-loop array {_ARRAYS[s]} is not contiguous")
-        b = A_BASE + 4 * s
-        self.ci[b] = arr.ctypes.data
-        dims = arr.shape[:3] if arr.ndim <= 3 else (arr.shape[0], arr.shape[1], -1)
-        self.ci[b + 1:b + 4] = 1
-        for q, n in enumerate(dims):
-            self.ci[b + 1 + q] = n
+        set_array(self.ci, s, arr, _ARRAYS[s])
 
     def installed(self):
         """Install the hook for the flight (yields True), or yield False when another flight of this process
@@ -255,14 +253,13 @@ class CLoop:
         """What a chunk changes besides the log rows it rewrites: MuJoCo's integration state, the controller
         state, the failure arrays and the delay ring (for :meth:`rollback`)."""
         m, d, a = self.plant.model, self.plant.data, self.arrays
-        state = np.empty(mujoco.mj_stateSize(m, self._spec))
-        mujoco.mj_getState(m, d, state, self._spec)
-        return (state, a["cs"].copy(), a["codes"].copy(), a["values"].copy(), a["pend"].copy(), k_fail.copy(),
-                n_valid.copy(), failed_any, self.warnings())
+        mujoco.mj_getState(m, d, self._state, self._spec)      # one checkpoint at a time: its buffer is reused
+        return (self._state, a["cs"].copy(), a["codes"].copy(), a["values"].copy(), a["pend"].copy(),
+                k_fail.copy(), n_valid.copy(), failed_any)
 
     def rollback(self, saved: tuple, k_fail: np.ndarray, n_valid: np.ndarray) -> bool:
         """Back to a checkpoint (in place); returns its failed_any."""
-        state, cs, codes, values, pend, kf, nv, failed_any, _ = saved
+        state, cs, codes, values, pend, kf, nv, failed_any = saved
         a = self.arrays
         mujoco.mj_setState(self.plant.model, self.plant.data, state, self._spec)
         a["cs"][:], a["codes"][:], a["values"][:], a["pend"][:] = cs, codes, values, pend
@@ -274,15 +271,17 @@ class CLoop:
         return int(c[a]), int(c[b]), int(c[q])
 
     def _set_warnings(self, counts) -> None:
-        self._counts[self._warn] = counts
+        c, (a, b, q) = self._counts, self._warn
+        c[a], c[b], c[q] = counts
 
     def run(self, k0: int, k1: int, R: np.ndarray, c0: int, failed_any: bool) -> int:
         """Fly control steps k0..k1-1 in C; the first step not flown (see the class doc), or -1 when MuJoCo
         reported a bad state inside the chunk (simulate rolls back to its checkpoint and flies it per step)."""
         ci, plant = self.ci, self.plant
         m, d = plant.model, plant.data
-        self.arrays["R"] = R
-        self._set(A_R, R)
+        if R is not self._R:          # a new reference chunk (the same array for the chunks of its steps)
+            self.arrays["R"], self._R = R, R
+            self._set(A_R, R)
         ci[C0], ci[FAILED] = c0, int(failed_any)
         ci[KSTEP], ci[KSTOP], ci[SUB], ci[STATUS], ci[CALLS] = k0, k1, 0, 0, 0
         t_start = d.time
@@ -322,6 +321,19 @@ class CLoop:
         for _ in range(steps):     # MuJoCo adds the timestep once per step: the same sum, bit for bit
             t += h
         d.time = t
+
+
+def set_array(ci: np.ndarray, s: int, arr: np.ndarray, name: str) -> None:
+    """Put array slot s of a context: the address of ``arr`` (C-contiguous, else RuntimeError naming it) and its
+    first three dimensions (1 for the missing ones; a 4-d array keeps its first two and -1)."""
+    if not arr.flags.c_contiguous:
+        raise RuntimeError(f"C-side loop array {name} is not contiguous")
+    b = A_BASE + 4 * s
+    ci[b] = arr.ctypes.data
+    dims = arr.shape[:3] if arr.ndim <= 3 else (arr.shape[0], arr.shape[1], -1)
+    ci[b + 1:b + 4] = 1
+    for q, n in enumerate(dims):
+        ci[b + 1 + q] = n
 
 
 def _rotor_dofs(plant) -> np.ndarray:
