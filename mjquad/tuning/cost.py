@@ -72,10 +72,12 @@ COST_CHANNELS = S.INNER_CHANNELS
 #: Cost of a failed run at t_f = T; a run failing at t = 0 costs twice this.
 FAILURE_COST = 1.0e6
 PLANTS = PLANT_KINDS
-#: Candidates per batch by plant: 5 x 4 runs = 20 MuJoCo vehicles is where a composed model is fastest per
-#: vehicle here (about 3 us per vehicle and step; beyond ~60 vehicles it slows down); the analytic plant's
-#: numpy model gains from wider batches.
-DEFAULT_CHUNK = {"mujoco": 5, "analytic": 20}
+#: Candidates per batch by plant. MuJoCo: 2 x 4 runs = 8 vehicles in one composed model. Measured on the C-side
+#: loop (2026-12-19, bare mj_step per vehicle-step against a single vehicle's, median of 7): 2 vehicles 0.67,
+#: 5 0.69, 10 0.75, 20 0.97, 40 1.39 (each site actuator's transmission is O(nv): the step grows with N^2);
+#: a population of 40 scored in one process with 1, 2, 3, 4, 5 candidates a batch: 831, 800, 957, 993, 997 ms
+#: (best of 5; the same costs bit for bit). The analytic plant's numpy model gains from wider batches.
+DEFAULT_CHUNK = {"mujoco": 2, "analytic": 20}
 
 
 @dataclasses.dataclass(frozen=True)
