@@ -37,6 +37,7 @@ from mjquad.controllers.contract import check_controller, raised, takes_keyword
 from mjquad.errors import InputError
 from mjquad.plant import hover_state
 from mjquad.plant.perturbations import Disturbance
+from mjquad.references.signals import Reference
 from mjquad.sim import cloop as _cloop
 from mjquad.sim.contract_step import _ContractStep
 from mjquad.sim.failure import (
@@ -173,11 +174,13 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
         tc = t[c0:c0 + chunk]
         Rc = np.empty((N, len(tc), 6, 3))
         try:
-            if len(fns) == 1:
-                Rc[:] = fns[0](tc)
-            else:
-                for i, f in enumerate(fns):
+            for i, f in enumerate(fns):
+                if type(f).__call__ is Reference.__call__:      # mjquad's references: straight into the rows
+                    f.fill(tc, Rc[i])
+                else:
                     Rc[i] = f(tc)
+            if len(fns) == 1 and N > 1:
+                Rc[1:] = Rc[0]
         except ValueError as exc:
             raise InputError(f"a reference must return (T, 6, 3) values for T times: {exc}") from None
         if not np.all(np.isfinite(Rc)):
