@@ -196,6 +196,27 @@ def test_reference_chunks_and_progress_calls(monkeypatch):
     assert calls["c-loop"] == calls["per-step"] == [(k, 1101) for k in (0, 500, 1000)]
 
 
+@pytest.mark.parametrize("n_vehicles", [1, 2])
+def test_a_flight_whose_last_step_opens_a_reference_chunk(monkeypatch, n_vehicles):
+    """500 control steps with reference chunks of 100: the last step (k = 500) is the first of a chunk, which
+    the C-side loop must fetch before it flies that step per step (it indexed the previous chunk: IndexError;
+    found by a review)."""
+    monkeypatch.setattr(loop, "MAX_LOG_ROWS", 100)
+    log = both(lambda: MujocoPlant(n_vehicles=n_vehicles), BacksteppingController, get_scenario("circle"),
+               duration=1.0)
+    assert log.meta["control_steps"] == 501 and np.all(np.asarray(log.status) == "ok")
+
+
+def test_one_reference_callable_may_return_every_vehicles_rows():
+    """A plain callable given once for a batch may return (T, 6, 3) (every vehicle) or (N, T, 6, 3) (one block
+    per vehicle): the latter flies as the list of the vehicles' own references."""
+    a, b = get_scenario("circle").reference, get_scenario("hover").reference
+    both_rows = lambda t: np.stack([a(t), b(t)])                     # noqa: E731
+    one = both(lambda: MujocoPlant(n_vehicles=2), BacksteppingController, both_rows, duration=SHORT)
+    two = both(lambda: MujocoPlant(n_vehicles=2), BacksteppingController, [a, b], duration=SHORT)
+    identical(one, two)
+
+
 def mujoco_reset_failure(log, dof=0):
     """MuJoCo reset its data on a bad acceleration: diverged, the reason names the warning, the failing
     sample's state is NaN (MuJoCo replaced it) and every sample before it is finite."""
@@ -281,6 +302,7 @@ def test_a_command_that_is_not_finite_ends_the_flight_alike_on_every_path():
     log = both(MujocoPlant, BacksteppingController, _runaway_yaw(0.5), duration=2.0)
     contract = simulate(MujocoPlant(), _ContractBS(MujocoPlant().params), _runaway_yaw(0.5), duration=2.0)
     assert contract.meta["path"] == "contract"
+    identical(log, contract)          # also the failing row: the speeds of a zero wrench, as the contract mixes
     for a in (log, contract):
         assert a.status == "diverged" and a.t_fail == 0.5, (a.status, a.reason)
         assert a.reason.startswith("the controller's command is not finite"), a.reason
@@ -288,6 +310,8 @@ def test_a_command_that_is_not_finite_ends_the_flight_alike_on_every_path():
     # in a batch only that vehicle fails there; the other flies the whole flight
     batch = both(lambda: MujocoPlant(n_vehicles=2), BacksteppingController,
                  [_runaway_yaw(0.3), _runaway_yaw(np.inf)], duration=1.0)
+    identical(batch, simulate(MujocoPlant(n_vehicles=2), _ContractBS(MujocoPlant().params),
+                              [_runaway_yaw(0.3), _runaway_yaw(np.inf)], duration=1.0))
     assert batch.status == ["diverged", "ok"] and batch.t_fail[0] == 0.3 and np.isnan(batch.t_fail[1])
     assert batch.reason[0].startswith("the controller's command is not finite")
 

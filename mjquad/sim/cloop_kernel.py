@@ -133,7 +133,7 @@ def _control(ci, qpos2, qvel2, ctrl, act, spin):
     K.control_step(xin, rk, _f2(ci, A_GAINS), _f1(ci, A_PV), _f2(ci, A_AINV), _f2(ci, A_A), _f1(ci, A_WLIM),
                    ci[PRIORITY] != 0, _f1(ci, A_CFG), _f2(ci, A_PHI), _f1(ci, A_GAM), _f2(ci, A_TABLE),
                    _f1(ci, A_SCHED), cs, out)
-    if _check_command(out[:, K.OUT_U:K.OUT_U + 4], tcodes, tvals):
+    if _check_command(out, _f2(ci, A_AINV), _f2(ci, A_A), _f1(ci, A_WLIM), ci[PRIORITY] != 0, tcodes, tvals):
         cs[:, :] = csave          # a command that is not finite: simulate takes this step from the same state
         _stop(ci, k)
         return False

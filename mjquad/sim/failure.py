@@ -15,7 +15,9 @@ import mujoco
 import numba
 import numpy as np
 
+from mjquad.controllers import kernel as K
 from mjquad.sim.log import STATUS_CRASHED, STATUS_DIVERGED, STATUS_OK
+from mjquad.vehicle.mixer import mix_row
 
 _CODES = {0: STATUS_OK, 1: STATUS_DIVERGED, 2: STATUS_DIVERGED, 3: STATUS_DIVERGED, 4: STATUS_DIVERGED,
           5: STATUS_CRASHED, 6: STATUS_DIVERGED, 7: STATUS_DIVERGED, 8: STATUS_DIVERGED, 9: STATUS_DIVERGED}
@@ -69,17 +71,24 @@ def _check(X, zref, lim, codes, value):
 
 
 @numba.njit(cache=True)
-def _check_command(W, codes, value):
-    """The contract path's rule on the compiled paths: each vehicle still flying whose commanded wrench W[n]
-    (N, 4) is not finite fails with CODE_COMMAND (value NaN); returns whether one did."""
+def _check_command(out, Ainv, A, wlim, priority, codes, value):
+    """The contract path's rule on the compiled paths: each vehicle still flying whose commanded wrench (the
+    control step's row of ``out``, mjquad.controllers.kernel's OUT_ columns) is not finite fails with
+    CODE_COMMAND (value NaN), and its rotor speeds, applied wrench and saturation flag become those the
+    mixer (Ainv, A (4, 4), wlim (2,) bounds on Omega^2, priority) gives a zero wrench, as the contract path
+    mixes it. Returns whether a vehicle failed."""
     hit = False
-    for n in range(W.shape[0]):
-        if codes[n] == 0:
-            for i in range(W.shape[1]):
-                if not np.isfinite(W[n, i]):
-                    codes[n], value[n] = CODE_COMMAND, np.nan
-                    hit = True
-                    break
+    for n in range(out.shape[0]):
+        if codes[n] != 0:
+            continue
+        for i in range(4):
+            if not np.isfinite(out[n, K.OUT_U + i]):
+                codes[n], value[n] = CODE_COMMAND, np.nan
+                sat = mix_row(np.zeros(4), Ainv, A, wlim[0], wlim[1], priority,
+                              out[n, K.OUT_OMEGA:K.OUT_OMEGA + 4], out[n, K.OUT_UA:K.OUT_UA + 4])
+                out[n, K.OUT_SAT] = 1.0 if sat else 0.0
+                hit = True
+                break
     return hit
 
 

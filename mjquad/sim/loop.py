@@ -177,9 +177,11 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
             for i, f in enumerate(fns):
                 if type(f).__call__ is Reference.__call__:      # mjquad's references: straight into the rows
                     f.fill(tc, Rc[i])
+                elif len(fns) == 1:   # one callable: (T, 6, 3) for every vehicle, or (N, T, 6, 3)
+                    Rc[:] = f(tc)
                 else:
                     Rc[i] = f(tc)
-            if len(fns) == 1 and N > 1:
+            if len(fns) == 1 and N > 1 and type(fns[0]).__call__ is Reference.__call__:
                 Rc[1:] = Rc[0]
         except ValueError as exc:
             raise InputError(f"a reference must return (T, 6, 3) values for T times: {exc}") from None
@@ -214,13 +216,14 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
     OMA = np.full((N, rows, 4), np.nan)
     REF = R if (every == 1 and chunk == T) else np.full((N, rows, 6, 3), np.nan)
     time_log = np.append(t[::every], np.nan)
+    mix_args = (mixer.allocation_inverse, mixer.allocation, mixer.wlim, mixer.priority)
     if fast is not None:
         # compile (or load) the kernels before the clock starts, then start the controller afresh
         controller.reset(N, dt=dt_c, **reset_kw)
         plant.read_state(X[:, 0])     # with the very array layouts of the loop (strided views when N > 1)
         fast(mixer)(X[:, 0], R[:, 0], OUT[:, 0])
         _check(X[:, 0], R[:, 0, 3, 0], limits.vector(), np.zeros(N, dtype=np.int64), np.zeros(N))
-        _check_command(OUT[:, 0, K.OUT_U:K.OUT_U + 4], np.zeros(N, dtype=np.int64), np.zeros(N))
+        _check_command(OUT[:, 0], *mix_args, np.zeros(N, dtype=np.int64), np.zeros(N))
         gains_log = None
         step = None
     else:
@@ -281,7 +284,7 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
             codes[flying], values[flying] = hit
         if fast is not None:
             fast(xin, rk, out)
-            _check_command(out[:, K.OUT_U:K.OUT_U + 4], codes, values)
+            _check_command(out, *mix_args, codes, values)
         else:
             step(float(t[k]), xin.copy(), rk.copy(), out, gains_log[:, j], bad)
             if bad.any():
@@ -354,7 +357,7 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
                         if kk % 500 == 0:
                             progress(kk, T)
                 k = k_next
-                if k == k1 and k < T - 1:
+                if k == k1:           # flown to the chunk's end: the loop's top takes the next reference chunk
                     continue
             if per_step(k):
                 break

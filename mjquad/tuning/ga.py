@@ -26,7 +26,8 @@ as an uninterrupted run (a test checks it bit for bit).
 number of CPUs, 2 candidates (8 MuJoCo vehicles) per task (mjquad.tuning.cost.DEFAULT_CHUNK: where a composed
 model is cheapest per vehicle, measured). One generation costs about 0.8 s of CPU (38 new candidates x 4 runs
 x 1000 physics steps at ~5 us per vehicle-step, mostly mj_step, plus the hold linearisations); the default run
-took 26 s on an idle 2-core machine (75 s while other jobs loaded it).
+took 41 s on this 2-core machine with nothing else running (2026-12-19; 26 s on a quieter day, 75 s while
+other jobs loaded it).
 Its best cost was 3.0 % above the final one at generation 20, 1.6 % at 30 and 0.6 % at 50: still creeping
 down, so more generations buy a little (the same GA on the analytic plant found gains that score 1.3 % lower
 on MuJoCo). The shipped assets/gains/ga.json is that run.
