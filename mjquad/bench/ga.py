@@ -72,8 +72,9 @@ def floor_ratio(*, workers: int, population: int = 40, repeats: int = 3, seed: i
     local processes, warmed up) over its physics floor: vehicle-steps x the cost of a bare ``mj_step`` of
     one single-vehicle model / workers. Vehicle-steps count the flights (population x runs x horizon /
     timestep; a failed vehicle is parked and stepped on in its batch) and the linearised holds of the cost's
-    tail (24 vehicles x one control period per run). Each of ``repeats`` times the floor beside an evaluation;
-    the ratios are the median of the repeats' own, the times the best. The flights take the C-side loop
+    tail (24 vehicles x one control period per run). Each of ``repeats`` evaluations is against the mean of the
+    floors timed just before and just after it; the ratios are the median of the repeats' own, the times the
+    best. The flights take the C-side loop
     (``path``, checked in this process on one chunk); floor_ratio_c is the same wall time over C-side
     ``mj_step(m, d, nstep)`` as the floor. model: another vehicle MJCF (one the C-side loop refuses is
     measured on the per-step path, ``path`` and ``c_loop_refused`` say so)."""
@@ -115,12 +116,18 @@ def floor_ratio(*, workers: int, population: int = 40, repeats: int = 3, seed: i
     walls, t_step, t_step_c = [], [], []
     with make_executor(workers, problem=problem, chunk=c) as ex:
         evaluate_population(k[:c * workers], problem, executor=ex, chunk=c)          # warm the workers
-        for _ in range(repeats):       # the floor timed beside each evaluation: the median ratio is reported
-            t_step.append(_best(bare, 1) / 20000)
-            t_step_c.append(_best(bare_c, 1) / 20000)
+
+        def floors() -> tuple[float, float]:
+            return _best(bare, 1) / 20000, _best(bare_c, 1) / 20000
+        before = floors()
+        for _ in range(repeats):       # each evaluation against the mean of the floors timed before and after it
             t0 = time.perf_counter()
             evaluate_population(k, problem, executor=ex, chunk=c)
             walls.append(time.perf_counter() - t0)
+            after = floors()
+            t_step.append(0.5 * (before[0] + after[0]))
+            t_step_c.append(0.5 * (before[1] + after[1]))
+            before = after
     walls, t_step, t_step_c = np.array(walls), np.array(t_step), np.array(t_step_c)
     floor = vehicle_steps * t_step / workers
     return {"floor_ratio": float(np.median(walls / floor)),

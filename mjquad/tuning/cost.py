@@ -58,6 +58,7 @@ import dataclasses
 import numpy as np
 
 from mjquad.controllers import BacksteppingController
+from mjquad.controllers.gains import check_gains
 from mjquad.errors import InputError
 from mjquad.factory import PLANT_KINDS
 from mjquad.references import get_scenario, state_at
@@ -300,6 +301,7 @@ class HoldLinearisation:
         self.mixer = Mixer(self.params)
         self.n_sub = control_substeps(self.plant.timestep, rate)
         self.dt = self.n_sub * self.plant.timestep
+        self._ctrl = None            # the 2 n vehicles' controller, built once (its gains set per call)
 
     def trim(self, X_hold: np.ndarray) -> np.ndarray:
         """Rotor speeds (4,) rad/s holding X_hold."""
@@ -319,7 +321,12 @@ class HoldLinearisation:
         self.plant.reset(X, np.sqrt(np.maximum(s0[h0:h0 + 4] + D[:, h0:h0 + 4], 0.0)))
         ref = np.zeros((2 * n, 6, 3))
         ref[:, :, 0] = X_ref[S.CHANNEL_INDEX]
-        ctrl = _controller(self.params, np.tile(np.asarray(k, dtype=float), (2 * n, 1)))
+        gains = np.tile(np.asarray(k, dtype=float), (2 * n, 1))
+        if self._ctrl is None:
+            self._ctrl = _controller(self.params, gains)
+        else:                         # the same controller a new one would be after the reset below
+            self._ctrl.gains = check_gains(gains, 8, f"{self._ctrl.name} gains")
+        ctrl = self._ctrl
         ctrl.reset(2 * n, dt=self.dt, position_loop=False)
         Xn, W = np.empty((2 * n, 12)), np.empty((2 * n, 4))
         self.plant.read_state(Xn)
