@@ -43,7 +43,7 @@ venv: $(STAMP)
 fly: $(STAMP)
 	MUJOCO_GL=$${MUJOCO_GL:-egl} $(PY) scripts/fly.py --tuner fuzzy
 
-# the suite in one pytest worker process per CPU (pytest-xdist): 392 s on 2 cores against 752 s in one process
+# the suite in one pytest worker process per CPU (pytest-xdist): 442 s on 2 cores from a clean clone, 752 s in one
 test: $(STAMP)
 	$(PY) -m ruff check .
 	MUJOCO_GL=$${MUJOCO_GL:-egl} $(PY) -m pytest -q -n auto
