@@ -207,10 +207,15 @@ def test_closed_loop_on_a_shipped_flight(closed):
     flight, r = closed
     assert r.controller == "cf-pid" and r.status == "ok"
     seg = max(flight.segments, key=lambda s: s.duration)
-    assert (r.t0, r.t1) == (seg.t0, seg.t1)
+    # flown from the end of the take-off: the first motion-capture sample of the segment at which the
+    # vehicle is still (speed < 0.1 m/s, body rate < 0.3 rad/s)
+    still = [i for i in range(seg.start, seg.stop) if flight.fresh["vicon"][i]
+             and math.hypot(*flight.vel[i]) < 0.1 and math.hypot(*flight.omega[i]) < 0.3]
+    assert seg.t0 < r.t0 == flight.t[still[0]] and r.t1 == seg.t1
+    assert flight.t[still[0]] - seg.t0 > 0.5                   # the segment starts in the climb
     # the real tracking error by hand: Vicon samples in the segment against the setpoint held from its
     # last fresh sample
-    rows = np.flatnonzero(np.asarray(flight.fresh["vicon"]) & (flight.t >= seg.t0) & (flight.t <= seg.t1))
+    rows = np.flatnonzero(np.asarray(flight.fresh["vicon"]) & (flight.t >= r.t0) & (flight.t <= seg.t1))
     sp_rows = np.flatnonzero(np.asarray(flight.fresh["setpoint"]))
     err = []
     for i in rows:
@@ -280,6 +285,23 @@ def test_validation_blocks_on_the_shipped_flights():
 
 
 IDENTIFIED = ROOT.parent / "assets" / "crazyflie21.xml"
+
+
+def test_cf_mellinger_flies_a_shipped_mellinger_flight_on_the_identified_model():
+    """The shipped Mellinger trefoil (its first 4 s: the take-off, a turn of 1.5 rad to its heading and the
+    hover), flown by cf-mellinger on assets/crazyflie21.xml: it flies (a start in the climb made the
+    controller ask for a thrust <= 0, the motors stop and the vehicle tumbles; a yaw setpoint read from the
+    logged yaw *rate* asked for a turn of 1.6 rad more), and the simulated motors' mean PWM is the logged
+    one's to 3 %."""
+    from mjquad.flightdata import load_nanobench
+    from mjquad.sim2real import closed_loop
+    f = load_nanobench(SHIPPED / "B9_trefoil_medium_rep1.csv.gz")
+    seg = max(f.segments, key=lambda s: s.duration)
+    r = closed_loop(f, IDENTIFIED, pre_roll=2.0)[0]
+    assert r.controller == "cf-mellinger" and r.status == "ok", r.summary()
+    assert np.isfinite(r.sim_pos).all() and r.t0 > seg.t0
+    assert r.pwm_sim.mean() == pytest.approx(r.pwm_real.mean(), rel=0.03), (r.pwm_sim.mean(), r.pwm_real.mean())
+    assert r.path_rmse_m < 0.5
 
 
 def test_on_the_identified_model_the_airborne_start_holds_hover_and_a_cold_start_falls():

@@ -248,3 +248,26 @@ def test_find_flights_expands_folders(tmp_path):
         find_flights([tmp_path])
     with pytest.raises(Exception, match="does not exist"):
         find_flights([tmp_path / "missing.csv"])
+
+
+def test_the_yaw_setpoint_is_the_logged_yaw_rate_integrated():
+    """The log's ctrltarget.yaw is the firmware's yaw-*rate* setpoint (deg/s): on the shipped Mellinger flight,
+    which takes off 89 degrees (1.56 rad) away from its goal heading, the vehicle turns to its goal while
+    that column is a rate, and Flight.yaw_setpoint integrates it: its steps between fresh setpoint samples
+    are the trapezoid of the logged rate, and it follows the motion capture's yaw through the turn, where
+    the column read as an angle is more than a radian off."""
+    from mjquad.vehicle import state
+    f = load_nanobench(MELLINGER)
+    ys = f.yaw_setpoint()
+    fresh = np.flatnonzero(np.asarray(f.fresh["setpoint"]))
+    rate, ts = f.setpoint[fresh, 3], f.t[fresh]
+    np.testing.assert_allclose(np.diff(ys[fresh]), 0.5 * (rate[1:] + rate[:-1]) * np.diff(ts), rtol=1e-9, atol=1e-12)
+    psi = np.unwrap(f.X[:, state.PSI])
+    turn = f.t < 1.6                      # take-off: the yaw goes from 1.56 rad to about 0.05 rad
+    assert psi[0] > 1.5 and abs(psi[turn][-1]) < 0.1
+    assert np.degrees(rate.min()) < -80  # a rate, deg/s, converted to rad/s
+    assert np.sqrt(np.mean((ys - psi)[turn] ** 2)) < 0.1
+    assert np.sqrt(np.mean((f.setpoint[:, 3] - psi)[turn] ** 2)) > 1.0
+    # the one constant: the median heading offset over the flying rows
+    m = f.flying_mask
+    assert np.median((ys - psi)[m]) == pytest.approx(0.0, abs=1e-12)

@@ -12,7 +12,10 @@ The file is the data set's CSV (``t`` and 51 signal columns, optionally gzip-com
 - ``att_stateEstimate_roll/pitch/yaw`` are degrees with the Crazyflie's legacy pitch sign (nose down
   positive): mjquad's pitch is minus it. Its quaternion is scalar-last like Vicon's; its w was logged in a
   stream of its own (``attitude_qw``), so the four components are not synchronous: it is normalised.
-- ``sp_ctrltarget_yaw`` is degrees (converted to rad); ``pid_controller_*`` are kept as logged.
+- ``sp_ctrltarget_yaw`` is the yaw-*rate* setpoint in deg/s, not the yaw angle (the firmware's stabilizer.c
+  logs setpoint.attitudeRate.yaw under ``ctrltarget.yaw``; on ``B9_trefoil_medium_rep1``, which takes off
+  89 degrees from its goal heading, it reaches -89 deg/s while the vehicle turns at up to -108 deg/s):
+  converted to rad/s; :meth:`Flight.yaw_setpoint` integrates it. ``pid_controller_*`` are kept as logged.
 
 Bad files raise :class:`FlightDataError` (an InputError: commands exit 2) in one line naming the file, the
 row (1 = the first data row; line = row + 1) and the column: a missing or unreadable file, no header, a

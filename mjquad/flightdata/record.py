@@ -50,7 +50,9 @@ class Flight:
       (unit, sign-continuous); ``omega`` (N, 3) body angular velocity, rad/s; ``X`` (N, 12) mjquad state;
     - ``imu_acc`` (N, 3) specific force in the body frame, m/s^2; ``imu_gyro`` (N, 3) rad/s, body frame;
     - ``pwm`` (N, 4) motor commands M1..M4 in [0, 65535]; ``vbat`` (N,) battery voltage, V;
-    - ``setpoint`` (N, 4) position setpoint x, y, z in m and yaw in rad;
+    - ``setpoint`` (N, 4) position setpoint x, y, z in m and, in column 3, the yaw-*rate* setpoint in rad/s
+      (the log's ``ctrltarget.yaw`` is the firmware's setpoint.attitudeRate.yaw: the yaw angle setpoint is
+      not logged; :meth:`yaw_setpoint` reconstructs it);
     - ``est_pos``, ``est_vel`` (N, 3), ``est_acc`` (N, 3) m/s^2, ``est_quat`` (N, 4) [w, x, y, z]: the
       onboard estimator's (``est_euler`` (N, 3) its roll, pitch, yaw in rad, mjquad's sign convention);
     - ``pid`` (N, 4): the PID controller's roll, pitch, yaw outputs and thrust command, as logged;
@@ -118,6 +120,24 @@ class Flight:
         if stream not in self.fresh:
             raise InputError(f"unknown stream {stream!r}; expected one of {', '.join(self.fresh)}")
         return self.t[self.fresh[stream]]
+
+    def yaw_setpoint(self) -> np.ndarray:
+        """(N,) rad: the yaw angle setpoint, reconstructed from the logged yaw-rate setpoint
+        (``setpoint[:, 3]``). The rate is integrated over its fresh samples (trapezoidal; rows between them
+        interpolated), and the one constant the log cannot give is the median, over the flying rows (all rows
+        when there are none), of the motion capture's unwrapped yaw minus that integral: the heading the
+        vehicle held while it tracked the setpoint."""
+        from mjquad.vehicle import state
+        fresh = np.asarray(self.fresh["setpoint"], dtype=bool)
+        ts, rate = self.t[fresh], np.asarray(self.setpoint, dtype=float)[fresh, 3]
+        if len(ts) >= 2:
+            integral = np.interp(self.t, ts, np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1])
+                                                                            * np.diff(ts))]))
+        else:
+            integral = np.zeros(self.n)
+        rows = self.flying_mask if self.segments else np.ones(self.n, bool)
+        offset = np.median(np.unwrap(self.X[:, state.PSI])[rows] - integral[rows])
+        return integral + offset
 
     def staleness(self, stream: str) -> np.ndarray:
         """(N,) s: how old the last new sample of ``stream`` is at each row (0 on a fresh row)."""

@@ -5,9 +5,12 @@ state and with the logged battery voltage, compared with the real flight.
     results = closed_loop([load_nanobench(p) for p in paths], "assets/crazyflie21.xml")
     results[0].tracking_rms_sim_m, results[0].tracking_rms_real_m, results[0].ratio
 
-What is flown, per flight (:class:`mjquad.flightdata.Flight`), over its longest flying segment [t0, t1]:
+What is flown, per flight (:class:`mjquad.flightdata.Flight`), over its longest flying segment [t0, t1]
+from the end of its take-off (t0: the segment's first motion-capture sample at which the vehicle is still,
+speed below 0.1 m/s and body rate below 0.3 rad/s; the segment's start if it never is):
 
-- the reference: the logged position setpoint and yaw (``Flight.setpoint``), held from each fresh sample
+- the reference: the logged position setpoint (``Flight.setpoint``) and the yaw setpoint reconstructed from
+  the logged yaw rate (``Flight.yaw_setpoint``), held from each fresh sample
   (the commander's setpoints are steps), with velocity and acceleration from central differences over
   +-5 samples (about +-50 ms; only cf-mellinger and mjquad's own controllers use them: the PID takes none
   in absolute position mode);
@@ -123,10 +126,26 @@ def _slope(y: np.ndarray, t: np.ndarray, k: int = 5) -> np.ndarray:
     return (y[hi] - y[lo]) / (t[hi] - t[lo])[:, None]
 
 
-def _longest_segment(flight):
+#: still enough to start from: speed (m/s) and body rate (rad/s) below these (the end of the take-off)
+STILL_SPEED, STILL_RATE = 0.1, 0.3
+
+
+def _flown_segment(flight):
+    """The flight's longest flying segment from its first motion-capture sample at which the vehicle is
+    still (STILL_SPEED, STILL_RATE; the segment's start when it never is): every segment begins in the
+    take-off's climb (about 1 m/s on the shared flights), which the pre-roll's held setpoint would turn
+    into a command to stop (cf-mellinger then asks for a thrust <= 0, and the firmware cuts the motors and
+    clears its integrals)."""
+    from mjquad.flightdata import Segment
     if not flight.segments:
         raise InputError(f"closed_loop: {flight.name} has no flying segment to fly")
-    return max(flight.segments, key=lambda s: s.duration)
+    seg = max(flight.segments, key=lambda s: s.duration)
+    rows = np.arange(seg.start, seg.stop)
+    still = (np.asarray(flight.fresh["vicon"], bool)[rows]
+             & (np.linalg.norm(flight.vel[rows], axis=1) < STILL_SPEED)
+             & (np.linalg.norm(flight.omega[rows], axis=1) < STILL_RATE))
+    start = int(rows[np.argmax(still)]) if still.any() and rows[np.argmax(still)] < seg.stop - 2 else seg.start
+    return Segment(start, seg.stop, float(flight.t[start]), seg.t1)
 
 
 class _Reference:
@@ -139,7 +158,7 @@ class _Reference:
         self.ts, sp = ts[keep], np.asarray(flight.setpoint, dtype=float)[fresh][keep]
         if len(self.ts) < 3:
             raise InputError(f"closed_loop: {flight.name} logs fewer than 3 setpoints in [{t0:g}, {t1:g}] s")
-        sp[:, 3] = np.unwrap(sp[:, 3])
+        sp[:, 3] = flight.yaw_setpoint()[fresh][keep]          # the log's column 3 is the yaw *rate*
         self.sp = sp
         self.vel = _slope(sp, self.ts)
         self.acc = _slope(self.vel, self.ts)
@@ -197,7 +216,7 @@ def closed_loop(flights, model, *, pre_roll: float = 3.0, control_rate: float = 
     for name in dict.fromkeys(names):
         idx = [i for i, n in enumerate(names) if n == name]
         group = [flights[i] for i in idx]
-        segs = [_longest_segment(f) for f in group]
+        segs = [_flown_segment(f) for f in group]
         refs = [_Reference(f, s.t0, s.t1, pre_roll) for f, s in zip(group, segs)]
         duration = pre_roll + max(s.duration for s in segs) + 2.0 / control_rate     # the last sample too
         X0 = np.array([f.X[s.start] for f, s in zip(group, segs)])
