@@ -66,3 +66,39 @@ def test_lqr_without_a_file_designs_on_the_analytic_model_of_its_params(ideal):
         given.reset(1, dt=dt)
         _same(bare, given)
         assert bare.design.source == "analytic"
+
+
+IDENTIFIED = "assets/crazyflie21.xml"       # its four motors have MuJoCo's actuator delay (4 ms)
+
+
+def _delay_free_copy(tmp_path):
+    """The identified model's file with the actuators' delay attributes deleted from its text."""
+    import re
+    from pathlib import Path
+    text = Path(IDENTIFIED).read_text()
+    stripped = re.sub(r'\s(delay|nsample|interp)="[^"]*"', "", text)
+    assert stripped != text and 'delay="' not in stripped
+    path = tmp_path / "crazyflie21_no_delay.xml"
+    path.write_text(stripped)
+    return path
+
+
+@pytest.mark.parametrize("ideal", [False, True])
+def test_lqr_on_a_model_with_actuator_delay_designs_on_the_same_model_without_it(tmp_path, ideal):
+    """mjd_transitionFD refuses a model with actuator delays: MujocoPlant.linearize says so in one InputError;
+    LQR (no plant given) designs on the model without the delay -- bit for bit the design on the file with
+    the delay attributes deleted -- and holds the hover on the delayed model."""
+    from mjquad import InputError, get_scenario, simulate
+    plant = MujocoPlant(IDENTIFIED, ideal=ideal)
+    assert np.all(plant.model.actuator_delay > 0)
+    with pytest.raises(InputError, match="delay"):
+        plant.linearize()
+    no_delay = MujocoPlant(_delay_free_copy(tmp_path), ideal=ideal)
+    a = LQRController(plant.params, ideal=ideal)
+    b = LQRController(no_delay.params, ideal=ideal, plant=no_delay)
+    same = [np.array_equal(a.K, b.K), np.array_equal(a.K_attitude, b.K_attitude),
+                   np.array_equal(a.design.Ad, b.design.Ad), np.array_equal(a.design.Bd, b.design.Bd)]
+    assert all(same), same
+    log = simulate(plant, a, get_scenario("hover"), duration=2.0)
+    z = np.asarray(log.state).reshape(-1, 12)[:, 6]
+    assert log.status == "ok" and np.all(np.abs(z - 1.0) < 0.05), (log.status, z.min(), z.max())

@@ -10,7 +10,9 @@ Q = diag(1 / dx_max^2) with dx_max = :data:`DEFAULT_STATE_SCALE`, and R = A^-T d
 rotor command moving by rho = 30 % of its hover value costs as much as a state at its scale (a body wrench's
 moment actuators, which hover at 0: 30 % of half their ctrlrange, ``QuadParams.command_scale``). On a model
 with MuJoCo's RK4 integrator, which mjd_transitionFD refuses, the design uses the analytic model of the same
-parameters (``AnalyticPlant.linearize``, the exact §2.3 model that RK4 integrates). With the
+parameters (``AnalyticPlant.linearize``, the exact §2.3 model that RK4 integrates); on a model whose actuators
+have a delay (MuJoCo's ``delay``, which mjd_transitionFD refuses too), the same model without it (the dead
+time is not in the design: :func:`mjquad.vehicle.hover_model.without_delays`). With the
 position loop off (the paper's attitude steps) a second gain is designed on the same model without x, x', y,
 y' (hover is translation invariant, so that is an exact subsystem).
 

@@ -6,7 +6,9 @@ with ``timestep`` (s) and ``linearize(X0=None, U0=None, *, dt=None)`` that gives
 :class:`~mjquad.vehicle.linearize.Linearization`, bit for bit, as ``MujocoPlant(params.source,
 ideal=ideal).linearize`` (tests) -- or, on a model with MuJoCo's RK4 integrator (which mjd_transitionFD
 refuses), as ``AnalyticPlant(params, ideal=ideal, timestep=<the file's step>).linearize``, the exact §2.3
-model that RK4 integrates. Without a file it returns None (the caller linearises the analytic model of
+model that RK4 integrates. On a model whose actuators have a delay (MuJoCo's ``delay``, e.g. the identified
+assets/crazyflie21.xml) it linearises the same model without the delay (:func:`without_delays`: the dead
+time is left out of the design). Without a file it returns None (the caller linearises the analytic model of
 params over its own period: :func:`analytic_model`).
 """
 from __future__ import annotations
@@ -91,4 +93,17 @@ def design_model(params: QuadParams, *, ideal: bool) -> MujocoModel | AnalyticMo
     ideal = bool(ideal) or file_params.motor_tau == 0.0
     if model.opt.integrator == RK4:
         return analytic_model(params, ideal=ideal, timestep=float(model.opt.timestep))
+    if np.any(model.actuator_delay > 0):
+        model = without_delays(path)
     return MujocoModel(model, path, file_params, ideal)
+
+
+def without_delays(path) -> mujoco.MjModel:
+    """The MJCF file's model with its actuators' delays removed (delay 0, no history buffer): what a design
+    linearises, since a delay is a dead time that no finite state of the hover linearisation holds and
+    mjd_transitionFD refuses a model with one. Everything else is the file's."""
+    spec = mujoco.MjSpec.from_file(str(path))
+    for actuator in spec.actuators:
+        actuator.delay = 0.0
+        actuator.nsample = 0
+    return spec.compile()

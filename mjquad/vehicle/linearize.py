@@ -204,6 +204,11 @@ def mujoco(plant, X0=None, U0=None, *, dt: float | None = None, eps: float = 1e-
         raise InputError(f"{plant.model_path}: MuJoCo cannot linearise a model with the RK4 integrator "
                          "(mjd_transitionFD refuses it); linearise AnalyticPlant(params), the exact model RK4 "
                          "integrates, or build the plant with another integrator")
+    if np.any(m.actuator_delay > 0):
+        raise InputError(f"{plant.model_path}: MuJoCo cannot linearise a model whose actuators have a delay "
+                         f"({', '.join(f'{x:g}' for x in np.unique(m.actuator_delay))} s; mjd_transitionFD "
+                         "refuses it, and a dead time is no finite state): linearise the model without it, "
+                         "mjquad.vehicle.hover_model.without_delays(path), and account for the delay apart")
     d = mj.MjData(m)
     nv, na = m.nv, m.na
     q0, v0 = _mj_coords(plant, X0)
