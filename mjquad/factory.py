@@ -25,10 +25,11 @@ from __future__ import annotations
 import dataclasses
 import inspect
 from pathlib import Path
+from typing import cast
 
 from mjquad import DEFAULT_MODEL
 from mjquad.controllers import AIRFRAME_CONTROLLERS, CONTROLLERS
-from mjquad.controllers.contract import check_controller, default_substeps, raised
+from mjquad.controllers.contract import Controller, check_controller, default_substeps, raised
 from mjquad.errors import InputError
 from mjquad.registry import USER_FAILURES, load_object  # noqa: F401  (re-exported)
 
@@ -128,7 +129,7 @@ def is_builtin(name: str) -> bool:
 
 
 def make_controller(name: str, params, *, gains=None, position_gains=None, scheduler=None,
-                    mapped: bool = False, **options):
+                    mapped: bool = False, **options) -> Controller:
     """A controller by registry name or 'module:Class', for the vehicle params.
 
     For the built-ins: gains (8,) or (N, 8) in the controller's own form, or back-stepping gains with
@@ -177,4 +178,4 @@ def make_controller(name: str, params, *, gains=None, position_gains=None, sched
     except USER_FAILURES as exc:    # the constructor failed: one line naming it, where, and why
         raise raised(name, f"{what}.__init__" if isinstance(entry, type) else what, exc) from exc
     check_controller(ctrl)
-    return ctrl
+    return cast(Controller, ctrl)       # check_controller has checked its members at run time

@@ -124,6 +124,26 @@ def test_a_registered_user_controller_flies_through_fly_py(tmp_path, user_module
         mjquad.CONTROLLERS.unregister("test-hover-pd")
 
 
+def test_a_user_controller_registered_over_a_built_in_name_flies_with_its_own_summary(tmp_path, user_module,
+                                                                                       capsys):
+    """A user's class registered in place of integral-backstepping (replace=True) is the user's controller:
+    it flies, and the summary records no integral gains (the built-in's) instead of failing on them."""
+    import importlib
+    cls = importlib.import_module(user_module).HoverPD
+    builtin = mjquad.CONTROLLERS["integral-backstepping"]
+    mjquad.register_controller("integral-backstepping", cls, replace=True)
+    try:
+        code = fly_main(["--controller", "integral-backstepping", "--scenario", "hover", "--duration", "0.5",
+                         "--no-video", "--out", str(tmp_path / "o")])
+        assert code == 0, capsys.readouterr().err
+        s = json.loads((tmp_path / "o" / "summary.json").read_text())
+        assert s["status"] == "ok" and s["path"] == "contract"
+        assert s["config"]["integral_gains"] is None and s["config"]["position_gains"] is None
+    finally:
+        mjquad.register_controller("integral-backstepping", builtin, replace=True)
+    assert mjquad.CONTROLLERS["integral-backstepping"] is builtin
+
+
 def test_tuner_registry_feeds_fly(tmp_path, capsys):
     seen = []
 

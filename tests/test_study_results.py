@@ -268,3 +268,34 @@ def test_fly_from_results_refuses_bad_input_in_one_line(tmp_path, capsys, args, 
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and words in err, err
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("fields, cell", [(("k_robust",), "helix/nominal/robust"),
+                                          (("k_ibs", "integral_ibs"), "helix/nominal/fuzzy-ibs-robust")])
+def test_fly_from_results_refuses_a_tuner_whose_gains_the_results_lack(tmp_path, capsys, fields, cell):
+    """A results.json whose cell keeps a robust tuner while its meta.config has no such gains (None) is bad
+    input: exit 2 and one line naming the missing gains, not a traceback."""
+    from mjquad.apps.fly import main
+    res = copy.deepcopy(SENSED)
+    for field in fields:
+        res["meta"]["config"][field] = None
+    path = tmp_path / "results.json"
+    path.write_text(json.dumps(res))
+    code = main(["--from-results", str(path), "--cell", cell, "--run", "0", "--no-video",
+                 "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1, err
+    assert "the study has no" in err and "gains" in err, err
+    assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("which", ["robust", "ibs-robust"])
+def test_a_study_without_robust_gains_says_so_when_asked_for_them(which):
+    from mjquad.errors import InputError
+    from mjquad.study.study import StudyConfig
+    cfg = StudyConfig(k=(1.0,) * 8)
+    with pytest.raises(InputError, match=f"the study has no {which} gains"):
+        cfg.gains(which)
+    if which == "ibs-robust":
+        with pytest.raises(InputError, match="the study has no ibs-robust gains"):
+            cfg.integral_gains(which)

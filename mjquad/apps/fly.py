@@ -19,6 +19,7 @@ import math
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -27,6 +28,8 @@ from mjquad.apps import sensing_options
 from mjquad.apps.cli import ArgumentParser, path_arg, raise_if_signalled, run_command
 from mjquad.apps.sensing_options import SensingOptions
 from mjquad.controllers import CONTROLLERS
+from mjquad.controllers.base import CompiledController
+from mjquad.controllers.contract import Controller
 from mjquad.controllers.gains import (
     DEFAULT_POSITION,
     iofl_from_backstepping,
@@ -46,12 +49,16 @@ from mjquad.plant import MujocoPlant
 from mjquad.plant import conditions as flight_conditions
 from mjquad.plant.conditions import FlightConditions
 from mjquad.plant.perturbations import Disturbance, Perturber
-from mjquad.references import DEFAULT_SCENARIO, get_scenario, scenario_names
+from mjquad.references import DEFAULT_SCENARIO, Scenario, get_scenario, scenario_names
 from mjquad.sim import FlightLog, simulate
 from mjquad.tuning.tuners import TUNERS, tuned_gains
 from mjquad.vehicle import state as S
 from mjquad.vehicle.snapshot import ModelRecord
 from mjquad.viz.options import check_frame
+
+if TYPE_CHECKING:
+    from mjquad.sim.sensing import Sensing
+    from mjquad.study.rerun import StoredFlight
 
 MAX_DURATION = 3600.0
 
@@ -142,8 +149,8 @@ def config_from_args(argv=None) -> FlightConfig:
 @dataclasses.dataclass
 class Built:
     plant: MujocoPlant
-    controller: object
-    scenario: object
+    controller: Controller
+    scenario: Scenario
     duration: float
     control_rate: float
     gains_source: str
@@ -151,13 +158,13 @@ class Built:
     gains_file: str | None = None
     disturbance: Disturbance | None = None
     model_record: ModelRecord | None = None     # the MJCF as flight.npz records it (render.py draws it)
-    stored: object = None                       # --from-results: the study.rerun.StoredFlight flown again
-    sensing: object = None                      # mjquad.sim.sensing.Sensing, or None
+    stored: StoredFlight | None = None          # --from-results: the stored flight flown again
+    sensing: Sensing | None = None              # the flight's sensing and estimator, or None
 
 
-def build_stored(cfg: FlightConfig) -> Built:
-    """--from-results: the stored flight's plant, controller, scenario and draw (mjquad.study.rerun). Options
-    the stored run fixes are refused (InputError), as are --cell and --run without --from-results."""
+def build_stored(cfg: FlightConfig, results: str) -> Built:
+    """--from-results (results: its path): the stored flight's plant, controller, scenario and draw
+    (mjquad.study.rerun). Options the stored run fixes are refused (InputError)."""
     from mjquad.study import rerun
     fixed = [opt for opt, f in STORED_FIXES if getattr(cfg, f) != getattr(FlightConfig, f)]
     if not cfg.conditions.nominal:
@@ -172,13 +179,13 @@ def build_stored(cfg: FlightConfig) -> Built:
     check_frame(cfg.width, cfg.height, cfg.fps)
     if not cfg.no_video:
         _check_video(cfg)
-    sf = rerun.stored_flight(rerun.load_results(cfg.from_results), cfg.cell, cfg.run, cfg.scenario)
+    sf = rerun.stored_flight(rerun.load_results(results), cfg.cell, cfg.run, cfg.scenario)
     plant, rate = sf.plant()
     Perturber(plant).apply([sf.perturbation])
     controller = sf.controller(plant.params)
     gains = getattr(controller, "gains", None)
     return Built(plant, controller, get_scenario(sf.scenario), sf.duration, float(rate),
-                 f"run {sf.run} of {sf.cell} in {cfg.from_results}", [] if gains is None else np.asarray(gains).tolist(),
+                 f"run {sf.run} of {sf.cell} in {results}", [] if gains is None else np.asarray(gains).tolist(),
                  None, sf.disturbance, ModelRecord.of(plant.model_path), sf, sensing=sf.sensing())
 
 
@@ -196,7 +203,7 @@ def _check_video(cfg: FlightConfig) -> None:
 def build(cfg: FlightConfig) -> Built:
     """Validate the configuration and build plant, controller and scenario. Raises InputError."""
     if cfg.from_results is not None:
-        return build_stored(cfg)
+        return build_stored(cfg, cfg.from_results)
     if cfg.cell is not None or cfg.run is not None:
         raise InputError("--cell and --run name a stored run: they need --from-results RESULTS.json")
     if not known_controller(cfg.controller):
@@ -224,6 +231,7 @@ def build(cfg: FlightConfig) -> Built:
     cfg.sensing.check(cfg.conditions)
     spec = PlantSpec("mujoco", model=cfg.model, ideal=cfg.ideal)
     plant = make_plant(spec, sensors=cfg.sensing.sensor_model())
+    assert isinstance(plant, MujocoPlant)          # the spec's kind is "mujoco"
     params = plant.params
     record = ModelRecord.of(plant.model_path)     # now: the file may change or move while the vehicle flies
     rate = default_control_rate(plant, cfg.ideal, cfg.control_rate)
@@ -258,10 +266,12 @@ def build(cfg: FlightConfig) -> Built:
                              f"it with --controller integral-backstepping, or use a file without them to fly "
                              f"its k1..k8 with {cfg.controller}")
         # a gains file of integral back-stepping (tune.py --controller integral-backstepping) has its ki too
-        extra = ({"integral_gains": tuning.integral}
-                 if cfg.controller == "integral-backstepping" and tuning.integral is not None else {})
+        extra: dict[str, Any] = ({"integral_gains": tuning.integral}
+                                 if cfg.controller == "integral-backstepping" and tuning.integral is not None
+                                 else {})
         controller = make_controller(cfg.controller, params, gains=k, position_gains=pos, scheduler=scheduler,
                                      **extra)
+    assert isinstance(controller, CompiledController)     # is_builtin: a compiled built-in
     return Built(plant, controller, scenario, duration, float(rate), tuning.source,
                  np.asarray(controller.gains).tolist(), gains_file, disturbance, record, sensing=sensing)
 
@@ -274,12 +284,13 @@ def summarize(cfg: FlightConfig, b: Built, log: FlightLog) -> dict:
     conf["sensing"] = {**cfg.sensing.describe(), "sensor_model": (None if b.plant.sensors is None
                                                                    else b.plant.sensors.describe())}
     conf["conditions"]["delay_steps"] = 0 if b.disturbance is None else b.disturbance.delay_steps
+    position_gains = getattr(b.controller, "position_gains", None)     # a user's controller may have none
     conf.update(model=str(b.plant.model_path), control_rate_hz=b.control_rate, physics_dt_s=b.plant.timestep,
                 base_gains=b.base_gains, gains_source=b.gains_source,
-                position_gains=(np.asarray(b.controller.position_gains).tolist()
-                                if hasattr(b.controller, "position_gains") else None),
+                position_gains=(None if position_gains is None else np.asarray(position_gains).tolist()),
                 integral_gains=(np.asarray(b.controller.integral_gains, dtype=float).tolist()
-                                if cfg.controller == "integral-backstepping" else None),
+                                if cfg.controller == "integral-backstepping"
+                                and isinstance(b.controller, CompiledController) else None),
                 params=dataclasses.asdict(b.plant.params), version=__version__)
     summary_prov = provenance(model=b.plant.model_path, gains=b.gains_file, seed=cfg.seed,
                               command=command_line("fly.py", list(cfg.argv)))
@@ -364,11 +375,13 @@ def stage_outputs(outputs: OutputSet, out: Path, summary: dict, log: FlightLog, 
     """Stage flight.npz (with the model record, when given) and tracking.png in out (summary.json comes
     last, see run)."""
     from mjquad.viz import plots
-    record = {} if model is None else model.to_arrays()
+    # typed dict[str, Any]: savez_compressed takes the arrays as keywords beside its own allow_pickle
+    record: dict[str, Any] = {} if model is None else model.to_arrays()
 
     def save_npz(p):
         with open(p, "wb") as f:
-            np.savez_compressed(f, **log.to_arrays(), **record)
+            arrays: dict[str, Any] = log.to_arrays()
+            np.savez_compressed(f, **arrays, **record)
     outputs.stage(out / "flight.npz", save_npz)
     outputs.stage(out / "tracking.png",
                   lambda p: plots.save(plots.tracking_figure(log, title=title, omega_max=omega_max), p))
@@ -395,6 +408,7 @@ def _stored_report(cfg: FlightConfig, b: Built, log: FlightLog, stdout) -> dict:
     """summary.json's "from_results" (the stored flight and its comparison), and its line on stdout."""
     from mjquad.io import sha256
     sf = b.stored
+    assert sf is not None       # run calls this for a stored flight only
     cmp = sf.compare(log, b.plant.params.hover_speed, b.plant.timestep)
     env = "; ".join(cmp["environment"])
     if cmp["same"]:

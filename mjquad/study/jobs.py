@@ -30,10 +30,13 @@ import dataclasses
 import functools
 import threading
 import time
+from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
 from mjquad import factory
+from mjquad.controllers.contract import Controller
 from mjquad.controllers.gains import iofl_from_backstepping
 from mjquad.errors import InputError
 from mjquad.plant import Perturbation
@@ -143,7 +146,7 @@ def _scheduler():
     return FuzzyGainScheduler()
 
 
-def make_controller(method: str, params, gains: np.ndarray, position, integral=None) -> object:
+def make_controller(method: str, params, gains: npt.ArrayLike, position, integral=None) -> Controller:
     """The controller of ``method`` (module docstring) with base gains (8,) or one row per vehicle (N, 8)
     (and integral gains (6,) for the integral methods, None: the defaults), through the one factory
     (:func:`mjquad.factory.make_controller`)."""
@@ -155,7 +158,7 @@ def make_controller(method: str, params, gains: np.ndarray, position, integral=N
         return factory.make_controller("backstepping", params, gains=gains, position_gains=position,
                                        scheduler=_scheduler() if method == "fuzzy" else None)
     if method in ("ibs", "fuzzy-ibs"):
-        extra = {} if integral is None else {"integral_gains": np.asarray(integral, dtype=float)}
+        extra: dict[str, Any] = {} if integral is None else {"integral_gains": np.asarray(integral, dtype=float)}
         return factory.make_controller("integral-backstepping", params, gains=gains, position_gains=position,
                                        scheduler=_scheduler() if method == "fuzzy-ibs" else None, **extra)
     if method in GAINLESS:
@@ -224,7 +227,7 @@ def run_job(job: FlightJob) -> JobResult:
     t0 = time.perf_counter()
     V = list(job.vehicles)
     chunk = max(1, min(int(job.chunk), len(V)))
-    plant, rate, perturber = _cached_plant(job.plant, chunk, job.model, job.sensing and job.sensing[0])
+    plant, rate, perturber = _cached_plant(job.plant, chunk, job.model, None if job.sensing is None else job.sensing[0])
     hover = plant.params.hover_speed
     summaries, logs = [], [] if job.keep_logs else None
     for start in range(0, len(V), chunk):

@@ -29,12 +29,19 @@ from __future__ import annotations
 import dataclasses
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from mjquad.controllers.contract import Controller
 from mjquad.errors import InputError
+from mjquad.plant import MujocoPlant
+from mjquad.plant.perturbations import Disturbance, Perturbation
 from mjquad.study import jobs, robust
 from mjquad.study.study import TUNERS, StudyConfig
+
+if TYPE_CHECKING:
+    from mjquad.sim.sensing import Sensing
 
 #: The relative agreement of a sensed flight's score re-flown in another environment (module doc; 4.4 times
 #: the largest move measured, 4.5e-3).
@@ -69,11 +76,11 @@ class StoredFlight:
     provenance: dict | None = None
 
     @property
-    def perturbation(self):
+    def perturbation(self) -> Perturbation | None:
         return robust.run_of(self.draw).perturbation
 
     @property
-    def disturbance(self):
+    def disturbance(self) -> Disturbance | None:
         return robust.run_of(self.draw).disturbances[self.flight]
 
     @property
@@ -81,7 +88,7 @@ class StoredFlight:
         """(sensor model, estimator, the job's noise seed) of the sensing condition, else None."""
         return robust.condition_sensing(self.condition, self.seed)
 
-    def sensing(self):
+    def sensing(self) -> Sensing | None:
         """The flight's mjquad.sim.sensing.Sensing (None off the sensing condition): vehicle v = run x flights
         + flight of the study's job, its noise seed :func:`mjquad.study.jobs.sensing_seed`."""
         spec = self.sensing_spec
@@ -91,13 +98,15 @@ class StoredFlight:
         v = self.run * len(robust.SETS[self.set]) + self.flight
         return Sensing(spec[1], seed=jobs.sensing_seed(spec[2], v))
 
-    def plant(self):
+    def plant(self) -> tuple[MujocoPlant, float]:
         """(plant, control rate Hz): the study's default plant of the results' model, one vehicle (with the
         sensing condition's sensors)."""
         spec = self.sensing_spec
-        return jobs.make_plant("default", 1, self.model, None if spec is None else spec[0])
+        plant, rate = jobs.make_plant("default", 1, self.model, None if spec is None else spec[0])
+        assert isinstance(plant, MujocoPlant)       # the "default" preset is a MuJoCo plant
+        return plant, rate
 
-    def controller(self, params):
+    def controller(self, params) -> Controller:
         """The controller the study flew this tuner with (one vehicle)."""
         return jobs.make_controller(self.method, params, np.array([self.gains]), self.position, self.integral)
 
@@ -120,7 +129,8 @@ class StoredFlight:
             bound = SENSED_ELSEWHERE * abs(was)
         else:
             bound = float(flight_bound(was, round(self.duration / timestep)))
-        agrees = same or bool(env and bound is not None and abs(score - was) <= bound)
+        agrees = same or bool(env and bound is not None and score is not None and was is not None
+                              and abs(score - was) <= bound)
         return {"stored": self.stored, "reflown": {"flight_score": score, "status": s["status"]}, "same": same,
                 "environment": env, "bound": bound, "agrees": agrees}
 
@@ -162,12 +172,12 @@ def stored_flight(res: dict, cell: str, run: int, scenario: str | None = None) -
     flights = robust.SETS[sset]
     if scenario is None and len(flights) == 1:
         scenario = flights[0]
-    if scenario not in flights:
+    if scenario is None or scenario not in flights:
         raise InputError(f"--scenario must name the flight of the run: one of {', '.join(flights)} for the {sset} "
                          f"set, got {scenario!r}")
     m = res["meta"]
-    cfg = StudyConfig(k=tuple(m["gains"]["k"]), position=tuple(m["gains"]["position"]),
-                      **{k: (tuple(v) if isinstance(v, list) else v) for k, v in m["config"].items()})
+    config: dict[str, Any] = {k: (tuple(v) if isinstance(v, list) else v) for k, v in m["config"].items()}
+    cfg = StudyConfig(k=tuple(m["gains"]["k"]), position=tuple(m["gains"]["position"]), **config)
     method, which = TUNERS[tuner]
     t = c["tuners"][tuner]
     f = flights.index(scenario)

@@ -81,7 +81,8 @@ class StudyConfig:
         if self.k_robust is not None and len(self.k_robust) != 8:
             raise InputError("the robust gains need 8 numbers k")
         if (self.k_ibs is None) != (self.integral_ibs is None) or (
-                self.k_ibs is not None and (len(self.k_ibs) != 8 or len(self.integral_ibs) != 6)):
+                self.k_ibs is not None and self.integral_ibs is not None
+                and (len(self.k_ibs) != 8 or len(self.integral_ibs) != 6)):
             raise InputError("the robust integral gains need 8 numbers k and 6 integral gains")
         if len(self.k) != 8 or len(self.position) != 4:
             raise InputError("the study needs 8 gains k and 4 position gains")
@@ -100,15 +101,17 @@ class StudyConfig:
                              "tune it with tune.py (without --robust), cross-check it with crosscheck.py")
 
     def gains(self, which: str) -> tuple:
+        """The back-stepping gains k (8,) of the base gains ``which`` (STEP_METHODS, TUNERS); InputError for
+        robust gains the study was not given."""
         if which == "robust":
-            return tuple(self.k_robust)
+            return tuple(_given(self.k_robust, which, "k_robust"))
         if which == "ibs-robust":
-            return tuple(self.k_ibs)
+            return tuple(_given(self.k_ibs, which, "k_ibs"))
         return tuple(self.k) if which == "ga" else tuple(DEFAULT_BACKSTEPPING)
 
     def integral_gains(self, which: str) -> tuple | None:
         """The integral gains (6,) of the base gains ``which`` (None: the controller's defaults)."""
-        return tuple(self.integral_ibs) if which == "ibs-robust" else None
+        return tuple(_given(self.integral_ibs, which, "integral_ibs")) if which == "ibs-robust" else None
 
     def position_gains(self, which: str) -> tuple:
         if which == "robust":
@@ -120,6 +123,13 @@ class StudyConfig:
         without the robust integral ones when k_ibs is None."""
         have = {"robust": self.k_robust is not None, "ibs-robust": self.k_ibs is not None}
         return tuple(t for t, (_, which) in TUNERS.items() if have.get(which, True))
+
+
+def _given(gains: tuple | None, which: str, field: str) -> tuple:
+    """gains, or an InputError naming them when the study was not given them (None)."""
+    if gains is None:
+        raise InputError(f"the study has no {which} gains (its config's {field} is None)")
+    return gains
 
 
 # ------------------------------------------------------------------------------------------------- plans
