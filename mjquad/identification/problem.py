@@ -63,7 +63,7 @@ GRAVITY = 9.81
 def vicon_acceleration(t: np.ndarray, vel: np.ndarray) -> np.ndarray:
     """(N, 3) m/s^2 world: the Savitzky-Golay derivative of the logged velocity (N, 3) at rows t (N,)."""
     dt = float(np.median(np.diff(t)))
-    return savgol_filter(vel, SAVGOL_WINDOW, SAVGOL_ORDER, deriv=1, delta=dt, axis=0)
+    return np.asarray(savgol_filter(vel, SAVGOL_WINDOW, SAVGOL_ORDER, deriv=1, delta=dt, axis=0))
 
 
 def specific_force_body(quat: np.ndarray, acc_world: np.ndarray) -> np.ndarray:
@@ -134,7 +134,7 @@ class _Problem:
         self.dt = float(model.opt.timestep)
         self.datas = [mujoco.MjData(model) for _ in range(max(1, nthread))]
         self.evaluations = 0
-        self.size = None
+        self.size: int | None = None        # the residuals' length, set by the subclass from the nominal
 
     def spec_of(self, params) -> mujoco.MjSpec:
         """The spec of a parameter set: the knobs' modifiers applied to a copy of the starting spec."""
@@ -162,6 +162,7 @@ class _Problem:
             biases.append(float(p["imu_bias_z"].value[0]) if self.imu_bias else 0.0)
         out = self._evaluate(models, biases) if models else []
         size = out[0].size if out else self.size
+        assert size is not None     # set at construction from the nominal parameters, which build (above)
         it = iter(out)
         cols = [next(it) if ok else np.full(size, INVALID) for ok in valid]
         self.evaluations += X.shape[1]

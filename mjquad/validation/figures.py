@@ -71,10 +71,11 @@ def specific_force(results: list[FlightResult], path, *, n: int = 3, model: str 
     used = [r for r in results if not r.skipped][:n]
     fig, axes = plt.subplots(max(len(used), 1), 1, figsize=(13, 2.8 * max(len(used), 1)), squeeze=False)
     for ax, r in zip(axes[:, 0], used):
-        t = r.sf_t
+        t, imu, vicon = r.sf_t, r.sf_imu, r.sf_vicon
+        assert t is not None and imu is not None and vicon is not None     # a result not skipped has them
         keep = t <= t[0] + seconds
-        ax.plot(t[keep], r.sf_imu[keep], lw=0.8, label="IMU")
-        ax.plot(t[keep], r.sf_vicon[keep], lw=0.8, label="Vicon")
+        ax.plot(t[keep], imu[keep], lw=0.8, label="IMU")
+        ax.plot(t[keep], vicon[keep], lw=0.8, label="Vicon")
         ax.plot(t[keep], r.sf_pred[model][keep], lw=1.2, label=f"{LABELS.get(model, model)} (PWM, Vbat)")
         ax.set_ylabel("body-z specific force (m/s²)")
         ax.set_title(r.name, fontsize=8)

@@ -31,6 +31,7 @@ from pathlib import Path
 
 import mujoco
 import numpy as np
+import numpy.typing as npt
 
 from mjquad import DEFAULT_MODEL
 from mjquad.errors import ModelError
@@ -250,7 +251,7 @@ class Airframe:
         s = self.patterns[AXES.index(axis)]
         return tuple(float(w) if k == 0 else math.sqrt(w * w + k * self.delta) for w, k in zip(self.base, s))
 
-    def speed_range(self) -> tuple[float, float]:
+    def speed_range(self) -> tuple[float, float] | tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
         """(low, high) per-rotor commands (channel unit) for the cases' random and step inputs: half to 1.5
         times the hover speed, the top cut at the limit (inputs inside the control range: MuJoCo clips beyond
         it, the analytic side does not). A body wrench: (4,) arrays, the middle half of each ctrlrange."""
@@ -276,6 +277,7 @@ class Airframe:
         w, top = self.base, self.params.omega_max
         swing = np.abs(self.patterns).T @ np.abs([man.roll, man.pitch, man.yaw])
         if self.params.wrench:    # each actuator within its own ctrlrange; the thrust offset on the thrust only
+            assert self.thrust is not None      # set for a body wrench
             t = np.abs(self.thrust)
             up, down = swing + max(man.thrust, 0.0) * t, swing + max(-man.thrust, 0.0) * t
             with np.errstate(divide="ignore"):

@@ -277,7 +277,8 @@ def expected_accelerations(name: str, params: QuadParams) -> tuple[np.ndarray, n
     spec = next((s for n, _, s, _ in _ACCEL_ROWS if n == name), None)
     if spec is None:
         raise KeyError(f"no acceleration case '{name}' (known: {[n for n, *_ in _ACCEL_ROWS]})")
-    return tuple(np.asarray(v, dtype=float) for v in spec.expected(params, D_SPEED, DELTA_W2))
+    lin, ang = spec.expected(params, D_SPEED, DELTA_W2)
+    return np.asarray(lin, dtype=float), np.asarray(ang, dtype=float)
 
 
 def _armature_run(ctx: Airframe) -> tuple[float, float, str]:
@@ -377,7 +378,7 @@ def _lag_run(integrator: str, ctx: Airframe) -> tuple[float, float, str]:
     detail = (f"per-step gain {gain:.7f} (exact filter {exact_gain:.7f}); deviation from the exact lag "
               f"{_maxabs(np.array(got) - exact):.3e} rad/s; tau_eff = {-plant.timestep / math.log(1 - gain) * 1e3:.3f} ms "
               f"for tau = {p.motor_tau * 1e3:.3f} ms")
-    return err, _floor(w1), detail
+    return err, _floor(float(w1)), detail      # w1 a rotor speed (needs_lag: not a body wrench's (4,) range)
 
 
 # --- open-loop trajectories (the doublets: mjquad.verify.airframe.Manoeuvre) ----------------------------
@@ -408,7 +409,7 @@ def _run(ctx: Airframe, kind: str, man: Manoeuvre, ideal: bool, integrator: str 
             om = ctx.speeds(man, k * ctx.h)
             for _ in range(sub):
                 plant.step(om)
-                if kind == "mujoco":
+                if isinstance(plant, MujocoPlant):      # kind == "mujoco"
                     touched = touched or plant.data.ncon > 0 or plant.data.nefc > 0
             X[k + 1], W[k + 1] = plant.state, plant.rotor_speeds
         return X, W, touched

@@ -48,6 +48,7 @@ def sensor_model(*, every: int = EVERY, delay_s: float = DELAY_S, noise_m: float
     the log's rate (bias stds :data:`GYRO_BIAS_STD`, :data:`ACCEL_BIAS_STD`), a position-only capture at
     capture_rate / every Hz, delay_s late, noise_m per sample."""
     cf = crazyflie_sensors()
+    assert cf.gyro is not None and cf.accelerometer is not None     # the Crazyflie preset has both
     rate = capture_rate / every
     return SensorModel(name="nanobench", gyro=dataclasses.replace(cf.gyro, rate_hz=IMU_RATE, bias_init_std=GYRO_BIAS_STD),
                        accelerometer=dataclasses.replace(cf.accelerometer, rate_hz=IMU_RATE,
@@ -124,6 +125,7 @@ def flight_estimation(flight, estimators=("ekf", "complementary"), *, every: int
     truth_e = X[:, [S.PHI, S.THETA, S.PSI]]
     truth_p = X[:, [S.X, S.Y, S.Z]]
     sm = sensor_model(every=every, delay_s=delay_s, noise_m=noise_m)
+    assert sm.mocap_position is not None        # sensor_model has a capture
     out = {"rows": int(mask.sum()),
            "capture": {"rate_hz": sm.mocap_position.rate_hz, "delay_s": delay_s, "noise_m": noise_m, "seed": seed}}
     for name in estimators:

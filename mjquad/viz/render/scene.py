@@ -141,7 +141,7 @@ def check_options(width, height, fps, quality, camera) -> Quality:
 class _Scene:
     """N vehicles in one model, a renderer, and the per-frame plan (log rows, camera, markers)."""
 
-    def __init__(self, replays: list[Replay], *, model_path=None, width=640, height=480, fps=30,
+    def __init__(self, replays: list[Replay], *, model_path=None, width=640, height=480, fps: float = 30,
                  camera="follow", quality="fast", path=True, trail=True, overlay=True):
         self.q = check_options(width, height, fps, quality, camera)
         self.replays, self.fps, self.overlay = replays, float(fps), overlay
