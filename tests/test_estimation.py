@@ -375,6 +375,26 @@ def test_bad_sensing_setups_are_input_errors():
         ErrorStateEKF(SensorModel(gyro=default_sensors().gyro, accelerometer=default_sensors().accelerometer))
 
 
+
+@pytest.mark.parametrize("started", [False, True])
+@pytest.mark.parametrize("name, lacking", [("ekf", "gyro"), ("ekf", "accelerometer"), ("complementary", "gyro")])
+def test_measurements_without_a_stream_the_estimator_reads_are_an_input_error(name, lacking, started):
+    """A vehicle's measurements hold a Samples for each of its sensors (empty when nothing arrived); a None
+    where a built-in reads the stream, on its first update or a later one, is an InputError naming the
+    estimator and the stream."""
+    est = make_estimator(name, default_sensors())
+    est.reset(1, dt=0.002)
+
+    def one(*v):
+        return Samples(np.array([0.0]), np.array(v, float).reshape(1, 1, -1))
+    fields = {"gyro": one(0, 0, 0), "accelerometer": one(0, 0, 9.81), "mocap_position": one(0, 0, 1),
+              "mocap_attitude": one(1, 0, 0, 0)}
+    if started:
+        assert np.isfinite(est.update(0.0, Measurements(0.0, **fields)).state).all()
+    fields[lacking] = None
+    with pytest.raises(InputError, match=f"estimator {name!r} needs the {lacking} samples"):
+        est.update(0.002, Measurements(0.002, **fields))
+
 # ------------------------------------------------------------ every built-in through the loop
 
 @pytest.mark.parametrize("name", list(ESTIMATORS))

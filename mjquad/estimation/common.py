@@ -5,28 +5,42 @@ from __future__ import annotations
 import numpy as np
 
 from mjquad.errors import InputError
-from mjquad.sensors.measurements import Measurements
-from mjquad.sensors.model import SensorModel
+from mjquad.sensors.measurements import Measurements, Samples
+from mjquad.sensors.model import SensorModel, SensorSpec
 from mjquad.vehicle import state as S
 
 
-def require(sensors: SensorModel, fields: tuple[str, ...], name: str) -> None:
-    """InputError naming the estimator unless sensors has every one of fields."""
-    missing = [f for f in fields if getattr(sensors, f) is None]
+def require(sensors: SensorModel, fields: tuple[str, ...], name: str) -> tuple[SensorSpec, ...]:
+    """The specs of sensors' fields, in their order; InputError naming the estimator unless sensors has every
+    one of them."""
+    specs = tuple(getattr(sensors, f) for f in fields)
+    missing = [f for f, spec in zip(fields, specs) if spec is None]
     if missing:
         raise InputError(f"estimator {name!r} needs the sensors {', '.join(fields)}; sensor model "
                          f"{sensors.name!r} lacks {', '.join(missing)}")
+    return specs
+
+
+def given(samples: Samples | None, field: str, name: str) -> Samples:
+    """samples, the measurements' stream of the sensor field; InputError naming the estimator when it is None
+    (a vehicle with the sensor is given a Samples at every step, empty when nothing arrived)."""
+    if samples is None:
+        raise InputError(f"estimator {name!r} needs the {field} samples in its measurements (a Samples, empty "
+                         f"when none arrived), got None")
+    return samples
 
 
 class ImuStream:
     """Pairs each gyro sample with the accelerometer's latest sample at or before it (zero-order hold; the
-    last one seen when none is newer). samples(meas) -> [(time s, gyro (N, 3) rad/s, accel (N, 3) m/s^2)]."""
+    last one seen when none is newer). samples(meas) -> [(time s, gyro (N, 3) rad/s, accel (N, 3) m/s^2)];
+    InputError naming the estimator (name) when meas lacks either stream."""
 
-    def __init__(self):
-        self.accel = None          # (time, (N, 3)) the accelerometer's last sample
+    def __init__(self, name: str):
+        self.name = name
+        self.accel: tuple[float, np.ndarray] | None = None          # (time, (N, 3)) the accelerometer's last sample
 
     def samples(self, meas: Measurements) -> list[tuple[float, np.ndarray, np.ndarray]]:
-        g, a = meas.gyro, meas.accelerometer
+        g, a = given(meas.gyro, "gyro", self.name), given(meas.accelerometer, "accelerometer", self.name)
         out = []
         k = 0
         for j, tj in enumerate(g.time):

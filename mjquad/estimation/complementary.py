@@ -21,7 +21,7 @@ import math
 import numpy as np
 
 from mjquad.estimation import complementary_kernel as K
-from mjquad.estimation.common import ImuStream, level, mocap_samples, require, twelve_state
+from mjquad.estimation.common import ImuStream, given, level, mocap_samples, require, twelve_state
 from mjquad.estimation.contract import Estimate
 from mjquad.sensors.measurements import Measurements
 from mjquad.sensors.model import SensorModel
@@ -41,7 +41,7 @@ class ComplementaryFilter:
     def __init__(self, sensors: SensorModel, params=None, *, k_acc: float | None = None, k_acc_i: float = 0.02,
                  accel_gate: float = 0.1, k_att: float = 5.0, k_att_i: float = 10.0,
                  position_bandwidth: float = 6.0):
-        require(sensors, ("gyro",), self.name)
+        (gyro,) = require(sensors, ("gyro",), self.name)
         self.sensors = sensors
         self.g = params.g if params is not None else 9.81
         self.gravity = np.array([0.0, 0.0, -self.g])
@@ -49,7 +49,7 @@ class ComplementaryFilter:
             k_acc = 0.0 if sensors.mocap_attitude is not None else 1.0
         self.k_acc, self.k_acc_i, self.gate = k_acc, k_acc_i, accel_gate
         self.k_att, self.k_att_i, self.w = k_att, k_att_i, position_bandwidth
-        self.imu_dt = 1.0 / sensors.gyro.rate_hz
+        self.imu_dt = 1.0 / gyro.rate_hz
         self.T_pos = 1.0 / sensors.mocap_position.rate_hz if sensors.mocap_position is not None else None
         self.T_att = 1.0 / sensors.mocap_attitude.rate_hz if sensors.mocap_attitude is not None else None
         lag = max([s.delay_s for s in (sensors.mocap_position, sensors.mocap_attitude) if s is not None] + [0.0])
@@ -59,41 +59,47 @@ class ComplementaryFilter:
         self.n = int(n_vehicles)
         self.v0 = None if initial_state is None else np.asarray(initial_state, float)[:, [S.DX, S.DY, S.DZ]]
         self.yaw0 = None if initial_state is None else np.asarray(initial_state, float)[:, S.PSI]
-        self.y = None              # (N, 16) [q, b, p, v, b_w] (mjquad.estimation.complementary_kernel)
-        self.t = None
-        self.imu = ImuStream()
-        self.held = None
-        self.past = collections.deque(maxlen=self.keep)      # (t, y) after each gyro step
+        self.y: np.ndarray | None = None      # (N, 16) [q, b, p, v, b_w] (mjquad.estimation.complementary_kernel)
+        self.t: float | None = None           # time of y, s
+        self.imu = ImuStream(self.name)
+        self.held: tuple[np.ndarray, np.ndarray] | None = None     # the last IMU sample (w, f)
+        # (t, y) after each gyro step
+        self.past: collections.deque[tuple[float, np.ndarray]] = collections.deque(maxlen=self.keep)
 
     def _start(self, meas: Measurements) -> None:
         n = self.n
         caps = mocap_samples(meas)
-        pos = next((c for c in reversed(caps) if c[1] is not None), None)
-        att = next((c for c in reversed(caps) if c[2] is not None), None)
+        pos = next((c[1] for c in reversed(caps) if c[1] is not None), None)      # the latest of each
+        att = next((c[2] for c in reversed(caps) if c[2] is not None), None)
         y = np.zeros((n, 16))
         if att is not None:
-            y[:, 0:4] = Q.normalize(att[2])
+            y[:, 0:4] = Q.normalize(att)
         elif meas.accelerometer is not None and len(meas.accelerometer):      # level from gravity
-            y[:, 0:4] = level(meas.accelerometer.latest, 0.0 if self.yaw0 is None else self.yaw0)
+            y[:, 0:4] = level(meas.accelerometer.value[:, -1], 0.0 if self.yaw0 is None else self.yaw0)
         else:
             y[:, 0] = 1.0
         if pos is not None:
-            y[:, 7:10] = pos[1]
+            y[:, 7:10] = pos
         if self.v0 is not None:
             y[:, 10:13] = self.v0
         self.y = y
-        times = [c[0] for c in caps] + ([float(meas.gyro.time[0])] if len(meas.gyro) else [])
+        gyro = given(meas.gyro, "gyro", self.name)
+        times = [c[0] for c in caps] + ([float(gyro.time[0])] if len(gyro) else [])
         self.t = min(times) if times else meas.t
         self.done = {c[0] for c in caps}          # the samples the filter started from
 
     def update(self, t: float, measurements: Measurements) -> Estimate:
         if self.y is None:
             self._start(measurements)
+        assert self.y is not None and self.t is not None       # _start set them
         caps = [c for c in mocap_samples(measurements) if c[0] not in self.done]
         self.done = set()
         has_f = measurements.accelerometer is not None
-        imu = self.imu.samples(measurements) if has_f else [
-            (float(tj), measurements.gyro.value[:, j], _NO3) for j, tj in enumerate(measurements.gyro.time)]
+        if has_f:
+            imu = self.imu.samples(measurements)
+        else:
+            gyro = given(measurements.gyro, "gyro", self.name)
+            imu = [(float(tj), gyro.value[:, j], _NO3) for j, tj in enumerate(gyro.time)]
         for tj, w, f in imu:
             end = tj + self.imu_dt
             if end <= self.t + 1e-12:
@@ -114,6 +120,7 @@ class ComplementaryFilter:
     def _apply_due(self, caps, force: bool = False):
         """Apply the capture samples taken at or before the state's time (all of them when force), each
         against the estimate kept from when it was taken; return the others."""
+        assert self.y is not None and self.t is not None       # update started the filter
         rest = []
         for ts, pos, quat in caps:
             if ts > self.t + 1e-12 and not force:
@@ -123,7 +130,7 @@ class ComplementaryFilter:
             for tk, yk in self.past:
                 if tk <= ts + 1e-12:
                     then = yk
-            y = self.y.copy()
+            y: np.ndarray = self.y.copy()       # typed: its loop makes self.y circular to the checker
             w = self.w
             K.correct(y, then, pos if pos is not None else _NO3, quat if quat is not None else _NO4,
                       pos is not None, quat is not None, min(1.0, self.k_att * (self.T_att or 0.0)),

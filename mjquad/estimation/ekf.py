@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from mjquad.estimation import ekf_kernel as K
-from mjquad.estimation.common import ImuStream, level, mocap_samples, require, twelve_state
+from mjquad.estimation.common import ImuStream, given, level, mocap_samples, require, twelve_state
 from mjquad.estimation.contract import Estimate
 from mjquad.sensors.measurements import Measurements
 from mjquad.sensors.model import SensorModel
@@ -30,7 +30,7 @@ class _Step:
 
     __slots__ = ("t", "x", "P", "w", "f", "dt")
 
-    def __init__(self, t, x, P, w, f, dt):
+    def __init__(self, t: float, x: np.ndarray, P: np.ndarray, w: np.ndarray, f: np.ndarray, dt: float):
         self.t, self.x, self.P, self.w, self.f, self.dt = t, x, P, w, f, dt
 
 
@@ -50,36 +50,35 @@ class ErrorStateEKF:
 
     def __init__(self, sensors: SensorModel, params=None, *, velocity_std: float = 0.01,
                  velocity_std0: float = 0.5, tilt_std0: float = 0.05, yaw_std0: float = 0.1):
-        require(sensors, ("gyro", "accelerometer", "mocap_position"), self.name)
+        g, a, pos = require(sensors, ("gyro", "accelerometer", "mocap_position"), self.name)
         self.sensors = sensors
-        g, a = sensors.gyro, sensors.accelerometer
         self.gravity = np.array([0.0, 0.0, -(params.g if params is not None else 9.81)])
         # continuous white-noise densities^2 (quantisation's variance spread over the sample period)
         self.q_gyro, self.q_accel = g.sample_variance / g.rate_hz, a.sample_variance / a.rate_hz
         self.q_bg, self.q_ba = g.bias_walk ** 2, a.bias_walk ** 2
         self.gyro_var = g.sample_variance
         self.imu_dt = 1.0 / g.rate_hz
-        self.r_pos = sensors.mocap_position.sample_variance
+        self.r_pos = pos.sample_variance
         att = sensors.mocap_attitude
         self.r_att = None if att is None else att.sample_variance
         self.velocity_std, self.velocity_std0 = velocity_std, velocity_std0
         self.tilt_std0, self.yaw_std0 = tilt_std0, yaw_std0
         self.bias_var = (g.bias_init_std ** 2 + 1e-12, a.bias_init_std ** 2 + 1e-12,
                          g.scale_std ** 2 + 1e-12, a.scale_std ** 2 + 1e-12)
-        caps = [c for c in (sensors.mocap_position, att) if c is not None]
+        caps = [c for c in (pos, att) if c is not None]
         self.keep_s = (max(c.delay_s for c in caps) + sensors.max_control_period_s
                        + 4.0 / min(c.rate_hz for c in caps))
 
     # -------------------------------------------------------------------------------------- contract
     def reset(self, n_vehicles: int, *, dt: float, initial_state: np.ndarray | None = None) -> None:
         self.n = int(n_vehicles)
-        self.x = None
-        self.P = None
-        self.t = None              # time of the state, s
+        self.x: np.ndarray | None = None
+        self.P: np.ndarray | None = None
+        self.t: float | None = None              # time of the state, s
         self.steps: list[_Step] = []
         self.pending: list = []
-        self.imu = ImuStream()
-        self.held = None           # the last IMU sample (w, f)
+        self.imu = ImuStream(self.name)
+        self.held: tuple[np.ndarray, np.ndarray] | None = None           # the last IMU sample (w, f)
         self.v0 = None if initial_state is None else np.asarray(initial_state, float)[:, [S.DX, S.DY, S.DZ]]
         self.yaw0 = None if initial_state is None else np.asarray(initial_state, float)[:, S.PSI]
 
@@ -87,12 +86,15 @@ class ErrorStateEKF:
         caps = mocap_samples(measurements)
         if self.x is None:
             full = [c for c in caps if c[1] is not None and (c[2] is not None or self.r_att is None)]
-            acc = measurements.accelerometer
+            acc = given(measurements.accelerometer, "accelerometer", self.name)
             if not full or (self.r_att is None and not len(acc)):
                 return Estimate(np.full((self.n, S.SIZE), np.nan))
             t0, p0, q0 = full[-1]
-            self._start(t0, p0, q0 if q0 is not None else level(acc.latest, 0.0 if self.yaw0 is None else self.yaw0))
-            caps = [c for c in caps if c[0] > self.t]
+            # without a capture attitude, the accelerometer has a sample (checked above)
+            self._start(t0, p0, q0 if q0 is not None else level(acc.value[:, -1],
+                                                                0.0 if self.yaw0 is None else self.yaw0))
+            caps = [c for c in caps if c[0] > t0]
+        assert self.t is not None                  # _start set it
         self.pending.extend(caps)
         for tj, w, f in self.imu.samples(measurements):
             end = tj + self.imu_dt
@@ -120,7 +122,8 @@ class ErrorStateEKF:
         self.P = np.broadcast_to(np.diag(diag), (n, K.NE, K.NE)).copy()
         self.t = t0
 
-    def _advance(self, w, f, dt):
+    def _advance(self, w: np.ndarray, f: np.ndarray, dt: float) -> None:
+        assert self.t is not None and self.x is not None and self.P is not None      # _start set them
         self.steps.append(_Step(self.t, self.x, self.P, w, f, dt))
         self.x, self.P = self._predict(self.x, self.P, w, f, dt)
         self.t += dt
@@ -128,20 +131,23 @@ class ErrorStateEKF:
         while len(self.steps) > 1 and self.steps[1].t < cut:
             self.steps.pop(0)
 
-    def _predict(self, x, P, w, f, dt):
+    def _predict(self, x: np.ndarray, P: np.ndarray, w: np.ndarray, f: np.ndarray,
+                 dt: float) -> tuple[np.ndarray, np.ndarray]:
         xo, Po = np.empty_like(x), np.empty_like(P)
         K.predict(x, P, w, f, dt, self.gravity, self.q_accel, self.q_gyro, self.q_bg, self.q_ba, xo, Po)
         return xo, Po
 
-    def _correct(self, x, P, pos, quat):
+    def _correct(self, x: np.ndarray, P: np.ndarray, pos: np.ndarray | None,
+                 quat: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
         xo, Po = np.empty_like(x), np.empty_like(P)
         K.correct(x, P, pos if pos is not None else _NO3, quat if quat is not None else _NO4, pos is not None,
                   quat is not None, self.r_pos, self.r_att or 0.0, xo, Po)
         return xo, Po
 
-    def _correct_due(self):
+    def _correct_due(self) -> None:
         """Apply every pending capture sample taken at or before the state's time, each at its own time: go
         back to the kept step it falls in, predict to it, correct, and predict forward again."""
+        assert self.t is not None and self.x is not None and self.P is not None      # _start set them
         due = [c for c in self.pending if c[0] <= self.t + 1e-12]
         if not due:
             return
@@ -164,6 +170,7 @@ class ErrorStateEKF:
                     self._advance(w, f, dt)
 
     def _output(self, t: float) -> Estimate:
+        assert self.t is not None and self.x is not None and self.P is not None      # _start set them
         x, P = self.x, self.P
         if self.held is None:           # no IMU sample yet: at rest
             omega = np.zeros((self.n, 3))
