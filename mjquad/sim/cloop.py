@@ -105,7 +105,9 @@ class _Hook:
         # the body is a cached C function of its own; the hook calls it through its address, so building the
         # hook compiles a few lines, not the body again (3 s)
         self.body = numba.cfunc(nbt.boolean(nbt.voidptr, nbt.int64), cache=True)(body)
-        fn = ctypes.CFUNCTYPE(ctypes.c_bool, ctypes.c_void_p, ctypes.c_int64)(self.body.address)
+        address = self.body.address
+        assert address is not None          # a cfunc given its signature is compiled when it is made
+        fn = ctypes.CFUNCTYPE(ctypes.c_bool, ctypes.c_void_p, ctypes.c_int64)(address)
 
         @numba.cfunc(nbt.void(nbt.voidptr, nbt.voidptr))
         def hook(m, d):

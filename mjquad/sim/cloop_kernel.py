@@ -3,11 +3,16 @@ physics step of a flight, written with the same compiled functions as the per-st
 rules, control step, rotor-spin update), on arrays reached through the addresses in the context."""
 from __future__ import annotations
 
+import ctypes
+from collections.abc import Callable
+from typing import cast
+
 import numba
 import numpy as np
 from numba import types as nbt
 from numba.core import cgutils
 from numba.extending import intrinsic
+from numba.np.numpy_support import carray
 
 from mjquad.controllers import kernel as K
 from mjquad.plant.mujoco import _prepare
@@ -28,7 +33,7 @@ _ARRAYS = ("qpos", "qvel", "act_raw", "ctrl", "warm", "xfrc", "X", "OUT", "OMA",
 A_BASE = 40                  # int slots 32..39 are free for other layouts (mjquad.envs.inner)
 CI_SIZE = A_BASE + 4 * len(_ARRAYS)
 @intrinsic
-def _as_ptr(typingctx, addr):
+def _void_ptr(typingctx, addr):
     """int64 address -> void*."""
     def codegen(context, builder, signature, args):
         return builder.inttoptr(args[0], cgutils.voidptr_t)
@@ -36,41 +41,48 @@ def _as_ptr(typingctx, addr):
 
 
 @intrinsic
-def _as_int(typingctx, ptr):
+def _address(typingctx, ptr):
     """void* -> int64 address."""
     def codegen(context, builder, signature, args):
         return builder.ptrtoint(args[0], cgutils.intp_t)
     return nbt.int64(nbt.voidptr), codegen
 
 
+# The address casts as compiled code calls them, without the typing context (numba's stubs type a call of an
+# intrinsic as one of its typing function, (typingctx, x) -> Never, which would make every compiled caller
+# never return to a type checker); the same objects:
+_as_ptr = cast(Callable[[int], ctypes.c_void_p], _void_ptr)
+_as_int = cast(Callable[[object], int], _address)
+
+
 @numba.njit(cache=True, inline="always")
 def _f1(ci, s):
     b = A_BASE + 4 * s
-    return numba.carray(_as_ptr(ci[b]), (ci[b + 1],), np.float64)
+    return carray(_as_ptr(ci[b]), (ci[b + 1],), np.float64)
 
 
 @numba.njit(cache=True, inline="always")
 def _f2(ci, s):
     b = A_BASE + 4 * s
-    return numba.carray(_as_ptr(ci[b]), (ci[b + 1], ci[b + 2]), np.float64)
+    return carray(_as_ptr(ci[b]), (ci[b + 1], ci[b + 2]), np.float64)
 
 
 @numba.njit(cache=True, inline="always")
 def _f3(ci, s):
     b = A_BASE + 4 * s
-    return numba.carray(_as_ptr(ci[b]), (ci[b + 1], ci[b + 2], ci[b + 3]), np.float64)
+    return carray(_as_ptr(ci[b]), (ci[b + 1], ci[b + 2], ci[b + 3]), np.float64)
 
 
 @numba.njit(cache=True, inline="always")
 def _i1(ci, s):
     b = A_BASE + 4 * s
-    return numba.carray(_as_ptr(ci[b]), (ci[b + 1],), np.int64)
+    return carray(_as_ptr(ci[b]), (ci[b + 1],), np.int64)
 
 
 @numba.njit(cache=True, inline="always")
 def _block(ci, s, rows, cols):
     """The float array of slot s seen as (rows, cols) (its C-contiguous memory; no reshape call)."""
-    return numba.carray(_as_ptr(ci[A_BASE + 4 * s]), (rows, cols), np.float64)
+    return carray(_as_ptr(ci[A_BASE + 4 * s]), (rows, cols), np.float64)
 
 
 @numba.njit(cache=True)
@@ -80,7 +92,7 @@ def _rotor_velocities(ci):
     its parent's plus cdof * qvel of the hinge, in MuJoCo's order of operations (bit for bit: tested). The
     hinge dof's cdof_dot uses the parent's velocity only, and no other body moves with a hinge."""
     b = A_BASE + 4 * A_RBODY
-    rb = numba.carray(_as_ptr(ci[b]), (ci[b + 1], ci[b + 2]), np.int64)     # rows: body, parent, dof
+    rb = carray(_as_ptr(ci[b]), (ci[b + 1], ci[b + 2]), np.int64)     # rows: body, parent, dof
     cvel, cdof, qvel = _f2(ci, A_CVEL), _f2(ci, A_CDOF), _f1(ci, A_QVEL)
     for r in range(rb.shape[0]):
         body, parent, dof = rb[r, 0], rb[r, 1], rb[r, 2]
@@ -106,7 +118,7 @@ def _control(ci, qpos2, qvel2, ctrl, act, spin):
         for n in range(N):
             if codes[n] != 0:
                 xk[n, :] = np.nan
-    R4 = numba.carray(_as_ptr(ci[A_BASE + 4 * A_R]), (N, ci[A_BASE + 4 * A_R + 2], 6, 3), np.float64)
+    R4 = carray(_as_ptr(ci[A_BASE + 4 * A_R]), (N, ci[A_BASE + 4 * A_R + 2], 6, 3), np.float64)
     rk = R4[:, k - ci[C0]]
     tcodes, tvals = _i1(ci, A_TCODES), _f1(ci, A_TVALS)
     tcodes[:] = codes
@@ -125,7 +137,7 @@ def _control(ci, qpos2, qvel2, ctrl, act, spin):
                 meas[n, i] = xk[n, i] + noise[n, k, i]
         xin = meas
     if ci[REFSEP] != 0 and j != ci[SCRATCH]:
-        REF = numba.carray(_as_ptr(ci[A_BASE + 4 * A_REF]), (N, ci[ROWS], 6, 3), np.float64)
+        REF = carray(_as_ptr(ci[A_BASE + 4 * A_REF]), (N, ci[ROWS], 6, 3), np.float64)
         REF[:, j] = rk
     out = OUT[:, j]
     cs, csave = _f2(ci, A_CS), _f2(ci, A_CSAVE)
@@ -185,7 +197,7 @@ def _stop(ci, k):
 def _hook_body(dptr, ctx):
     """One physics step of the flight in ci = the context at address ctx; True when the rotor hinge speeds were
     written (and the rotor bodies' velocities updated, :func:`_rotor_velocities`)."""
-    ci = numba.carray(_as_ptr(ctx), (CI_SIZE,), np.int64)
+    ci = carray(_as_ptr(ctx), (CI_SIZE,), np.int64)
     if ci[ACTIVE] == 0 or _as_int(dptr) != ci[DATA]:
         return False
     if ci[STATUS] != 0:           # stopped: hold the rest of the chunk one step from the saved state
