@@ -20,7 +20,7 @@ ESTIMATORS: Registry = Registry("estimator", {"ekf": ErrorStateEKF, "complementa
 register = ESTIMATORS.register
 
 
-def make_estimator(name, sensors, params=None):
+def make_estimator(name, sensors, params=None) -> Estimator:
     """An estimator from a registered name or 'module:Class' (built as factory(sensors, params)); an object
     with the contract's members passes through. InputError naming what is wrong."""
     if not isinstance(name, str):

@@ -39,7 +39,7 @@ class _ContractStep:
         if mixer.params.actuator != "speed":
             self.lo = self.hi = None    # rotor-speed commands are refused (below)
         else:
-            self.lo, self.hi = np.sqrt(mixer.w_lo), np.sqrt(mixer.w_hi)
+            self.lo, self.hi = np.sqrt(mixer.wlim)     # [w_lo, w_hi]: bounds on Omega^2
         self.W = np.empty((N, 4))
 
     def _actuators(self, w: np.ndarray, out: np.ndarray, bad: np.ndarray) -> None:
@@ -47,7 +47,7 @@ class _ContractStep:
         mixing); the log's per-actuator channel is that of the clipped commands (QuadParams.channel: sqrt for
         rotors, ctrl itself for a body wrench), its wrenches A w of the command and of the clipped command."""
         params, A = self.mixer.params, self.mixer.allocation
-        finite = np.isfinite(w).all(axis=1)
+        finite = np.asarray(np.isfinite(w).all(axis=1))
         if not finite.all():
             bad |= ~finite
             w = np.where(finite[:, None], w, 0.0)
@@ -90,7 +90,8 @@ class _ContractStep:
             if mixer.params.actuator != "speed":
                 raise InputError(f"controller {self.name!r}: {rotor_speed_refusal(mixer.params)}")
             om = cmd.rotor_speeds
-            finite = np.isfinite(om).all(axis=1)
+            assert om is not None               # a Command holds one of wrench, actuators, rotor_speeds
+            finite = np.asarray(np.isfinite(om).all(axis=1))
             if not finite.all():
                 bad |= ~finite
                 om = np.where(finite[:, None], om, 0.0)

@@ -136,7 +136,7 @@ def mujoco_instability(plant):
     fresh ``mj_resetData`` (0) when the poll is made: ``simulate`` makes it right after ``plant.reset``.
     """
     d = getattr(plant, "data", None)
-    if not isinstance(d, mujoco.MjData):
+    if d is None or not isinstance(d, mujoco.MjData):     # None apart: MjData, unknown to the checker, narrows nothing
         return None
     warn = d.warning
     watched = [(warn[w], c) for w, c in CODE_MUJOCO.items()]

@@ -80,12 +80,13 @@ class FlightLog:
         arrays = {k: getattr(self, k)[i, :n] for k in self.ARRAYS}
         if self.estimate is not None:
             arrays.update({k: getattr(self, k)[i, :n] for k in self.SENSING})
+        if self.measurements is not None:
             end = self.time[n - 1] if n else -np.inf
             arrays["measurements"] = {name: (tm[tm <= end + 1e-12], v[i, tm <= end + 1e-12])
                                       for name, (tm, v) in self.measurements.items()}
         meta = {k: v for k, v in self.meta.items() if k != "n_valid"}
         return dataclasses.replace(self, time=self.time[:n], status=self.status[i], reason=self.reason[i],
-                                   t_fail=float(self.t_fail[i]), meta=meta, **arrays)
+                                   t_fail=float(np.asarray(self.t_fail)[i]), meta=meta, **arrays)
 
     def to_arrays(self) -> dict[str, np.ndarray]:
         """The arrays for np.savez (flight.npz)."""
@@ -94,8 +95,8 @@ class FlightLog:
                  status=np.array(self.status), reason=np.array(self.reason), t_fail=np.array(self.t_fail))
         if self.estimate is not None:      # a flight that sensed: the estimate and the measurements
             d.update({k: getattr(self, k) for k in self.SENSING})
-            for name, (tm, v) in self.measurements.items():
-                d[f"measurement_{name}_time"], d[f"measurement_{name}"] = tm, v
+        for name, (tm, v) in (self.measurements or {}).items():
+            d[f"measurement_{name}_time"], d[f"measurement_{name}"] = tm, v
         for k in ("label", "controller", "tuner", "scenario"):   # strings that name the flight (videos)
             if isinstance(self.meta.get(k), str):
                 d[k] = np.array(self.meta[k])

@@ -183,7 +183,7 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
                          "with sensing the controller sees the estimate: drop one of them")
     delay = disturbance.delay_steps if disturbance is not None else 0
     pend = np.tile(plant.params.hover_speeds, (delay, N, 1)) if delay else None
-    measured = np.empty((N, 12)) if noise is not None else None
+    measured = np.empty((N, 12))          # the true state plus the sensor noise (a disturbance with noise)
     fast = _fast_path(controller)
     reset_kw = {"position_loop": position_loop} if (fast is not None or takes_keyword(controller.reset,
                                                                                    "position_loop")) else {}
@@ -279,6 +279,7 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
             fast(xin, rk, out)
             check_command(out, *mix_args, codes, values)
         else:
+            assert step is not None and gains_log is not None      # the contract path's (fast is None)
             step(float(t[k]), xin.copy(), rk.copy(), out, gains_log[:, j], bad)
             if bad.any():
                 fresh = bad & (codes == 0)
@@ -310,7 +311,7 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
         if k == T - 1:
             return True
         command = out[:, K.OUT_OMEGA:K.OUT_OMEGA + 4]
-        if delay:                     # a ring of the last `delay` commands: apply the oldest, keep this one
+        if pend is not None:          # a delay: a ring of the last commands; apply the oldest, keep this one
             slot = k % delay
             command, pend[slot] = pend[slot].copy(), command
         if wind is not None:
@@ -364,7 +365,7 @@ def simulate(plant, controller, reference, *, duration: float | None = None, con
     ref_used = REF[:, sl].copy()
     ref_used[:, :, 0, :] = OUT[:, sl, K.OUT_REF:K.OUT_REF + 3]
     ref_used[:, :, 1, :] = OUT[:, sl, K.OUT_REF + 3:K.OUT_REF + 6]
-    if fast is not None:
+    if gains_log is None:             # the compiled path logs the gains in OUT
         gains = OUT[:, sl, K.OUT_GAINS:K.OUT_GAINS + 8]
     else:
         gains = gains_log[:, sl, :(n_gains[0] if n_gains else 8)].copy()

@@ -286,7 +286,7 @@ class Mixer:
         if self.box:
             clipped = np.clip(np.nan_to_num(om, nan=0.0), self.wlim[0], self.wlim[1])
             return clipped, np.any(clipped != om, axis=-1)
-        lo, hi = np.sqrt(self.w_lo), np.sqrt(self.w_hi)
+        lo, hi = np.sqrt(self.wlim)
         clipped = np.clip(np.nan_to_num(om, nan=0.0), lo, hi)
         return clipped, np.any(clipped != om, axis=-1)
 
