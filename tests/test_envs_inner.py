@@ -242,3 +242,22 @@ def test_a_copied_fleet_flies_its_own_physics_on_its_own_inner_loop():
         assert x.inner_loop.run() is True
     assert g.plant.data is not f.plant.data
     assert np.array_equal(f.plant.data.qpos, g.plant.data.qpos) and np.array_equal(f.plant.data.qpos, h.plant.data.qpos)
+
+
+def test_a_copy_in_a_process_without_the_hook_flies_the_python_loop(monkeypatch):
+    """A fleet copied into a process where the C-side hook cannot be built (the copy rebuilds it on its first
+    agent step) flies that step with the Python loop: the same agent steps as a fleet without an inner loop."""
+    import copy
+    f = Fleet("hover", action="attitude")
+    f.reset(np.ones(1, bool), [3])
+    g, ref = copy.deepcopy(f), copy.deepcopy(f)
+    ref.inner_loop = None
+    monkeypatch.setattr(cloop, "hook_for", lambda body, size: "the C-side hook could not be built (no cfunc)")
+    for _ in range(3):
+        for x in (g, ref):
+            x.set_action(np.array([0.1, -0.2, 0.3, 0.1]))
+        assert g.inner_loop.run() is False
+        g.advance()
+        ref.advance()
+        assert np.array_equal(g.plant.data.qpos, ref.plant.data.qpos)
+        assert np.array_equal(g.reward, ref.reward)

@@ -44,6 +44,7 @@ class RotorAction:
             raise InputError("action 'rotors' commands four rotors; this vehicle is a body wrench (one thrust and "
                              "three moment actuators, no rotors): use action='wrench' (its actuators take the "
                              "mixed wrench directly) or 'attitude'")
+        assert mixer.w_hi is not None     # a rotor vehicle's mixer (a body wrench, w_hi None, is refused above)
         self.mixer = mixer
         self.w_max = mixer.w_hi
 

@@ -33,7 +33,8 @@ from mjquad.envs.tasks import (
 )
 from mjquad.errors import InputError
 from mjquad.factory import default_control_rate, make_plant
-from mjquad.plant.perturbations import Perturber
+from mjquad.plant.mujoco import MujocoPlant
+from mjquad.plant.perturbations import Perturbation, Perturber
 from mjquad.plant.robustness import CONDITIONS
 from mjquad.sim.failure import _CODES, CODE_MUJOCO, Limits, _check, _reason
 from mjquad.sim.loop import control_substeps
@@ -77,8 +78,9 @@ class Fleet:
                 or not 0.0 <= start_scale <= MAX_START_SCALE):
             raise InputError(f"start_scale must be a number in [0, {MAX_START_SCALE:g}], got {start_scale!r}")
         self.orientation, self.start_scale = orientation, float(start_scale)
-        self.plant = plant = make_plant("mujoco", model=model, n_vehicles=n,
-                                        sensors=None if observation == "state" else sensors)
+        plant = make_plant("mujoco", model=model, n_vehicles=n, sensors=None if observation == "state" else sensors)
+        assert isinstance(plant, MujocoPlant)          # the "mujoco" preset with its model: always a MuJoCo plant
+        self.plant = plant
         self.n, self.params = plant.n_vehicles, plant.params
         self.mixer = Mixer(plant.params)
         self.n_sub = control_substeps(plant.timestep, control_rate)
@@ -95,18 +97,18 @@ class Fleet:
                              f"({self.dt:g} s), got {limit!r}")
         self.steps = int(round(limit / self.dt))
         self.time_limit = self.steps * self.dt
-        self.lead = []
+        lead: list[int] = []
         for s in self.spec.lookahead:
             k = int(round(s / self.dt))
             if k < 1 or abs(k * self.dt - s) > 1e-9:
                 raise InputError(f"task {self.spec.name!r}: lookahead {s:g} s is not a whole number of control "
                                  f"periods ({self.dt:g} s)")
-            self.lead.append(k)
-        self.lead = np.array(self.lead, dtype=int)
+            lead.append(k)
+        self.lead = np.array(lead, dtype=int)
         self.action_map = make_action(action, self.mixer, self.n, self.inner_dt)
         self.action_name = action
         self.perturber = Perturber(plant)
-        self.perturbations = [None] * self.n
+        self.perturbations: list[Perturbation | None] = [None] * self.n
         self.limits = Limits().vector()
         N, T = self.n, self.steps
         self.k = np.zeros(N, dtype=int)
@@ -291,12 +293,12 @@ class Fleet:
         """(N,) episode time of each vehicle, s."""
         return self.k * self.dt
 
-    def observation_shapes(self) -> dict[str, tuple]:
+    def observation_shapes(self) -> dict[str, tuple[int, ...]]:
         if self.sensing is not None and self.sensing.observation == "sensors":
             return self.sensing.shapes(9 if self.orientation == "matrix" else 4, len(self.lead))
-        shapes = {"position_error": (3,), "velocity": (3,),
-                  "orientation": (9,) if self.orientation == "matrix" else (4,),
-                  "body_rates": (3,), "previous_action": (4,)}
+        shapes: dict[str, tuple[int, ...]] = {
+            "position_error": (3,), "velocity": (3,), "orientation": (9,) if self.orientation == "matrix" else (4,),
+            "body_rates": (3,), "previous_action": (4,)}
         if len(self.lead):
             shapes["lookahead"] = (len(self.lead), 6)
         return shapes

@@ -19,9 +19,14 @@ before it, so it ends as it always did.
 """
 from __future__ import annotations
 
+import ctypes
+from collections.abc import Callable
+from typing import cast
+
 import mujoco
 import numba
 import numpy as np
+from numba.np.numpy_support import carray
 
 from mjquad.controllers import kernel as K
 from mjquad.envs.actions import TILT_MAX, YAW_RATE_MAX, AttitudeAction, RotorAction, WrenchAction
@@ -77,6 +82,13 @@ from mjquad.sim.cloop_kernel import (
 )
 from mjquad.vehicle import state as S
 from mjquad.vehicle.state import _from_mujoco
+
+# The address casts are numba intrinsics, called with one argument in compiled code; numba's stubs type a call
+# by their typing function, (typingctx, value) -> Never, and so every compiled function that calls one (_views)
+# as returning Never. The same objects, typed as compiled code calls them:
+_ptr = cast(Callable[[object], ctypes.c_void_p], _as_ptr)
+_int = cast(Callable[[object], int], _as_int)
+_blocks = cast(Callable[[object], tuple[np.ndarray, ...]], _views)
 
 # --- the context: the C-side loop's layout (shared slots) plus the inner loop's own ---------------------------
 # (numba's cache of this file's compiled code does not see a change of cloop_kernel's layout: after one, change
@@ -169,7 +181,7 @@ def _period(ci, qpos2, qvel2, ctrl, act, spin):
         _attitude(ci, xin, a, om, N)
     if ci[DELAY] != 0:                # the ring of the last MAX_DELAY + 1 speeds, per vehicle its own delay
         D = ci[MAXD]
-        hist = numba.carray(_as_ptr(ci[A_BASE + 4 * E_HIST]), (N, D + 1, 4), np.float64)
+        hist = carray(_ptr(ci[A_BASE + 4 * E_HIST]), (N, D + 1, 4), np.float64)
         delays = _i1(ci, E_DELAYS)
         for n in range(N):
             for s in range(D):
@@ -190,13 +202,13 @@ def _period(ci, qpos2, qvel2, ctrl, act, spin):
 
 def _inner_body(dptr, ctx):
     """One physics step of the agent step in ci = the context at address ctx (True: hinge speeds written)."""
-    ci = numba.carray(_as_ptr(ctx), (SIZE,), np.int64)
-    if ci[ACTIVE] == 0 or _as_int(dptr) != ci[DATA]:
+    ci = carray(_ptr(ctx), (SIZE,), np.int64)
+    if ci[ACTIVE] == 0 or _int(dptr) != ci[DATA]:
         return False
     ci[CALLS] += 1
     if ci[CALLS] > ci[TOTAL]:         # MuJoCo's reset of a bad state runs the forward dynamics again: replayed
         return False
-    qpos2, qvel2, ctrl, act, spin = _views(ci)
+    qpos2, qvel2, ctrl, act, spin = _blocks(ci)
     wrote = True
     if ci[SUB] == 0:
         _period(ci, qpos2, qvel2, ctrl, act, spin)
@@ -224,6 +236,7 @@ class InnerLoop:
 
     def __init__(self, fleet):
         self.fleet = fleet
+        self.hook: cloop._Hook | None = None
         self._build()
 
     def __getstate__(self) -> dict:
@@ -235,9 +248,14 @@ class InnerLoop:
         self.fleet, self.hook = state["fleet"], None
 
     def _build(self) -> None:
+        """The hook and the arrays of an agent step; no hook (self.hook None) where this process cannot build
+        one (a copy made in a process that could): then every agent step is the Python loop's."""
         fleet = self.fleet
-        self.hook = cloop.hook_for(_inner_body, SIZE)
-        self.ci = self.hook.ci
+        hook = cloop.hook_for(_inner_body, SIZE)
+        if isinstance(hook, str):
+            return
+        self.hook = hook
+        self.ci = hook.ci
         self.kind = _KINDS[type(fleet.action_map)]
         N, plant = fleet.n, fleet.plant
         self.kbase = np.zeros(N, dtype=np.int64)
@@ -279,8 +297,9 @@ class InnerLoop:
         """The context for this fleet: every address and size when the hook last served another fleet or the
         episode's noise or gust arrays were made since (Fleet.reset makes them on first use), then the slots
         of this agent step."""
-        ci, f, plant = self.ci, self.fleet, self.fleet.plant
-        owner = getattr(self.hook, "owner", None)
+        ci, f, plant, hook = self.ci, self.fleet, self.fleet.plant, self.hook
+        assert hook is not None         # run() fills only with a hook
+        owner = hook.owner
         if owner is None or owner[0] is not self or owner[1] is not f.noise or owner[2] is not f.wind:
             arrays = self._arrays()
             ci[:] = 0
@@ -294,7 +313,7 @@ class InnerLoop:
                                 (WIND, f.wind is not None), (PRIORITY, f.mixer.priority), (KIND, self.kind),
                                 (CAP, f.steps * f.inner), (MAXD, f.history.shape[1] - 1), (TOTAL, f.n_sub)):
                 ci[slot] = int(value)
-            self.hook.owner = (self, f.noise, f.wind)
+            hook.owner = (self, f.noise, f.wind)
         delayed = bool(f.delay.any())
         # Fleet.advance holds a constant map's speeds over the whole agent step in one hold: one period here
         one = f.action_map.constant and f.wind is None and not delayed
@@ -313,6 +332,9 @@ class InnerLoop:
         """Fly the fleet's agent step (False: it was not flown, the caller flies it with the Python loop)."""
         if self.hook is None:
             self._build()
+        hook = self.hook
+        if hook is None:          # this process cannot build the hook (a copy made in one that could)
+            return False
         f, plant = self.fleet, self.fleet.plant
         m, d = plant.model, plant.data
         if f.noise is not None or f.wind is not None:
@@ -320,7 +342,7 @@ class InnerLoop:
         self.delays[:] = f.delay
         mujoco.mj_getState(m, d, self._state, self._spec)
         saved = [a.copy() for a in self._saved()]
-        with cloop.holding(self.hook, self._fill) as held:
+        with cloop.holding(hook, self._fill) as held:
             if not held:
                 return False
             self.ci[ACTIVE] = 1

@@ -54,6 +54,7 @@ class ExpertPolicy:
             else:
                 c.observe(Applied(0.0, speeds[i:i + 1], f.mixer.wrench(speeds[i:i + 1]), np.zeros(1, bool)))
             cmd = c.compute(float(f.time[i]), X[i:i + 1], ref[i:i + 1])
+            assert cmd.wrench is not None and cmd.attitude_ref is not None    # back-stepping gives both
             W[i], att[i] = cmd.wrench[0], cmd.attitude_ref[0]
         a = f.action_map.to_action(W, att, X, ref)
         return a if self.batched else a[0]

@@ -31,6 +31,8 @@ class Physics(engine.Physics):
     """dm_control physics of one mjquad vehicle (the plant's own MjData), read by name."""
 
     fleet: Fleet
+    _root: str              # the vehicle's free joint, by name
+    _motors: list[str]      # its actuators, by name
 
     @classmethod
     def from_fleet(cls, fleet: Fleet) -> Physics:

@@ -112,6 +112,8 @@ class _Hook:
             fn(d, ctx)
         self.cfunc = hook
         self.lock = _LOCK
+        #: who filled ci last, for a layout that keeps its addresses between uses (mjquad.envs.inner); None: nobody
+        self.owner: tuple | None = None
 
 
 #: Why a flight did not get the hook that another flight of the process holds.
