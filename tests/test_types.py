@@ -103,6 +103,23 @@ def test_a_wrong_signature_is_an_error_naming_it(tmp_path, member):
     assert '"Wrong"' in text and "Controller" in text and f'"{BAD[member][1]}"' in text, text
 
 
+REFERENCE = '''
+from mjquad.references import ChannelReference, Step
+
+
+def step_and_hold() -> ChannelReference:
+    """A user's reference: numbers for the held channels (each a Constant), a Signal for the stepped one."""
+    return ChannelReference(z=1.0, psi=0, phi=Step(0.2, 1.0))
+'''
+
+
+@pytest.mark.slow
+def test_a_user_reference_of_numbers_and_signals_meets_the_contract(tmp_path):
+    """ChannelReference takes a number for a channel (documented: it means a Constant) as well as a Signal."""
+    errors = _check(tmp_path, REFERENCE)
+    assert errors == [], [e["message"] for e in errors]
+
+
 def test_the_public_api_is_typed_as_it_loads():
     """mjquad/__init__.py loads its names on first use; its TYPE_CHECKING imports tell a type checker the same
     names from the same modules (else ``from mjquad import Controller`` would be of unknown type)."""

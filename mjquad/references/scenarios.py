@@ -16,7 +16,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from mjquad.errors import InputError
-from mjquad.references.signals import HOVER_HEIGHT, ChannelReference, Circle, Figure8, Helix, Sinusoid, Step
+from mjquad.references.signals import (
+    HOVER_HEIGHT,
+    ChannelReference,
+    Circle,
+    Figure8,
+    Helix,
+    Signal,
+    Sinusoid,
+    Step,
+)
 from mjquad.registry import Registry
 from mjquad.vehicle import state as S
 
@@ -76,7 +85,7 @@ def _step(channel: str) -> Scenario:
     z0 = HOVER_HEIGHT
     base = z0 if channel == "z" else 0.0
     unit = "m" if channel == "z" else "rad"
-    held = {"z": z0}                                  # x, y, and the other attitude channels: 0
+    held: dict[str, Signal | float] = {"z": z0}       # x, y, and the other attitude channels: 0
     held[channel] = Step(1.0, 0.0, base)
     ref = ChannelReference(**held)
     return Scenario(

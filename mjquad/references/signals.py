@@ -171,14 +171,15 @@ class Reference:
 
 @dataclass(frozen=True)
 class ChannelReference(Reference):
-    """One 1-D :class:`Signal` per channel (a number means a :class:`Constant`); unset channels are 0."""
+    """One 1-D :class:`Signal` per channel (a number means a :class:`Constant`); unset channels are 0.
+    After construction every channel holds a Signal (a number given is stored as its Constant)."""
 
-    phi: Signal = Constant(0.0)
-    theta: Signal = Constant(0.0)
-    psi: Signal = Constant(0.0)
-    z: Signal = Constant(0.0)
-    x: Signal = Constant(0.0)
-    y: Signal = Constant(0.0)
+    phi: Signal | float = Constant(0.0)
+    theta: Signal | float = Constant(0.0)
+    psi: Signal | float = Constant(0.0)
+    z: Signal | float = Constant(0.0)
+    x: Signal | float = Constant(0.0)
+    y: Signal | float = Constant(0.0)
 
     def __post_init__(self):
         for name in S.CHANNEL_NAMES:
