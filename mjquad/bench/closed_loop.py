@@ -22,6 +22,7 @@ def _example_controller():
     from mjquad import DEFAULT_MODEL
     path = DEFAULT_MODEL.parent.parent / "examples" / "own_controller.py"
     spec = importlib.util.spec_from_file_location("mjquad_example_own_controller", path)
+    assert spec is not None and spec.loader is not None       # a .py path: Python's source loader
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module.CascadedPD

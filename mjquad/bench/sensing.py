@@ -21,7 +21,8 @@ def sensing_bench(*, duration: float = 10.0, repeats: int = 3, model=None) -> di
     plain, sensed = MujocoPlant(model), MujocoPlant(model, sensors="default")
     rate = default_control_rate(plain, ideal=False)
     sc = get_scenario("helix")
-    flights = {"c_loop": (plain, None, "auto"), "per_step": (plain, None, "per-step")}
+    flights: dict[str, tuple[MujocoPlant, str | None, str]] = {"c_loop": (plain, None, "auto"),
+                                                              "per_step": (plain, None, "per-step")}
     flights.update({f"sensing_{e}": (sensed, e, "auto") for e in ("truth", "ekf", "complementary")})
 
     def fly(label, d):
