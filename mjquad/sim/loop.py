@@ -36,7 +36,7 @@ from mjquad.controllers import kernel as K
 from mjquad.controllers.contract import check_controller, raised, takes_keyword
 from mjquad.errors import InputError
 from mjquad.plant import hover_state
-from mjquad.plant.perturbations import Disturbance
+from mjquad.plant.perturbations import Disturbance, VehicleDisturbances
 from mjquad.sim import cloop as _cloop
 from mjquad.sim.contract_step import _ContractStep
 from mjquad.sim.failure import (
@@ -83,8 +83,8 @@ def _fills(ref) -> bool:
 
 def simulate(plant, controller, reference, *, duration: float | None = None, control_rate: float = 500.0,
              initial_state: np.ndarray | None = None, position_loop=None, limits: Limits = Limits(),
-             disturbance: Disturbance | None = None, mixer: Mixer | None = None, log_every: int | None = None,
-             progress: Callable[[int, int], None] | None = None, path: str = "auto",
+             disturbance: Disturbance | VehicleDisturbances | None = None, mixer: Mixer | None = None,
+             log_every: int | None = None, progress: Callable[[int, int], None] | None = None, path: str = "auto",
              sensing: Sensing | None = None) -> FlightLog:
     """Fly the closed loop and return its log.
 

@@ -54,6 +54,7 @@ bit); a short chunk is padded with copies of its last candidate.
 from __future__ import annotations
 
 import dataclasses
+from typing import TypeVar
 
 import numpy as np
 
@@ -181,6 +182,9 @@ class TuningProblem:
         return d
 
 
+_Breakdown = TypeVar("_Breakdown", bound="CostBreakdown")      # a CostBreakdown or a subclass's (its own type)
+
+
 @dataclasses.dataclass
 class CostBreakdown:
     """Costs of P candidates over R runs.
@@ -200,11 +204,11 @@ class CostBreakdown:
     t_fail: np.ndarray
     growth: np.ndarray
 
-    def __getitem__(self, index) -> CostBreakdown:
+    def __getitem__(self: _Breakdown, index) -> _Breakdown:
         return type(self)(**{f.name: getattr(self, f.name)[index] for f in dataclasses.fields(self)})
 
     @classmethod
-    def concat(cls, parts: list[CostBreakdown]) -> CostBreakdown:
+    def concat(cls: type[_Breakdown], parts: list[_Breakdown]) -> _Breakdown:
         return cls(**{f.name: np.concatenate([getattr(p, f.name) for p in parts])
                       for f in dataclasses.fields(cls)})
 
@@ -356,7 +360,9 @@ class HoldLinearisation:
         ctrl.reset(2 * n, dt=self.dt, position_loop=False)
         Xn, W = np.empty((2 * n, 12)), np.empty((2 * n, 4))
         self.plant.read_state(Xn)
-        u = self.mixer.rotor_speeds(ctrl.compute(0.0, Xn, ref).wrench)
+        wrench = ctrl.compute(0.0, Xn, ref).wrench
+        assert wrench is not None           # back-stepping commands a wrench
+        u = self.mixer.rotor_speeds(wrench)
         self.plant.step(self.params.channel(s0[h0 + 4:] + D[:, h0 + 4:]) if self.delay else u, self.n_sub)
         self.plant.read_state(Xn)
         self.plant.read_rotor_speeds(W)

@@ -38,10 +38,12 @@ from __future__ import annotations
 import contextlib
 import time
 import warnings
+from typing import cast
 
 import numpy as np
 import skfuzzy as fuzz
 from skfuzzy import control as ctrl
+from skfuzzy.control.fuzzyvariable import FuzzyVariable
 from skfuzzy.control.term import Term, TermAggregate
 
 from mjquad.controllers.schedule import _inputs_many, lut_evaluate, y_to_mu
@@ -117,7 +119,7 @@ def rules_from_system(system: ctrl.ControlSystem) -> tuple[tuple[str, ...], ...]
         if not (isinstance(ant, TermAggregate) and ant.kind == "and"
                 and isinstance(ant.term1, Term) and isinstance(ant.term2, Term)):
             raise ValueError(f"rule {rule.label!r} is not a conjunction of two terms")
-        labels = {t.parent.label: t.label for t in (ant.term1, ant.term2)}
+        labels = {_variable(t).label: t.label for t in (ant.term1, ant.term2)}
         if set(labels) != {SIGMA, RHO} or len(rule.consequent) != 1:
             raise ValueError(f"rule {rule.label!r} is not rho & sigma -> one output")
         key = (labels[RHO], labels[SIGMA])
@@ -133,10 +135,17 @@ def rules_from_system(system: ctrl.ControlSystem) -> tuple[tuple[str, ...], ...]
 # Compilation: the same system, evaluated on a node grid with skfuzzy's primitives
 
 
+def _variable(term: Term) -> FuzzyVariable:
+    """The variable a term of a control system belongs to (a system cannot be built from a term without
+    one). skfuzzy is untyped and sets Term.parent outside Term, so a checker infers it as always None."""
+    return cast(FuzzyVariable, term.parent)
+
+
 def _firing(clause, rule, values: dict[str, np.ndarray]) -> np.ndarray:
     """Firing strength of an antecedent clause, as skfuzzy's Term/TermAggregate compute it."""
     if isinstance(clause, Term):
-        return fuzz.interp_membership(clause.parent.universe, clause.mf, values[clause.parent.label])
+        var = _variable(clause)
+        return fuzz.interp_membership(var.universe, clause.mf, values[var.label])
     first = _firing(clause.term1, rule, values)
     if clause.kind == "and":
         return rule.and_func(first, _firing(clause.term2, rule, values))

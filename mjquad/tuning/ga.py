@@ -40,8 +40,10 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import random
 from collections.abc import Callable
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import pygad
@@ -248,16 +250,19 @@ def run_ga(cost_fn: Callable[[np.ndarray], np.ndarray], config: GAConfig, *, res
             on_generation(state)
 
     n_children = cfg.population - cfg.n_elite
-    ga = pygad.GA(num_generations=cfg.generations - base.generation,
-                  num_parents_mating=2 * math.ceil(n_children / 2), fitness_func=fitness,
-                  fitness_batch_size=cfg.population, initial_population=base.population.copy(),
-                  gene_type=float, init_range_low=lo, init_range_high=hi,
-                  parent_selection_type="tournament", K_tournament=cfg.tournament, keep_elitism=cfg.n_elite,
-                  crossover_type=crossover, mutation_type="polynomial", mutation_probability=cfg.mutation_rate,
-                  polynomial_mutation_eta=cfg.eta_mutation, on_generation=after, random_seed=cfg.seed,
-                  suppress_warnings=True, save_best_solutions=False, save_solutions=False)
+    # pygad is untyped: a checker takes its parameters' types from their defaults (int init_range_low and
+    # polynomial_mutation_eta, str crossover_type), which the documented floats and callables here are not
+    make_ga = cast(Callable[..., pygad.GA], pygad.GA)
+    ga = make_ga(num_generations=cfg.generations - base.generation,
+                 num_parents_mating=2 * math.ceil(n_children / 2), fitness_func=fitness,
+                 fitness_batch_size=cfg.population, initial_population=base.population.copy(),
+                 gene_type=float, init_range_low=lo, init_range_high=hi,
+                 parent_selection_type="tournament", K_tournament=cfg.tournament, keep_elitism=cfg.n_elite,
+                 crossover_type=crossover, mutation_type="polynomial", mutation_probability=cfg.mutation_rate,
+                 polynomial_mutation_eta=cfg.eta_mutation, on_generation=after, random_seed=cfg.seed,
+                 suppress_warnings=True, save_best_solutions=False, save_solutions=False)
     ga.numpy_random_generator = legacy
-    ga.python_random_generator = _NoDraws()
+    ga.python_random_generator = cast(random.Random, _NoDraws())    # by design no Random: it raises on any use
     ga.run()
     return state
 

@@ -29,7 +29,7 @@ from mjquad.errors import InputError
 from mjquad.references import get_scenario
 from mjquad.sim import simulate
 from mjquad.tuning.cost import TuningProblem, run_costs
-from mjquad.tuning.families import family
+from mjquad.tuning.families import IntegralBackstepping, family
 from mjquad.tuning.ga import GAConfig, GAState, run_ga
 
 
@@ -64,7 +64,9 @@ def evaluate(genes, problem: TuningProblem) -> np.ndarray:
 
 def unit_to_genes(u: np.ndarray) -> np.ndarray:
     """GA coordinates u in [0, 1]^12 -> genes in log10 units within INTEGRAL_GENE_BOUNDS."""
-    return family("integral-backstepping").log_genes(u)
+    fam = family("integral-backstepping")
+    assert isinstance(fam, IntegralBackstepping)      # the registry's integral family
+    return fam.log_genes(u)
 
 
 def tune(problem: TuningProblem, config: GAConfig, *, on_generation=None) -> GAState:

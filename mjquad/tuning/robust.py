@@ -121,14 +121,14 @@ class RobustProblem:
             raise InputError("the robust cost flies perturbed MuJoCo plants: use --plant mujoco")
         from mjquad.vehicle.params import QuadParams, load_model
         params = QuadParams.from_mjcf(self.base.model)
-        if self.cases is None:
-            object.__setattr__(self, "cases", robust_cases(params.motor_tau))
-        object.__setattr__(self, "cases", tuple((str(n), c) for n, c in self.cases))
-        if not self.cases or len({n for n, _ in self.cases}) != len(self.cases):
+        cases = robust_cases(params.motor_tau) if self.cases is None else self.cases
+        cases = tuple((str(n), c) for n, c in cases)
+        object.__setattr__(self, "cases", cases)
+        if not cases or len({n for n, _ in cases}) != len(cases):
             raise InputError("the robust cost needs at least one plant case, with distinct names")
         # every case is checked here, in the caller's process, before any worker flies it
         rate = self.base.rate(float(load_model(self.base.model).opt.timestep))
-        for _name, cond in self.cases:
+        for _name, cond in cases:
             try:
                 cond.perturbation(params, ideal=self.base.ideal)
             except InputError as exc:
@@ -156,8 +156,14 @@ class RobustProblem:
     family = property(lambda self: controller_family(self.controller))
 
     @property
+    def plant_cases(self) -> tuple[tuple[str, FlightConditions], ...]:
+        """((name, FlightConditions), ...): ``cases`` as construction resolved it (never None)."""
+        assert self.cases is not None
+        return self.cases
+
+    @property
     def case_names(self) -> tuple:
-        return tuple(n for n, _ in self.cases)
+        return tuple(n for n, _ in self.plant_cases)
 
     @property
     def scenarios(self) -> tuple:
@@ -198,7 +204,7 @@ class RobustProblem:
                 "alpha": self.alpha if self.risk == "cvar" else None, "sigma_min_per_s": self.sigma_min,
                 "margin_cost": self.margin_cost, "seed": self.seed, **({"offset_horizon_s": self.offset_horizon}
                                                                        if self.offset_horizon else {}),
-                "cases": {n: c.describe() for n, c in self.cases},
+                "cases": {n: c.describe() for n, c in self.plant_cases},
                 **({"controller": self.controller} if self.controller != "backstepping" else {})}
 
     def summary(self, b: RobustBreakdown) -> dict:
@@ -226,8 +232,8 @@ class RobustBreakdown(CostBreakdown):
     """CostBreakdown over the runs "case/scenario" (R = Q x 4), plus plant_cost (P, Q) J_q and margin (P,)
     the margin penalty; cost = the risk measure of plant_cost + margin."""
 
-    plant_cost: np.ndarray = None
-    margin: np.ndarray = None
+    plant_cost: np.ndarray
+    margin: np.ndarray
 
 
 class CaseLinearisation(HoldLinearisation):
@@ -274,7 +280,7 @@ class _Group:
         perts, dists = [], []
         for _i in range(chunk):
             for q in cases:
-                cond = problem.cases[q][1]
+                cond = problem.plant_cases[q][1]
                 p = cond.perturbation(params, ideal=base.ideal)
                 for r in range(R):
                     perts.append(p)
@@ -295,7 +301,7 @@ class RobustEvaluator:
         base = problem.base
         probe = base.make_plant(1)
         self._rate = base.rate(probe.timestep)
-        delays = [c.delay_steps(self._rate) for _, c in problem.cases]
+        delays = [c.delay_steps(self._rate) for _, c in problem.plant_cases]
         self.groups = [_Group(problem, self.chunk, [q for q, d in enumerate(delays) if d == dl], dl, self._rate)
                        for dl in sorted(set(delays))]
         runs = [get_scenario(s).with_duration(base.horizon) for s in base.scenarios]
@@ -305,7 +311,7 @@ class RobustEvaluator:
         self._offset_time = max(0.0, problem.offset_horizon - base.horizon)
         self._lin = {}
         if base.tail:
-            for q, (name, cond) in enumerate(problem.cases):
+            for q, (name, cond) in enumerate(problem.plant_cases):
                 if cond.nominal:
                     self._lin[q] = HoldLinearisation(base, self._rate)
                 else:
@@ -313,7 +319,7 @@ class RobustEvaluator:
 
     def __call__(self, k: np.ndarray) -> RobustBreakdown:
         k = np.asarray(k, dtype=float)
-        n, R, Q = len(k), len(self.problem.base.scenarios), len(self.problem.cases)
+        n, R, Q = len(k), len(self.problem.base.scenarios), len(self.problem.plant_cases)
         fam = self.problem.family
         if k.ndim != 2 or k.shape[1] != fam.n_params or not 1 <= n <= self.chunk:
             raise InputError(f"expected (n, {fam.n_params}) {fam.name} parameters with 1 <= n <= {self.chunk}, "
