@@ -73,6 +73,23 @@ def test_bad_options_are_input_errors(kwargs, match):
     assert "--" not in str(info.value)          # Python callers are not told about command-line flags
 
 
+def test_an_episode_whose_tables_exceed_the_memory_budget_is_an_input_error():
+    """time_limit 1e6 s at 100 Hz is 1e8 control steps: the reference table alone would be 13.4 GiB (it was
+    allocated); the error names the size and the longest episode that fits. At the limit's edge, by hand:
+    2 vehicles at 100 Hz without randomize fit 2**30 // (144 * 2) = 3728270 steps (hover's lookahead adds
+    none), so 37282.69 s builds and 37282.71 s does not (the tables are allocated, not filled, until reset)."""
+    from mjquad.envs.fleet import MAX_TABLE_BYTES, Fleet
+    from mjquad.envs.tasks import get_task
+    with pytest.raises(InputError, match=r"would take 13\.4 GiB .* 7456540 control steps per vehicle"):
+        envs.QuadEnv("hover", time_limit=1e6)
+    assert MAX_TABLE_BYTES // (144 * 2) == 3728270
+    spec = get_task("hover")
+    assert not spec.lookahead
+    Fleet(spec, n=2, time_limit=37282.69)
+    with pytest.raises(InputError, match="fewer vehicles"):
+        Fleet(spec, n=2, time_limit=37282.71)
+
+
 def test_an_invalid_physics_state_ends_the_episode_as_a_failure():
     """The start start_scale=1e6 gave (~3e5 m, 3e5 m/s, 1.5e5 rad off; load now refuses the scale, so it is
     set behind its back) makes MuJoCo's qacc invalid on the first step: the episode ends there with

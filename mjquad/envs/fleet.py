@@ -46,6 +46,9 @@ ORIENTATIONS = ("matrix", "quaternion")
 #: Euler rates; beyond, starts leave the failure rules' 20 m envelope or MuJoCo's valid states (a 1e6 scale
 #: starts ~3e5 m off and makes qacc invalid on the first step).
 MAX_START_SCALE = 10.0
+#: bytes the episode's tables may take (every vehicle's reference at every control step, 144 B each, and
+#: with randomize its noise and wind at every inner step): 1 GiB, e.g. 64 vehicles for 19 minutes at 100 Hz
+MAX_TABLE_BYTES = 2**30
 #: MuJoCo's warnings of an invalid physics state (dm_control's check_invalid_state raises on them), the flight
 #: loop's failure codes (mjquad.sim.failure.CODE_MUJOCO): after one, MuJoCo has reset the data, so every
 #: vehicle of the model fails with that code (the reason names the warning and the DOF).
@@ -111,6 +114,15 @@ class Fleet:
         self.perturbations: list[Perturbation | None] = [None] * self.n
         self.limits = Limits().vector()
         N, T = self.n, self.steps
+        rows = T + 1 + (int(self.lead.max()) if len(self.lead) else 0)
+        # per vehicle and control step: the reference (6, 3), and with randomize the noise (12) and wind (3)
+        # of each inner step
+        per_step = 6 * 3 * 8 + (self.inner * (S.SIZE + 3) * 8 if self.randomize is not None else 0)
+        if N * rows * per_step > MAX_TABLE_BYTES:
+            raise InputError(f"time_limit {self.time_limit:g} s at {1.0 / self.dt:g} Hz for {N} vehicles: the "
+                             f"episode's tables would take {N * rows * per_step / 2**30:.1f} GiB (at most "
+                             f"{MAX_TABLE_BYTES / 2**30:g} GiB: {MAX_TABLE_BYTES // (per_step * N)} control steps "
+                             "per vehicle); ask for a shorter time_limit or fewer vehicles")
         self.k = np.zeros(N, dtype=int)
         self.refs = np.zeros((N, T + 1 + (int(self.lead.max()) if len(self.lead) else 0), 6, 3))
         self.noise: np.ndarray | None = None
