@@ -10,10 +10,6 @@ commands and the rotor hinges are the loop's and are not in it.
 """
 from __future__ import annotations
 
-import ctypes
-from collections.abc import Callable
-from typing import cast
-
 import numpy as np
 from numba.np.numpy_support import carray
 
@@ -24,15 +20,12 @@ from mjquad.sim.cloop_kernel import A_BASE, ACTIVE, DATA, _as_int, _as_ptr, _f1,
 SUB, NSUB, PRIORITY = 2, 3, 4
 _ARRAYS = ("X", "ref", "gains", "pv", "Ainv", "A", "wlim", "cfg", "Phi", "Gam", "table", "sched", "cs", "out")
 SIZE = A_BASE + 4 * len(_ARRAYS)
-# numba intrinsics typed as compiled code calls them (their stubs: the typing function's (typingctx, value))
-_ptr = cast(Callable[[object], ctypes.c_void_p], _as_ptr)
-_int = cast(Callable[[object], int], _as_int)
 
 
 def _law_body(dptr, ctx):
     """One physics step: the control step at the first of every NSUB (False: the hinge speeds are MuJoCo's)."""
-    ci = carray(_ptr(ctx), (SIZE,), np.int64)
-    if ci[ACTIVE] == 0 or _int(dptr) != ci[DATA]:
+    ci = carray(_as_ptr(ctx), (SIZE,), np.int64)
+    if ci[ACTIVE] == 0 or _as_int(dptr) != ci[DATA]:
         return False
     sub = ci[SUB]
     ci[SUB] = sub + 1 if sub + 1 < ci[NSUB] else 0

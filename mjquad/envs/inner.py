@@ -19,10 +19,6 @@ before it, so it ends as it always did.
 """
 from __future__ import annotations
 
-import ctypes
-from collections.abc import Callable
-from typing import cast
-
 import mujoco
 import numba
 import numpy as np
@@ -82,13 +78,6 @@ from mjquad.sim.cloop_kernel import (
 )
 from mjquad.vehicle import state as S
 from mjquad.vehicle.state import _from_mujoco
-
-# The address casts are numba intrinsics, called with one argument in compiled code; numba's stubs type a call
-# by their typing function, (typingctx, value) -> Never, and so every compiled function that calls one (_views)
-# as returning Never. The same objects, typed as compiled code calls them:
-_ptr = cast(Callable[[object], ctypes.c_void_p], _as_ptr)
-_int = cast(Callable[[object], int], _as_int)
-_blocks = cast(Callable[[object], tuple[np.ndarray, ...]], _views)
 
 # --- the context: the C-side loop's layout (shared slots) plus the inner loop's own ---------------------------
 # (numba's cache of this file's compiled code does not see a change of cloop_kernel's layout: after one, change
@@ -181,7 +170,7 @@ def _period(ci, qpos2, qvel2, ctrl, act, spin):
         _attitude(ci, xin, a, om, N)
     if ci[DELAY] != 0:                # the ring of the last MAX_DELAY + 1 speeds, per vehicle its own delay
         D = ci[MAXD]
-        hist = carray(_ptr(ci[A_BASE + 4 * E_HIST]), (N, D + 1, 4), np.float64)
+        hist = carray(_as_ptr(ci[A_BASE + 4 * E_HIST]), (N, D + 1, 4), np.float64)
         delays = _i1(ci, E_DELAYS)
         for n in range(N):
             for s in range(D):
@@ -202,13 +191,13 @@ def _period(ci, qpos2, qvel2, ctrl, act, spin):
 
 def _inner_body(dptr, ctx):
     """One physics step of the agent step in ci = the context at address ctx (True: hinge speeds written)."""
-    ci = carray(_ptr(ctx), (SIZE,), np.int64)
-    if ci[ACTIVE] == 0 or _int(dptr) != ci[DATA]:
+    ci = carray(_as_ptr(ctx), (SIZE,), np.int64)
+    if ci[ACTIVE] == 0 or _as_int(dptr) != ci[DATA]:
         return False
     ci[CALLS] += 1
     if ci[CALLS] > ci[TOTAL]:         # MuJoCo's reset of a bad state runs the forward dynamics again: replayed
         return False
-    qpos2, qvel2, ctrl, act, spin = _blocks(ci)
+    qpos2, qvel2, ctrl, act, spin = _views(ci)
     wrote = True
     if ci[SUB] == 0:
         _period(ci, qpos2, qvel2, ctrl, act, spin)
