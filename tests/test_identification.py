@@ -160,3 +160,40 @@ def test_identification_recovers_a_synthetic_vehicle(true_model):
     tm = ThrustMap.from_model(ident.spec.compile())
     assert tm.gains[0] == pytest.approx(4 - sum(tm.gains[1:]))
     assert ident.spec.compile().actuator_delay[0] == pytest.approx(got["delay"].value)
+
+
+def test_the_thrust_stage_alone_recovers_the_voltage_exponent_from_flights_across_the_battery(true_model):
+    """Oracle: two noisy flights of the known vehicle, one on a full battery (4.15-3.85 V) and one on a flat
+    one (3.45-3.15 V), refitted with ``stages=("thrust",)`` from a model whose thrust map is wrong (gamma
+    0.4 against the true 0.8, a and b 20 % off): gamma, a and b come back within 3 % or three of their
+    95 % half-widths. Nothing else moves: the starting model's lag and delay (no first guess resets
+    them), its gains and inertia (kept: stage "kept", no interval), and no rotation stage runs."""
+    pytest.importorskip("mujoco.sysid")
+    from mjquad.identification.identify import Config, identify
+    flights = [fly_synthetic(true_model, duration=4.0, seed=s, noise=0.5, z_excitation=0.25, vbat=v)
+               for s, v in ((21, (4.15, 3.85)), (22, (3.45, 3.15)))]
+    start = true_spec(gamma=0.4, a=0.8 * TRUE_MAP.a, b=1.2 * TRUE_MAP.b, Ixx=2.2e-5)
+    config = Config(force_knobs=("thrust_a", "thrust_b", "thrust_gamma"), stages=("thrust",), max_iters=30,
+                    force_every=3)
+    ident = identify(start, flights, config)
+    got = {e.name: e for e in ident.estimates}
+    for k, v in {"thrust_a": TRUE_MAP.a, "thrust_b": TRUE_MAP.b, "thrust_gamma": TRUE_MAP.gamma}.items():
+        e = got[k]
+        assert abs(e.value - v) < max(3 * e.ci95, 0.03 * abs(v)), (k, e.value, v, e.ci95)
+        assert e.stage.startswith("thrust") and np.isfinite(e.ci95) and e.ci95 > 0
+    assert [s.name for s in ident.stages] == ["thrust (specific force)"]
+    for k in config.window_knobs:
+        assert got[k].stage == "kept" and np.isnan(got[k].ci95) and got[k].value == KNOBS[k].read(start), k
+    m = ident.spec.compile()
+    assert m.body_inertia[1, 0] == pytest.approx(2.2e-5)
+    assert m.actuator_delay[0] == pytest.approx(TRUE["delay"]) and m.actuator_dynprm[0, 0] == pytest.approx(TRUE["motor_tau"])
+    assert ThrustMap.from_model(m).gains == pytest.approx(TRUE_MAP.gains)
+
+
+def test_the_stages_are_both_or_the_thrust_stage_alone():
+    from mjquad.errors import InputError
+    from mjquad.identification.identify import Config
+    assert Config().stages == ("thrust", "rotation")
+    for bad in (("rotation",), (), ("thrust", "thrust")):
+        with pytest.raises(InputError, match="stages must be"):
+            Config(stages=bad)

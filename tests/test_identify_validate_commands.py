@@ -202,3 +202,39 @@ def test_the_guide_quotes_the_committed_validation_run_and_model():
     assert len(quotes) >= 6
     _check_quotes(record, quotes)
     assert sorted(v["training_flights"]) == sorted(Path(f).name.split(".")[0] for f in record["flights"])
+
+
+def test_identify_refits_the_thrust_stage_alone_from_an_identified_model(tmp_path, capsys):
+    """identify.py --stages thrust --model START.xml: the thrust map is refitted from the starting model's
+    values, the per-motor gains, inertia and yaw coefficient are the starting model's (the header and the
+    JSON say "kept", no interval); --stages rotation alone is exit 2 in one line, nothing written."""
+    pytest.importorskip("mujoco.sysid")
+    from test_identification import true_spec
+
+    from mjquad.identification.synthetic import fly_synthetic
+    from mjquad.vehicle.thrustmap import ThrustMap
+    spec = true_spec()
+    f = fly_synthetic(spec.compile(), duration=3.0, seed=6, noise=1.0, vbat=(4.0, 3.3))
+    csv = tmp_path / "synthetic_rep2.csv"
+    csv.write_text(nanobench_text(f, t_start=1.7e9))
+    start = tmp_path / "start.xml"
+    start.write_text(true_spec(gamma=0.5).to_xml())
+    out = tmp_path / "id" / "cf.xml"
+    assert _main("identify")(["--flights", str(csv), "--model", str(start), "--out", str(out), "--stages", "thrust",
+                              "--max-iters", "10"]) == 0
+    rec = json.loads(out.with_suffix(".json").read_text())
+    assert rec["config"]["stages"] == ["thrust"] and [s["name"] for s in rec["stages"]] == ["thrust (specific force)"]
+    want = ThrustMap.from_model(mujoco.MjModel.from_xml_path(str(start)))
+    got = ThrustMap.from_model(mujoco.MjModel.from_xml_path(str(out)))
+    assert got.gains == pytest.approx(want.gains, rel=1e-5)
+    assert abs(got.gamma - 0.8) < abs(want.gamma - 0.8) / 4          # refitted toward the true 0.8
+    for k in ("gain_m2", "gain_m3", "gain_m4", "Ixx", "Iyy", "yaw_coefficient"):
+        p = rec["parameters"][k]
+        assert p["stage"] == "kept" and p["ci95"] is None and not p["at_bound"], k
+    head = out.read_text().split("-->")[0]
+    assert "gain_m2 = 0.98 1 (kept from the starting model)" in head and "thrust_gamma = " in head
+    capsys.readouterr()
+    bad = tmp_path / "bad" / "cf.xml"
+    assert _main("identify")(["--flights", str(csv), "--out", str(bad), "--stages", "rotation"]) == 2
+    assert "stages must be" in one_line(capsys.readouterr().err)
+    assert not bad.parent.exists()

@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 from mjquad.apps.cli import ArgumentParser, doc_part, path_arg, raise_if_signalled, run_command
+from mjquad.identification import STAGES
 from mjquad.io import OutputSet, check_input_file, check_writable_file, command_line, json_text, provenance
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -43,6 +44,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--max-iters", type=int, default=60, help="iterations per stage")
     p.add_argument("--window", type=float, default=0.5, help="open-loop window length of stage 2, s")
     p.add_argument("--stride", type=float, default=1.0, help="window spacing of stage 2, s")
+    p.add_argument("--stages", nargs="+", default=list(STAGES), choices=STAGES, metavar="STAGE",
+                   help="the stages run: thrust rotation (default: both, from a first guess of the thrust map), or "
+                        "thrust: refit the thrust map, motor lag and delay alone from --model's values (an "
+                        "identified model: its per-motor gains, inertia and yaw coefficient are kept)")
     p.add_argument("--skip-bad-files", action="store_true",
                    help="leave out flight files that cannot be read (listed in the JSON) instead of stopping")
     return p
@@ -95,7 +100,8 @@ def run(argv=None, *, stdout=None) -> int:
     from mjquad.identification.mjcf import json_record, mjcf_text
     from mjquad.vehicle.params import load_model
     load_model(start)                         # a clear ModelError for an invalid file
-    config = Config(max_iters=a.max_iters, window=a.window, stride=a.stride)
+    config = Config(max_iters=a.max_iters, window=a.window, stride=a.stride,
+                    stages=tuple(s for s in STAGES if s in a.stages))
     flights, rejected = load_flights(a.flights, skip_bad=a.skip_bad_files)
     if not any(f.segments for f in flights):
         raise InputError("none of the --flights has a flying segment (motors on, clear of the ground)")
@@ -122,7 +128,8 @@ def run(argv=None, *, stdout=None) -> int:
     for st in ident.stages:
         print(f"  {st.name}: cost {st.cost_start:.4g} -> {st.cost_end:.4g} in {st.iterations} iterations", file=stdout)
     for e in ident.estimates:
-        print(f"  {e.name:16s} {e.value:.5g} +- {e.ci95:.3g} {e.unit}", file=stdout)
+        spread = "(kept)" if e.stage == "kept" else f"+- {e.ci95:.3g}"
+        print(f"  {e.name:16s} {e.value:.5g} {spread} {e.unit}", file=stdout)
     print(f"wrote {out} and {js} in {wall:.0f} s", file=stdout)
     return 0
 

@@ -14,6 +14,11 @@ then 1 and 2 again (``Config.rounds``): the total thrust stage 1 fits depends on
 controller gives a weaker motor more duty, and the map is not linear). The estimates (and their intervals)
 are the last round's, each from its own stage.
 
+``Config.stages`` = ("thrust",) refits stage 1 alone from an already identified starting model: no first
+guess (its thrust map, lag and delay are the start), one round (the gains it sees do not change), and the
+rotation knobs kept as the starting model has them (each an :class:`Estimate` of stage "kept", its
+interval NaN: not refitted).
+
 The mass is not identified (the data see thrust over mass only): it stays the starting model's; so does Izz
 (yaw sees the yaw-moment coefficient over Izz only: on synthetic flights the two trade). The physical
 parameters are bounded about the starting (literature) model's values (``knobs.Knob.relative``). The result
@@ -30,6 +35,7 @@ import numpy as np
 
 from mjquad.errors import InputError
 from mjquad.flightdata import Flight
+from mjquad.identification import STAGES
 from mjquad.identification.knobs import KNOBS, check_spec, size_history, vehicle_of
 from mjquad.identification.problem import ForceProblem, WindowProblem, _Problem
 from mjquad.vehicle.params import find_vehicle
@@ -50,11 +56,16 @@ class Config:
     #: stage 1 then 2, this many times: stage 1 sees the total thrust, which depends on the gains stage 2 fits
     rounds: int = 2
     nthread: int = 2
+    #: the stages run: both (from a first guess), or ("thrust",): stage 1 alone from the starting model
+    stages: tuple = STAGES
 
     def __post_init__(self):
         for k in (*self.force_knobs, *self.window_knobs):
             if k not in KNOBS:
                 raise InputError(f"unknown parameter {k!r}; expected one of {', '.join(KNOBS)}")
+        if tuple(self.stages) not in (STAGES, ("thrust",)):
+            raise InputError(f"stages must be {' '.join(STAGES)} (both) or thrust (the thrust stage alone, from "
+                             f"the starting model), got {' '.join(map(str, self.stages)) or 'none'}")
         if not (0 < self.sample <= self.window) or self.stride <= 0 or self.max_iters < 1 or self.rounds < 1:
             raise InputError("identification needs 0 < sample <= window, stride > 0, max_iters >= 1, rounds >= 1")
 
@@ -118,6 +129,13 @@ def initial_thrust_map(flights: list[Flight], mass: float, start: ThrustMap, *, 
     return ThrustMap(a=float(coef[0]), b=float(coef[1]), c=c, gamma=gamma, v_ref=start.v_ref, gains=start.gains)
 
 
+def _kept(name: str, spec: mujoco.MjSpec) -> Estimate:
+    """A knob not refitted (stage "kept"): the starting model's value, no interval (NaN)."""
+    k, v = KNOBS[name], KNOBS[name].read(spec)
+    return Estimate(name=name, value=v, ci95=float("nan"), start=v, lo=v, hi=v, unit=k.unit, stage="kept",
+                    doc=k.doc)
+
+
 def intervals(problem: _Problem, x: np.ndarray, r: np.ndarray) -> np.ndarray:
     """95 % confidence half-widths of the parameters at ``x`` (residual ``r``): ``sysid.calculate_intervals``
     on the finite-difference Jacobian in parameters scaled to order one (then scaled back)."""
@@ -166,13 +184,15 @@ def identify(spec: mujoco.MjSpec, flights: list[Flight], config: Config = Config
     model = spec.copy().compile()
     priors = {k: KNOBS[k].read(spec) for k in (*config.force_knobs, *config.window_knobs)}
     mass = float(model.body_subtreemass[find_vehicle(model).body])
-    tm = initial_thrust_map(used, mass, ThrustMap.from_model(model), fit_c="thrust_c" in config.force_knobs,
-                            fit_gamma="thrust_gamma" in config.force_knobs)
-    tm.write(spec)
-    for k, v in config.start:
-        KNOBS[k].write(spec, v)
+    rotation = "rotation" in config.stages
+    if rotation:
+        tm = initial_thrust_map(used, mass, ThrustMap.from_model(model), fit_c="thrust_c" in config.force_knobs,
+                                fit_gamma="thrust_gamma" in config.force_knobs)
+        tm.write(spec)
+        for k, v in config.start:
+            KNOBS[k].write(spec, v)
     stages = []
-    for _ in range(config.rounds):
+    for _ in range(config.rounds if rotation else 1):
         estimates = []
 
         def record(opt, ci, stage_name):
@@ -191,6 +211,9 @@ def identify(spec: mujoco.MjSpec, flights: list[Flight], config: Config = Config
         record(opt, ci, st.name)
         st.extra = {"rows": int(fp.imu.size), "round": len(stages) // 2 + 1}
         stages.append(st)
+        if not rotation:
+            estimates += [_kept(k, spec) for k in config.window_knobs]
+            break
         wp = WindowProblem(spec, used, list(config.window_knobs), window=config.window, stride=config.stride,
                            sample=config.sample, priors=priors, nthread=config.nthread)
         opt, ci, st = _run(wp, "rotation (open-loop windows)", config)

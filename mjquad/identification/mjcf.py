@@ -28,6 +28,9 @@ def mjcf_text(ident: Identification, *, name: str, version: str, command: str, s
     spec.modelname = name
     rows = []
     for e in ident.estimates:
+        if e.stage == "kept":
+            rows.append(f"       {e.name} = {_fmt(e.value)} {e.unit} (kept from the starting model)")
+            continue
         bound = " (at its bound)" if _at_bound(e) else ""
         rows.append(f"       {e.name} = {_fmt(e.value)} +- {_fmt(e.ci95)} {e.unit}{bound}")
     head = HEADER.format(name=name, version=version, command=command.replace("--", "- -"), start=start,
@@ -57,6 +60,8 @@ def _short(path: str) -> str:
 
 
 def _at_bound(e) -> bool:
+    if e.stage == "kept":
+        return False
     span = max(e.hi - e.lo, 1e-300)
     return min(e.value - e.lo, e.hi - e.value) <= 1e-3 * span
 
@@ -75,6 +80,6 @@ def json_record(ident: Identification, *, model_path: str, start: str, provenanc
                     "iterations": s.iterations, "evaluations": s.evaluations, **s.extra} for s in ident.stages],
         "config": {"force_knobs": list(c.force_knobs), "window_knobs": list(c.window_knobs), "window_s": c.window,
                    "stride_s": c.stride, "sample_s": c.sample, "force_every_rows": c.force_every,
-                   "max_iters": c.max_iters},
+                   "max_iters": c.max_iters, "stages": list(c.stages)},
         "provenance": provenance,
     }
