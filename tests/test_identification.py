@@ -197,3 +197,25 @@ def test_the_stages_are_both_or_the_thrust_stage_alone():
     for bad in (("rotation",), (), ("thrust", "thrust")):
         with pytest.raises(InputError, match="stages must be"):
             Config(stages=bad)
+
+
+def test_vicon_anchors_the_thrust_level_an_imu_bias_leaves_free(true_model):
+    """Oracle: the known vehicle's flight with its IMU reading 0.3 m/s^2 high, the thrust map's constant c
+    refitted from 0.01 N (true: 0). On the IMU alone c trades one for one with the IMU's fitted bias (no
+    finite interval: the data do not fix it); with Vicon's specific force beside it (``vicon_weight=1``)
+    c comes back within 1 mN and the bias within 0.05 m/s^2 of 0.3."""
+    pytest.importorskip("mujoco.sysid")
+    import dataclasses
+
+    from mjquad.identification.identify import Config, identify
+    f = fly_synthetic(true_model, duration=4.0, seed=23, noise=0.5, z_excitation=0.25, vbat=(4.0, 3.4))
+    f = dataclasses.replace(f, imu_acc=f.imu_acc + np.array([0.0, 0.0, 0.3]))
+    start = true_spec(c=0.01)
+    got = {}
+    for w in (0.0, 1.0):
+        config = Config(force_knobs=("thrust_c",), stages=("thrust",), vicon_weight=w, max_iters=20, force_every=3)
+        got[w] = {e.name: e for e in identify(start, [f], config).estimates}
+    assert not np.isfinite(got[0.0]["thrust_c"].ci95) or got[0.0]["thrust_c"].ci95 > 0.01
+    c, bias = got[1.0]["thrust_c"], got[1.0]["imu_bias_z"]
+    assert np.isfinite(c.ci95) and abs(c.value) < 1e-3, (c.value, c.ci95)
+    assert bias.value == pytest.approx(0.3, abs=0.05)

@@ -48,6 +48,12 @@ def parser() -> argparse.ArgumentParser:
                    help="the stages run: thrust rotation (default: both, from a first guess of the thrust map), or "
                         "thrust: refit the thrust map, motor lag and delay alone from --model's values (an "
                         "identified model: its per-motor gains, inertia and yaw coefficient are kept)")
+    p.add_argument("--thrust-knobs", nargs="+", metavar="KNOB",
+                   help="the thrust stage's parameters (default: thrust_a thrust_b thrust_c thrust_gamma motor_tau "
+                        "delay); the others keep --model's values")
+    p.add_argument("--vicon-weight", type=float, default=0.0,
+                   help="weight of Vicon's specific force beside the IMU's in the thrust stage (default 0: the "
+                        "IMU alone; its bias is fitted, so Vicon is what anchors the thrust's mean level)")
     p.add_argument("--skip-bad-files", action="store_true",
                    help="leave out flight files that cannot be read (listed in the JSON) instead of stopping")
     return p
@@ -100,8 +106,9 @@ def run(argv=None, *, stdout=None) -> int:
     from mjquad.identification.mjcf import json_record, mjcf_text
     from mjquad.vehicle.params import load_model
     load_model(start)                         # a clear ModelError for an invalid file
-    config = Config(max_iters=a.max_iters, window=a.window, stride=a.stride,
-                    stages=tuple(s for s in STAGES if s in a.stages))
+    knobs = {"force_knobs": tuple(a.thrust_knobs)} if a.thrust_knobs else {}
+    config = Config(max_iters=a.max_iters, window=a.window, stride=a.stride, vicon_weight=a.vicon_weight,
+                    stages=tuple(s for s in STAGES if s in a.stages), **knobs)
     flights, rejected = load_flights(a.flights, skip_bad=a.skip_bad_files)
     if not any(f.segments for f in flights):
         raise InputError("none of the --flights has a flying segment (motors on, clear of the ground)")

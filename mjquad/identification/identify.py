@@ -52,6 +52,9 @@ class Config:
     stride: float = 1.0
     sample: float = 0.02
     force_every: int = 2
+    #: weight of Vicon's specific force beside the IMU's in stage 1 (ForceProblem; 0: the IMU alone, whose
+    #: free bias leaves the thrust's mean level to the map's shape: with thrust_c fitted, undetermined)
+    vicon_weight: float = 0.0
     max_iters: int = 60
     #: stage 1 then 2, this many times: stage 1 sees the total thrust, which depends on the gains stage 2 fits
     rounds: int = 2
@@ -68,6 +71,8 @@ class Config:
                              f"the starting model), got {' '.join(map(str, self.stages)) or 'none'}")
         if not (0 < self.sample <= self.window) or self.stride <= 0 or self.max_iters < 1 or self.rounds < 1:
             raise InputError("identification needs 0 < sample <= window, stride > 0, max_iters >= 1, rounds >= 1")
+        if not (np.isfinite(self.vicon_weight) and self.vicon_weight >= 0):
+            raise InputError(f"the Vicon weight must be a number >= 0, got {self.vicon_weight}")
 
 
 @dataclass(frozen=True)
@@ -206,6 +211,7 @@ def identify(spec: mujoco.MjSpec, flights: list[Flight], config: Config = Config
                     knob.write(spec, float(p.value[0]))
 
         fp = ForceProblem(spec, used, list(config.force_knobs), every=config.force_every, priors=priors,
+                          vicon_weight=config.vicon_weight,
                           nthread=config.nthread)
         opt, ci, st = _run(fp, "thrust (specific force)", config)
         record(opt, ci, st.name)

@@ -80,6 +80,7 @@ def json_record(ident: Identification, *, model_path: str, start: str, provenanc
                     "iterations": s.iterations, "evaluations": s.evaluations, **s.extra} for s in ident.stages],
         "config": {"force_knobs": list(c.force_knobs), "window_knobs": list(c.window_knobs), "window_s": c.window,
                    "stride_s": c.stride, "sample_s": c.sample, "force_every_rows": c.force_every,
-                   "max_iters": c.max_iters, "stages": list(c.stages)},
+                   "max_iters": c.max_iters, "stages": list(c.stages),
+                   "vicon_weight": c.vicon_weight},
         "provenance": provenance,
     }
