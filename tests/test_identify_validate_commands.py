@@ -207,7 +207,7 @@ def test_the_guide_quotes_the_committed_validation_run_and_model():
 def test_identify_refits_the_thrust_stage_alone_from_an_identified_model(tmp_path, capsys):
     """identify.py --stages thrust --model START.xml: the thrust map is refitted from the starting model's
     values, the per-motor gains, inertia and yaw coefficient are the starting model's (the header and the
-    JSON say "kept", no interval); --stages rotation alone is exit 2 in one line, nothing written."""
+    JSON say "kept", no interval); an unknown parameter is exit 2 in one line, nothing written."""
     pytest.importorskip("mujoco.sysid")
     from test_identification import true_spec
 
@@ -233,8 +233,19 @@ def test_identify_refits_the_thrust_stage_alone_from_an_identified_model(tmp_pat
         assert p["stage"] == "kept" and p["ci95"] is None and not p["at_bound"], k
     head = out.read_text().split("-->")[0]
     assert "gain_m2 = 0.98 1 (kept from the starting model)" in head and "thrust_gamma = " in head
+    assert "Training flights (1): synthetic_rep2\n" in head and rec["inherited_training_flights"] == []
+    # refitted again from that model on another flight: the flights what it keeps came from stay training ones
+    other = tmp_path / "synthetic_rep3.csv"
+    other.write_text(csv.read_text())
+    again = tmp_path / "id2" / "cf.xml"
+    assert _main("identify")(["--flights", str(other), "--model", str(out), "--out", str(again), "--stages", "thrust",
+                              "--max-iters", "2"]) == 0
+    from mjquad.identification.mjcf import training_flights
+    assert training_flights(again.read_text()) == ("synthetic_rep3", "synthetic_rep2")
+    assert json.loads(again.with_suffix(".json").read_text())["inherited_training_flights"] == ["synthetic_rep2"]
     capsys.readouterr()
     bad = tmp_path / "bad" / "cf.xml"
-    assert _main("identify")(["--flights", str(csv), "--out", str(bad), "--stages", "rotation"]) == 2
-    assert "stages must be" in one_line(capsys.readouterr().err)
+    assert _main("identify")(["--flights", str(csv), "--out", str(bad), "--stages", "rotation",
+                              "--rotation-knobs", "gain_m5"]) == 2
+    assert "unknown parameter 'gain_m5'" in one_line(capsys.readouterr().err)
     assert not bad.parent.exists()

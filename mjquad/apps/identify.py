@@ -46,11 +46,13 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--stride", type=float, default=1.0, help="window spacing of stage 2, s")
     p.add_argument("--stages", nargs="+", default=list(STAGES), choices=STAGES, metavar="STAGE",
                    help="the stages run: thrust rotation (default: both, from a first guess of the thrust map), or "
-                        "thrust: refit the thrust map, motor lag and delay alone from --model's values (an "
-                        "identified model: its per-motor gains, inertia and yaw coefficient are kept)")
+                        "one of them alone from --model's values (an identified model: what the other stage "
+                        "fitted is kept), e.g. thrust: the thrust map, motor lag and delay alone")
     p.add_argument("--thrust-knobs", nargs="+", metavar="KNOB",
                    help="the thrust stage's parameters (default: thrust_a thrust_b thrust_c thrust_gamma motor_tau "
                         "delay); the others keep --model's values")
+    p.add_argument("--rotation-knobs", nargs="+", metavar="KNOB",
+                   help="the rotation stage's parameters (default: gain_m2 gain_m3 gain_m4 Ixx Iyy yaw_coefficient)")
     p.add_argument("--vicon-weight", type=float, default=0.0,
                    help="weight of Vicon's specific force beside the IMU's in the thrust stage (default 0: the "
                         "IMU alone; its bias is fitted, so Vicon is what anchors the thrust's mean level)")
@@ -103,10 +105,13 @@ def run(argv=None, *, stdout=None) -> int:
 
     from mjquad import __version__
     from mjquad.identification.identify import Config, identify
-    from mjquad.identification.mjcf import json_record, mjcf_text
+    from mjquad.identification.mjcf import json_record, mjcf_text, training_flights
     from mjquad.vehicle.params import load_model
     load_model(start)                         # a clear ModelError for an invalid file
-    knobs = {"force_knobs": tuple(a.thrust_knobs)} if a.thrust_knobs else {}
+    # refitting the thrust alone keeps what the starting model was identified from: its flights stay training ones
+    inherited = (training_flights(Path(start).read_text()) or ()) if len(set(a.stages)) < len(STAGES) else ()
+    knobs = {**({"force_knobs": tuple(a.thrust_knobs)} if a.thrust_knobs else {}),
+             **({"window_knobs": tuple(a.rotation_knobs)} if a.rotation_knobs else {})}
     config = Config(max_iters=a.max_iters, window=a.window, stride=a.stride, vicon_weight=a.vicon_weight,
                     stages=tuple(s for s in STAGES if s in a.stages), **knobs)
     flights, rejected = load_flights(a.flights, skip_bad=a.skip_bad_files)
@@ -119,9 +124,9 @@ def run(argv=None, *, stdout=None) -> int:
     wall = time.perf_counter() - t0
     command = command_line("identify.py", argv)
     text = mjcf_text(ident, name=out.stem.replace("_", "-"), version=__version__, command=command,
-                     start=shown(a.model))
+                     start=shown(a.model), inherited=inherited)
     prov = provenance(model=start, command=command)
-    record = json_record(ident, model_path=str(out), start=shown(a.model), provenance=prov)
+    record = json_record(ident, model_path=str(out), start=shown(a.model), provenance=prov, inherited=inherited)
     record["rejected_files"] = rejected
     record["wall_s"] = wall
     mujoco.MjModel.from_xml_string(text)      # the file written compiles

@@ -14,10 +14,11 @@ then 1 and 2 again (``Config.rounds``): the total thrust stage 1 fits depends on
 controller gives a weaker motor more duty, and the map is not linear). The estimates (and their intervals)
 are the last round's, each from its own stage.
 
-``Config.stages`` = ("thrust",) refits stage 1 alone from an already identified starting model: no first
-guess (its thrust map, lag and delay are the start), one round (the gains it sees do not change), and the
-rotation knobs kept as the starting model has them (each an :class:`Estimate` of stage "kept", its
-interval NaN: not refitted).
+``Config.stages`` = ("thrust",) or ("rotation",) refits that stage alone from an already identified starting
+model: no first guess (its values are the start), one round, and every other parameter of the default
+stages kept as the starting model has it (each an :class:`Estimate` of stage "kept", its interval NaN: not
+refitted). The relative bounds are about the starting model's values, so a rotation refit from an
+identified model is best kept to the per-motor gains (absolute bounds).
 
 The mass is not identified (the data see thrust over mass only): it stays the starting model's; so does Izz
 (yaw sees the yaw-moment coefficient over Izz only: on synthetic flights the two trade). The physical
@@ -41,12 +42,16 @@ from mjquad.identification.problem import ForceProblem, WindowProblem, _Problem
 from mjquad.vehicle.params import find_vehicle
 from mjquad.vehicle.thrustmap import ThrustMap
 
+#: the parameters of each stage by default
+FORCE_KNOBS = ("thrust_a", "thrust_b", "thrust_c", "thrust_gamma", "motor_tau", "delay")
+WINDOW_KNOBS = ("gain_m2", "gain_m3", "gain_m4", "Ixx", "Iyy", "yaw_coefficient")
+
 
 @dataclass(frozen=True)
 class Config:
     """What is identified and how. Times in s."""
-    force_knobs: tuple = ("thrust_a", "thrust_b", "thrust_c", "thrust_gamma", "motor_tau", "delay")
-    window_knobs: tuple = ("gain_m2", "gain_m3", "gain_m4", "Ixx", "Iyy", "yaw_coefficient")
+    force_knobs: tuple = FORCE_KNOBS
+    window_knobs: tuple = WINDOW_KNOBS
     start: tuple = (("motor_tau", 0.03), ("delay", 0.02))
     window: float = 0.5
     stride: float = 1.0
@@ -66,8 +71,8 @@ class Config:
         for k in (*self.force_knobs, *self.window_knobs):
             if k not in KNOBS:
                 raise InputError(f"unknown parameter {k!r}; expected one of {', '.join(KNOBS)}")
-        if tuple(self.stages) not in (STAGES, ("thrust",)):
-            raise InputError(f"stages must be {' '.join(STAGES)} (both) or thrust (the thrust stage alone, from "
+        if tuple(self.stages) not in (STAGES, *((s,) for s in STAGES)):
+            raise InputError(f"stages must be {' '.join(STAGES)} (both) or one of them (that stage alone, from "
                              f"the starting model), got {' '.join(map(str, self.stages)) or 'none'}")
         if not (0 < self.sample <= self.window) or self.stride <= 0 or self.max_iters < 1 or self.rounds < 1:
             raise InputError("identification needs 0 < sample <= window, stride > 0, max_iters >= 1, rounds >= 1")
@@ -189,15 +194,15 @@ def identify(spec: mujoco.MjSpec, flights: list[Flight], config: Config = Config
     model = spec.copy().compile()
     priors = {k: KNOBS[k].read(spec) for k in (*config.force_knobs, *config.window_knobs)}
     mass = float(model.body_subtreemass[find_vehicle(model).body])
-    rotation = "rotation" in config.stages
-    if rotation:
+    both = tuple(config.stages) == STAGES
+    if both:
         tm = initial_thrust_map(used, mass, ThrustMap.from_model(model), fit_c="thrust_c" in config.force_knobs,
                                 fit_gamma="thrust_gamma" in config.force_knobs)
         tm.write(spec)
         for k, v in config.start:
             KNOBS[k].write(spec, v)
     stages = []
-    for _ in range(config.rounds if rotation else 1):
+    for _ in range(config.rounds if both else 1):
         estimates = []
 
         def record(opt, ci, stage_name):
@@ -210,22 +215,25 @@ def identify(spec: mujoco.MjSpec, flights: list[Flight], config: Config = Config
                 if knob:
                     knob.write(spec, float(p.value[0]))
 
-        fp = ForceProblem(spec, used, list(config.force_knobs), every=config.force_every, priors=priors,
-                          vicon_weight=config.vicon_weight,
-                          nthread=config.nthread)
-        opt, ci, st = _run(fp, "thrust (specific force)", config)
-        record(opt, ci, st.name)
-        st.extra = {"rows": int(fp.imu.size), "round": len(stages) // 2 + 1}
-        stages.append(st)
-        if not rotation:
-            estimates += [_kept(k, spec) for k in config.window_knobs]
-            break
-        wp = WindowProblem(spec, used, list(config.window_knobs), window=config.window, stride=config.stride,
-                           sample=config.sample, priors=priors, nthread=config.nthread)
-        opt, ci, st = _run(wp, "rotation (open-loop windows)", config)
-        record(opt, ci, st.name)
-        st.extra = {"windows": int(wp.nwin), "round": len(stages) // 2 + 1}
-        stages.append(st)
+        fitted = []
+        if "thrust" in config.stages:
+            fp = ForceProblem(spec, used, list(config.force_knobs), every=config.force_every, priors=priors,
+                              vicon_weight=config.vicon_weight, nthread=config.nthread)
+            opt, ci, st = _run(fp, "thrust (specific force)", config)
+            record(opt, ci, st.name)
+            st.extra = {"rows": int(fp.imu.size), "round": len(stages) // 2 + 1}
+            stages.append(st)
+            fitted += config.force_knobs
+        if "rotation" in config.stages:
+            wp = WindowProblem(spec, used, list(config.window_knobs), window=config.window, stride=config.stride,
+                               sample=config.sample, priors=priors, nthread=config.nthread)
+            opt, ci, st = _run(wp, "rotation (open-loop windows)", config)
+            record(opt, ci, st.name)
+            st.extra = {"windows": int(wp.nwin), "round": len(stages) // 2 + 1}
+            stages.append(st)
+            fitted += config.window_knobs
+        if not both:            # the rest of what a full identification reports: as the starting model has it
+            estimates += [_kept(k, spec) for k in dict.fromkeys((*FORCE_KNOBS, *WINDOW_KNOBS)) if k not in fitted]
     size_history(spec)
     final = ThrustMap.from_numeric(next(n.data for n in spec.numerics if n.name == "mjquad_thrust_map"))
     for a in vehicle_of(spec)[1]:

@@ -9,7 +9,7 @@ from mjquad.identification.identify import Identification
 HEADER = """<!-- {name}: a Crazyflie 2.1 identified from real flights by scripts/identify.py (mujoco.sysid).
      Written by mjquad {version}; command: {command}
      Started from {start}; mass {mass:g} kg kept (the flights see thrust over mass only).
-     Training flights ({n}): {flights}
+     Training flights ({n}): {flights}{inherited}
      Identified (value +- 95 % confidence half-width; the JSON beside this file has every number):
 {table}
      Conventions as the starting model's (docs/guide/airframes.md "Fly your own MJCF"; mjquad.vehicle.thrustmap): ctrl = thrust
@@ -23,7 +23,11 @@ def _fmt(v: float) -> str:
     return "inf" if not math.isfinite(v) else f"{v:.4g}"
 
 
-def mjcf_text(ident: Identification, *, name: str, version: str, command: str, start: str) -> str:
+def mjcf_text(ident: Identification, *, name: str, version: str, command: str, start: str,
+              inherited: tuple[str, ...] = ()) -> str:
+    """The identified MJCF with its header. ``inherited``: the training flights of the starting model (its
+    header's) when what it identified is kept (``stages=("thrust",)``): they are training flights of the
+    result too, listed after this fit's own."""
     spec = ident.spec.copy()
     spec.modelname = name
     rows = []
@@ -33,9 +37,13 @@ def mjcf_text(ident: Identification, *, name: str, version: str, command: str, s
             continue
         bound = " (at its bound)" if _at_bound(e) else ""
         rows.append(f"       {e.name} = {_fmt(e.value)} +- {_fmt(e.ci95)} {e.unit}{bound}")
+    own = [_short(f) for f in ident.flights]
+    kept = [f for f in dict.fromkeys(inherited) if f not in own]
+    note = (f"\n     (this fit's: the first {len(own)}; the parameters kept from {start} were identified from "
+            f"{', '.join(inherited)})") if inherited else ""
     head = HEADER.format(name=name, version=version, command=command.replace("--", "- -"), start=start,
-                         mass=ident.mass, n=len(ident.flights),
-                         flights=", ".join(_short(f) for f in ident.flights), table="\n".join(rows))
+                         mass=ident.mass, n=len(own) + len(kept), flights=", ".join(own + kept), inherited=note,
+                         table="\n".join(rows))
     return head + spec.to_xml()
 
 
@@ -66,7 +74,9 @@ def _at_bound(e) -> bool:
     return min(e.value - e.lo, e.hi - e.value) <= 1e-3 * span
 
 
-def json_record(ident: Identification, *, model_path: str, start: str, provenance: dict) -> dict:
+def json_record(ident: Identification, *, model_path: str, start: str, provenance: dict,
+                inherited: tuple[str, ...] = ()) -> dict:
+    """The JSON beside the MJCF; ``inherited`` as :func:`mjcf_text`'s (``inherited_training_flights``)."""
     c = ident.config
     return {
         "model": model_path,
@@ -76,6 +86,7 @@ def json_record(ident: Identification, *, model_path: str, start: str, provenanc
                                 "stage": e.stage, "description": e.doc} for e in ident.estimates},
         "fixed": {"mass_kg": ident.mass},
         "flights": ident.flights,
+        "inherited_training_flights": list(inherited),
         "stages": [{"name": s.name, "residuals": s.residuals, "cost_start": s.cost_start, "cost_end": s.cost_end,
                     "iterations": s.iterations, "evaluations": s.evaluations, **s.extra} for s in ident.stages],
         "config": {"force_knobs": list(c.force_knobs), "window_knobs": list(c.window_knobs), "window_s": c.window,
