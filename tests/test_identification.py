@@ -182,7 +182,7 @@ def test_the_thrust_stage_alone_recovers_the_voltage_exponent_from_flights_acros
         assert abs(e.value - v) < max(3 * e.ci95, 0.03 * abs(v)), (k, e.value, v, e.ci95)
         assert e.stage.startswith("thrust") and np.isfinite(e.ci95) and e.ci95 > 0
     assert [s.name for s in ident.stages] == ["thrust (specific force)"]
-    for k in config.window_knobs:
+    for k in (*config.window_knobs, "thrust_c", "motor_tau", "delay"):
         assert got[k].stage == "kept" and np.isnan(got[k].ci95) and got[k].value == KNOBS[k].read(start), k
     m = ident.spec.compile()
     assert m.body_inertia[1, 0] == pytest.approx(2.2e-5)
@@ -190,11 +190,34 @@ def test_the_thrust_stage_alone_recovers_the_voltage_exponent_from_flights_acros
     assert ThrustMap.from_model(m).gains == pytest.approx(TRUE_MAP.gains)
 
 
-def test_the_stages_are_both_or_the_thrust_stage_alone():
+def test_the_rotation_stage_alone_recovers_the_motor_gains(true_model):
+    """Oracle: the known vehicle's noisy flight, the per-motor gains refitted alone (``stages=("rotation",)``)
+    from equal gains: they come back within 1 % or three of their 95 % half-widths, and the thrust map, lag
+    and delay are the starting model's (kept)."""
+    pytest.importorskip("mujoco.sysid")
+    from mjquad.identification.identify import Config, identify
+    f = fly_synthetic(true_model, duration=4.0, seed=24, noise=0.5, vbat=(4.0, 3.4))
+    start = true_spec(gains=(1.0, 1.0, 1.0, 1.0))
+    config = Config(window_knobs=("gain_m2", "gain_m3", "gain_m4"), stages=("rotation",), window=0.4, stride=0.8,
+                    max_iters=20)
+    ident = identify(start, [f], config)
+    got = {e.name: e for e in ident.estimates}
+    for i, k in enumerate(config.window_knobs, start=1):
+        assert abs(got[k].value - TRUE_MAP.gains[i]) < max(3 * got[k].ci95, 0.01), (k, got[k].value)
+        assert got[k].stage.startswith("rotation")
+    assert [s.name for s in ident.stages] == ["rotation (open-loop windows)"]
+    for k in ("thrust_a", "thrust_b", "thrust_gamma", "motor_tau", "delay", "Ixx"):
+        assert got[k].stage == "kept" and got[k].value == KNOBS[k].read(start), k
+    tm = ThrustMap.from_model(ident.spec.compile())
+    assert (tm.a, tm.b, tm.gamma) == (TRUE_MAP.a, TRUE_MAP.b, TRUE_MAP.gamma)
+
+
+def test_the_stages_are_both_or_one_alone():
     from mjquad.errors import InputError
     from mjquad.identification.identify import Config
     assert Config().stages == ("thrust", "rotation")
-    for bad in (("rotation",), (), ("thrust", "thrust")):
+    assert Config(stages=("rotation",)).stages == ("rotation",)
+    for bad in ((), ("thrust", "thrust"), ("rotation", "thrust"), ("drag",)):
         with pytest.raises(InputError, match="stages must be"):
             Config(stages=bad)
 
@@ -219,3 +242,27 @@ def test_vicon_anchors_the_thrust_level_an_imu_bias_leaves_free(true_model):
     c, bias = got[1.0]["thrust_c"], got[1.0]["imu_bias_z"]
     assert np.isfinite(c.ci95) and abs(c.value) < 1e-3, (c.value, c.ci95)
     assert bias.value == pytest.approx(0.3, abs=0.05)
+
+
+# --------------------------------------------------------------------------------------------- the shipped model
+IDENTIFIED = ROOT / "assets" / "crazyflie21.xml"
+REAL = ROOT / "tests" / "data" / "nanobench"
+
+
+@pytest.mark.parametrize("name, volts", [("B3_figure8_medium_rep2", 3.07), ("B3_figure8_slow_rep1", 3.50),
+                                         ("B9_trefoil_medium_rep1", 3.79)])
+def test_the_identified_thrust_holds_its_level_across_the_battery(name, volts):
+    """The shipped identified model, on real flights it was not identified from, at 3.07, 3.50 and 3.79 V
+    mean in-flight battery voltage: the mean body-z specific force its thrust map makes from the logged PWM
+    and voltage (at the logged states) is within 3 % of the one Vicon's velocity implies (a map whose
+    voltage exponent is wrong is off in opposite directions at the two ends of the battery)."""
+    from mjquad.flightdata import load_nanobench
+    from mjquad.identification.mjcf import training_flights
+    from mjquad.identification.problem import specific_force_body, vicon_acceleration
+    assert name not in (training_flights(IDENTIFIED.read_text()) or ())
+    f = load_nanobench(REAL / f"{name}.csv.gz")
+    rows = np.flatnonzero(f.flying_mask)
+    assert len(rows) > 250 and f.vbat[rows].mean() == pytest.approx(volts, abs=0.005)
+    model = Replayer(mujoco.MjModel.from_xml_path(str(IDENTIFIED))).specific_force(f, rows)[:, 2]
+    vicon = specific_force_body(f.quat, vicon_acceleration(f.t, f.vel))[rows, 2]
+    assert model.mean() / vicon.mean() == pytest.approx(1.0, abs=0.03)

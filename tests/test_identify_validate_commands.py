@@ -201,7 +201,8 @@ def test_the_guide_quotes_the_committed_validation_run_and_model():
     quotes = _quoted_numbers("model numbers")
     assert len(quotes) >= 6
     _check_quotes(record, quotes)
-    assert sorted(v["training_flights"]) == sorted(Path(f).name.split(".")[0] for f in record["flights"])
+    trained = {Path(f).name.split(".")[0] for f in record["flights"]} | set(record.get("inherited_training_flights", []))
+    assert sorted(v["training_flights"]) == sorted(trained)
 
 
 def test_identify_refits_the_thrust_stage_alone_from_an_identified_model(tmp_path, capsys):
