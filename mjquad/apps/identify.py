@@ -104,16 +104,15 @@ def run(argv=None, *, stdout=None) -> int:
     import mujoco
 
     from mjquad import __version__
-    from mjquad.identification.identify import Config, identify
+    from mjquad.identification.identify import FORCE_KNOBS, WINDOW_KNOBS, Config, identify
     from mjquad.identification.mjcf import json_record, mjcf_text, training_flights
     from mjquad.vehicle.params import load_model
     load_model(start)                         # a clear ModelError for an invalid file
     # refitting the thrust alone keeps what the starting model was identified from: its flights stay training ones
     inherited = (training_flights(Path(start).read_text()) or ()) if len(set(a.stages)) < len(STAGES) else ()
-    knobs = {**({"force_knobs": tuple(a.thrust_knobs)} if a.thrust_knobs else {}),
-             **({"window_knobs": tuple(a.rotation_knobs)} if a.rotation_knobs else {})}
     config = Config(max_iters=a.max_iters, window=a.window, stride=a.stride, vicon_weight=a.vicon_weight,
-                    stages=tuple(s for s in STAGES if s in a.stages), **knobs)
+                    stages=tuple(s for s in STAGES if s in a.stages),
+                    force_knobs=tuple(a.thrust_knobs or FORCE_KNOBS), window_knobs=tuple(a.rotation_knobs or WINDOW_KNOBS))
     flights, rejected = load_flights(a.flights, skip_bad=a.skip_bad_files)
     if not any(f.segments for f in flights):
         raise InputError("none of the --flights has a flying segment (motors on, clear of the ground)")
