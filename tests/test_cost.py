@@ -229,3 +229,28 @@ def test_bad_problems_are_input_errors():
         TuningProblem(weights=(1, 1, 1))
     with pytest.raises(InputError, match="shape"):
         BatchEvaluator(TuningProblem(plant="analytic", horizon=0.1), 2)(np.ones((3, 8)))
+
+
+# ------------------------------------------------------------------------------- the steps' size
+def test_step_size_scales_the_steps_and_keeps_the_cost_scale():
+    """step_size s: the steps are s rad or m, and J divides the ISE by s^2. Oracle: the altitude loop is linear
+    (the law divides by cos phi cos theta, level here), so the z step's ISE is s^2 times the unit step's."""
+    from mjquad.tuning.cost import TuningProblem, evaluate
+    k = np.array([6.0, 6.0, 6.0, 6.0, 3.0, 3.0, 2.0, 2.0])
+    unit = evaluate(k, TuningProblem(scenarios=("step-z",)))
+    small = evaluate(k, TuningProblem(scenarios=("step-z",), step_size=0.25))
+    np.testing.assert_allclose(small.channel_ise(("step-z",)), 0.0625 * unit.channel_ise(("step-z",)), rtol=1e-7)
+    np.testing.assert_allclose(small.cost, unit.cost, rtol=1e-7)
+    run = TuningProblem(step_size=0.25).runs()
+    assert [s.name for s in run] == list(STEP_SCENARIOS)
+    assert [float(np.asarray(s.reference(0.0))[i, 0]) for i, s in enumerate(run)] == [0.25, 0.25, 0.25, 1.25]
+    assert "step_size" not in TuningProblem().describe()            # the shipped unit-step files' description
+    assert TuningProblem(step_size=0.25).describe()["step_size"] == 0.25
+
+
+@pytest.mark.parametrize("fields, match", [({"step_size": 0.0}, "positive"), ({"step_size": float("nan")}, "positive"),
+                                           ({"step_size": 0.5, "scenarios": ("hover",)}, "single-axis steps")])
+def test_step_size_refuses_bad_values(fields, match):
+    from mjquad.tuning.cost import TuningProblem
+    with pytest.raises(InputError, match=match):
+        TuningProblem(**fields)

@@ -88,6 +88,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--horizon", type=float, default=DEFAULT_PROBLEM.horizon,
                    help=f"simulated length of each step run, s (default {DEFAULT_PROBLEM.horizon:g}; the ISE "
                    "after it comes from the linearised hold)")
+    p.add_argument("--step-size", type=float, default=DEFAULT_PROBLEM.step_size, metavar="S",
+                   help="size of the four single-axis steps, rad or m (default 1: the paper's unit steps; e.g. 0.25 "
+                   "for a Crazyflie, whose real flights tilt less than 0.5 rad); the ISE is divided by S^2")
     p.add_argument("--no-tail", action="store_true", help="the paper's finite-horizon cost: ISE up to "
                    "--horizon only, saturation time divided by it, no hold-stability check (use a longer "
                    "--horizon, e.g. 5)")
@@ -190,7 +193,8 @@ def _run(argv: list) -> int:
     problem = TuningProblem(plant=a.plant, ideal=a.ideal, horizon=a.horizon, tail=not a.no_tail,
                             sat_scale=None if a.no_tail else DEFAULT_PROBLEM.sat_scale, model=model,
                             sensors=sensing.sensors if sensing.active else None,
-                            estimator=sensing.estimator_name or "ekf", sensing_seed=a.seed)
+                            estimator=sensing.estimator_name or "ekf", sensing_seed=a.seed,
+                            step_size=a.step_size)
     if a.workers < 1:
         raise InputError(f"--workers must be >= 1, got {a.workers}")
     if a.controller != "backstepping":

@@ -168,6 +168,7 @@ class MujocoPlant(_PlantBase):
         self._box = self.params.wrench
         self._com = np.array(self.params.com_offset)
         self._shifted = bool(np.any(self._com != 0.0))
+        self._n_hist = self._history_layout()
 
     # --- interface ----------------------------------------------------------------------------------
     @property
@@ -222,6 +223,8 @@ class MujocoPlant(_PlantBase):
         w = self._w_cmd(om)
         self._ctrl[:] = w
         self._act[:] = w
+        if self.command_history:
+            self.set_command_history(w)
         self._spin_up()
         mujoco.mj_forward(self.model, self.data)
 
@@ -249,9 +252,52 @@ class MujocoPlant(_PlantBase):
         w = self.params.commands(om)
         self._ctrl[mask] = w
         self._act[mask] = w
+        if self.command_history:
+            self.set_command_history(w, mask)
         d.xfrc_applied[self._xfrc_ids[mask]] = 0.0
         self._spin_up()
         mujoco.mj_forward(self.model, self.data)
+
+    # --- the actuators' delay buffers -------------------------------------------------------------------
+    @property
+    def command_history(self) -> int:
+        """Samples per actuator of MuJoCo's control history (an actuator ``delay``: the commands of the last
+        that many physics steps, the applied one among them), 0 without a delay."""
+        return self._n_hist
+
+    def read_command_history(self) -> np.ndarray:
+        """The actuator commands in the delay buffers (N, 4, command_history), oldest first: ctrl of the
+        physics steps t - n dt .. t - dt (at a reset: the reset's command)."""
+        m, h, n = self.model, self.data.history, self._n_hist
+        out = np.empty((self.n_vehicles, 4, n))
+        for a in range(m.nu):
+            adr = int(m.actuator_historyadr[a])
+            cursor = int(h[adr + 1])
+            values = h[adr + 2 + n:adr + 2 + 2 * n]
+            out[a // 4, a % 4] = values[(cursor + 1 + np.arange(n)) % n]    # logical (0 = oldest) -> ring slot
+        return out
+
+    def set_command_history(self, values: np.ndarray, mask: np.ndarray | None = None) -> None:
+        """Fill the delay buffers of the vehicles of mask (N,) bool (None: all) with values: (M, 4) one command
+        per actuator for every sample (a vehicle that has been commanding it), or (M, 4, command_history),
+        oldest first; the samples keep their times (t - n dt .. t - dt)."""
+        m, d, n = self.model, self.data, self._n_hist
+        idx = np.arange(self.n_vehicles) if mask is None else np.flatnonzero(np.asarray(mask, bool))
+        v = np.asarray(values, dtype=float)
+        v = np.broadcast_to(v[..., None] if v.ndim == 2 else v, (len(idx), 4, n))
+        for j, vehicle in enumerate(idx):
+            for i in range(4):
+                mujoco.mj_initCtrlHistory(m, d, int(4 * vehicle + i), None, np.ascontiguousarray(v[j, i, :, None]))
+
+    def _history_layout(self) -> int:
+        """command_history of the model: one sample count for every actuator (scalar controls), 0 without."""
+        h = np.asarray(self.model.actuator_history).reshape(-1, 2)
+        if not np.any(h[:, 0]):
+            return 0
+        if not (np.all(h[:, 0] == h[0, 0]) and np.all(h[:, 1] <= 1)):
+            raise ModelError(f"{self.model_path}: the actuators' delays must be the same for the four rotors "
+                             f"(one nsample each), got nsample {h[:4, 0].tolist()}")
+        return int(h[0, 0])
 
     def _spin_up(self) -> None:
         if not self._box:     # a body wrench has no rotors to spin

@@ -80,19 +80,32 @@ def _hover_state(z: float = HOVER_HEIGHT) -> np.ndarray:
 _STEP_NAMES = {"phi": "roll", "theta": "pitch", "psi": "yaw", "z": "z"}
 
 
-def _step(channel: str) -> Scenario:
-    """The paper's unit step (§6): 1 rad or 1 m in one channel from level hover at rest at 1 m."""
+def _step(channel: str, size: float = 1.0) -> Scenario:
+    """The paper's unit step (§6): 1 rad or 1 m in one channel from level hover at rest at 1 m (or ``size``
+    rad or m)."""
     z0 = HOVER_HEIGHT
     base = z0 if channel == "z" else 0.0
     unit = "m" if channel == "z" else "rad"
     held: dict[str, Signal | float] = {"z": z0}       # x, y, and the other attitude channels: 0
-    held[channel] = Step(1.0, 0.0, base)
+    held[channel] = Step(float(size), 0.0, base)
     ref = ChannelReference(**held)
+    what = "unit step of 1" if size == 1.0 else f"step of {size:g}"
     return Scenario(
         name=f"step-{_STEP_NAMES[channel]}",
-        description=f"unit step of 1 {unit} in {channel} at t = 0 from level hover at {z0:g} m, "
+        description=f"{what} {unit} in {channel} at t = 0 from level hover at {z0:g} m, "
                     f"other channels held, position loop off (paper, T = 5 s)",
         reference=ref, duration=5.0, initial_state=_hover_state(z0), position_loop=False)
+
+
+def sized_step(name: str, size: float) -> Scenario:
+    """The single-axis step ``name`` ("step-roll", "step-pitch", "step-yaw", "step-z") of ``size`` rad or m
+    instead of 1 (a smaller vehicle's steps: the GA's ``TuningProblem.step_size``). Raises InputError."""
+    channels = {f"step-{v}": k for k, v in _STEP_NAMES.items()}
+    if name not in channels:
+        raise InputError(f"'{name}' is not one of the single-axis steps {', '.join(channels)}")
+    if not (isinstance(size, (int, float)) and math.isfinite(size) and size > 0):
+        raise InputError(f"a step's size must be a positive number (rad or m), got {size!r}")
+    return _step(channels[name], float(size))
 
 
 def hover() -> Scenario:

@@ -63,6 +63,7 @@ from mjquad.controllers.gains import check_gains
 from mjquad.errors import InputError
 from mjquad.factory import PLANT_KINDS
 from mjquad.references import get_scenario, state_at
+from mjquad.references.scenarios import sized_step
 from mjquad.sim import Limits, control_substeps, metrics, simulate
 from mjquad.vehicle import state as S
 from mjquad.vehicle.mixer import Mixer
@@ -93,7 +94,9 @@ class TuningProblem:
     rho_sat: weight of the saturation time.  sat_scale: s, t_sat is divided by it (§6's T = tau = 5 s, so
     that the cost does not change with the simulated horizon; None: by the horizon).  weights: w_c of
     (phi, theta, psi, z).  scenarios: the runs.  floor: a centre of mass below z = 0 m is a failure.
-    tail: add the linearised ISE after T and fail unstable holds (module doc).  model: MJCF file (None:
+    tail: add the linearised ISE after T and fail unstable holds (module doc).  step_size: the size of the
+    single-axis steps, rad or m (1: the paper's unit steps; smaller for a small vehicle, which never flies
+    at 1 rad of tilt), with rbar_c = step_size, so that J keeps the unit steps' scale.  model: MJCF file (None:
     assets/quadrotor.xml).  sensors: a registered sensor model (mjquad.sensors) to fly every candidate on an
     estimate, or None (the true state).  estimator: the estimator's registered name or "module:Class".
     sensing_seed: the noise's seed; run r of every candidate draws the same noise (common random numbers:
@@ -115,6 +118,7 @@ class TuningProblem:
     sensors: str | None = None
     estimator: str = "ekf"
     sensing_seed: int = 0
+    step_size: float = 1.0
 
     def __post_init__(self):
         self.plant_spec()   # validates plant, analytic_model and model (InputError)
@@ -134,8 +138,21 @@ class TuningProblem:
             raise InputError("at least one scenario is needed")
         for s in self.scenarios:
             get_scenario(s)   # InputError naming the valid ones
+        if self.step_size != 1.0:
+            self.runs()       # InputError: a size for the single-axis steps only, and positive
         object.__setattr__(self, "weights", tuple(float(w) for w in self.weights))
         object.__setattr__(self, "scenarios", tuple(self.scenarios))
+
+    def runs(self) -> list:
+        """The scenarios flown, each for ``horizon`` s (the steps of ``step_size``)."""
+        if self.step_size == 1.0:
+            return [get_scenario(s).with_duration(self.horizon) for s in self.scenarios]
+        return [sized_step(s, self.step_size).with_duration(self.horizon) for s in self.scenarios]
+
+    @property
+    def cost_weights(self) -> tuple[float, ...]:
+        """w_c / rbar_c^2 of (phi, theta, psi, z): the weights over the squared step size."""
+        return tuple(w / self.step_size ** 2 for w in self.weights)
 
     def make_evaluator(self, chunk: int) -> BatchEvaluator:
         """The evaluator of this problem for batches of ``chunk`` candidates (the executor's entry)."""
@@ -179,6 +196,8 @@ class TuningProblem:
         if self.sensors is None:      # flown on the true state: described as before sensing existed
             for key in ("sensors", "estimator", "sensing_seed"):
                 d.pop(key, None)
+        if self.step_size == 1.0:     # the unit steps: described as before the size could change
+            d.pop("step_size")
         return d
 
 
@@ -260,7 +279,7 @@ class BatchEvaluator:
         R = len(problem.scenarios)
         self.n_vehicles = self.chunk * R
         self.plant = problem.make_plant(self.n_vehicles)
-        runs = [get_scenario(s).with_duration(problem.horizon) for s in problem.scenarios]
+        runs = problem.runs()
         self._refs = runs * self.chunk          # vehicle i * R + r: candidate i, run r
         self._rate = problem.rate(self.plant.timestep)
         self._limits = problem.limits()
@@ -285,15 +304,17 @@ class BatchEvaluator:
         tail, growth = np.zeros((N, 4)), np.full(N, np.nan)
         if self._lin is not None:
             X_end, w_end = lead(log.state)[:, -1], lead(log.omegas_actual)[:, -1]
+            # the actuators' delay buffers at T (the plant has just flown the batch to T), when the model has them
+            hist = self.plant.read_command_history() if self._lin.n_hist else [None] * N
             sat_end = lead(log.saturated)[:, -2] if len(log.time) > 1 else np.zeros(N, bool)
             for v in np.flatnonzero(np.isnan(t_fail[:n * R])):    # flown to the end; padding skipped
                 if sat_end[v]:            # still clipping at T: not in the hold's linear regime
                     tail[v], growth[v] = np.nan, np.inf
                     continue
-                tail[v], growth[v] = self._lin.tail(gains[v], self._holds[v % R], X_end[v], w_end[v])
+                tail[v], growth[v] = self._lin.tail(gains[v], self._holds[v % R], X_end[v], w_end[v], hist[v])
             t_fail[growth >= 0.0] = log.time[-1]   # unstable or unsettled hold: a failure at the end
         J, ise, t_sat = run_costs(log.time, lead(log.errors)[..., :4], lead(log.saturated), t_fail,
-                                  horizon=self.problem.horizon, weights=self.problem.weights,
+                                  horizon=self.problem.horizon, weights=self.problem.cost_weights,
                                   rho_sat=self.problem.rho_sat, sat_scale=self.problem.sat_scale, tail=tail)
         shape = (self.chunk, R)
         out = CostBreakdown(cost=J.reshape(shape).sum(axis=1), run_cost=J.reshape(shape),
@@ -325,7 +346,10 @@ class HoldLinearisation:
         if delay not in (0, 1):
             raise InputError(f"a hold is linearised with a delay of 0 or 1 control period, got {delay}")
         self.delay = delay
-        self.n = len(_HOLD) + 4 + 4 * delay
+        probe = problem.make_plant(1, sensors=False)
+        #: samples of the model's actuator delay buffer (MuJoCo's ``delay``; 0 without): states of the map too
+        self.n_hist = int(getattr(probe, "command_history", 0))
+        self.n = len(_HOLD) + 4 + 4 * delay + 4 * self.n_hist
         self.plant = problem.make_plant(2 * self.n, sensors=False)
         self.params = self.plant.params
         self.mixer = Mixer(self.params)
@@ -341,14 +365,18 @@ class HoldLinearisation:
 
     def map_about(self, k: np.ndarray, X_ref: np.ndarray, s0: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(A (n, n), drift b (n,) = F(s0) - s0 to second order) of the one-period map s -> F(s) about any
-        point s0 = (X[_HOLD], Omega^2[, the pending command Omega^2 with a delay]) (n,), on the constant
-        reference X_ref (12,) (also the state's x, y entries), for gains k (8,)."""
+        point s0 = (X[_HOLD], Omega^2[, the pending command Omega^2 with a delay][, the model's actuator
+        delay buffers (4, n_hist) oldest first, as actuator commands]) (n,), on the constant reference X_ref
+        (12,) (also the state's x, y entries), for gains k (8,)."""
         n, h0 = self.n, len(_HOLD)
+        hist = h0 + 4 + 4 * self.delay           # where the delay buffers start in s
         h = _EPS * np.maximum(1.0, np.abs(s0))
         D = np.concatenate([np.diag(h), -np.diag(h)])
         X = np.tile(X_ref, (2 * n, 1))
         X[:, _HOLD] = s0[:h0] + D[:, :h0]
         self.plant.reset(X, self.params.channel(s0[h0:h0 + 4] + D[:, h0:h0 + 4]))
+        if self.n_hist:
+            self.plant.set_command_history((s0[hist:] + D[:, hist:]).reshape(2 * n, 4, self.n_hist))
         ref = np.zeros((2 * n, 6, 3))
         ref[:, :, 0] = X_ref[S.CHANNEL_INDEX]
         gains = np.tile(np.asarray(k, dtype=float), (2 * n, 1))
@@ -363,30 +391,39 @@ class HoldLinearisation:
         wrench = ctrl.compute(0.0, Xn, ref).wrench
         assert wrench is not None           # back-stepping commands a wrench
         u = self.mixer.rotor_speeds(wrench)
-        self.plant.step(self.params.channel(s0[h0 + 4:] + D[:, h0 + 4:]) if self.delay else u, self.n_sub)
+        self.plant.step(self.params.channel(s0[h0 + 4:hist] + D[:, h0 + 4:hist]) if self.delay else u, self.n_sub)
         self.plant.read_state(Xn)
         self.plant.read_rotor_speeds(W)
         w = self.params.to_commands
-        s1 = np.concatenate([Xn[:, _HOLD], w(W)] + ([w(u)] if self.delay else []), axis=1)
+        s1 = np.concatenate([Xn[:, _HOLD], w(W)] + ([w(u)] if self.delay else [])
+                            + ([self.plant.read_command_history().reshape(2 * n, -1)] if self.n_hist else []), axis=1)
         return ((s1[:n] - s1[n:]) / (2.0 * h[:, None])).T, 0.5 * (s1[:n] + s1[n:]).mean(axis=0) - s0
 
     def matrix(self, k: np.ndarray, X_hold: np.ndarray) -> np.ndarray:
-        """A (12, 12): ds_{k+1} = A ds_k about the hold X_hold (12,), for gains k (8,) (no delay)."""
-        return self.map_about(k, X_hold, np.concatenate([X_hold[_HOLD], self.params.to_commands(self.trim(X_hold))]))[0]
+        """A (n, n): ds_{k+1} = A ds_k about the hold X_hold (12,), for gains k (8,) (no control delay; n = 12
+        plus the 4 n_hist samples of the model's actuator delay buffers, all at the trim command)."""
+        trim = self.params.to_commands(self.trim(X_hold))
+        return self.map_about(k, X_hold, np.concatenate([X_hold[_HOLD], trim, np.repeat(trim, self.n_hist)]))[0]
 
-    def tail(self, k, X_hold, X_end, w_end) -> tuple[np.ndarray, float]:
-        """(ISE after the sample X_end (12,), w_end (4,) rad/s per channel (4,), growth rate 1/s).
+    def tail(self, k, X_hold, X_end, w_end, history_end=None) -> tuple[np.ndarray, float]:
+        """(ISE after the sample X_end (12,), w_end (4,) rad/s per channel (4,), growth rate 1/s);
+        history_end (4, n_hist): the actuator delay buffers at X_end (``MujocoPlant.read_command_history``),
+        needed when the model has them.
 
         The tail is sum_{j >= 0} e_j' Q_c e_j dt minus half the first sample (the trapezoid up to T already
         holds it); NaN and growth >= 0 when the hold is unstable.
         """
+        if self.n_hist and history_end is None:
+            raise InputError("the model's actuators have a delay: the tail needs their delay buffers at the end")
         A = self.matrix(k, X_hold)
         rho = float(np.max(np.abs(np.linalg.eigvals(A))))
         growth = float(np.log(rho) / self.dt) if rho > 0 else -np.inf
         if not rho < 1.0:
             return np.full(4, np.nan), max(growth, 0.0)
         w = self.params.to_commands
-        ds = np.concatenate([X_end[_HOLD] - X_hold[_HOLD], w(w_end) - w(self.trim(X_hold))])
+        trim = w(self.trim(X_hold))
+        ds = np.concatenate([X_end[_HOLD] - X_hold[_HOLD], w(w_end) - trim]
+                            + ([(np.asarray(history_end, float) - trim[:, None]).ravel()] if self.n_hist else []))
         ds[4] = S.wrap_angle(ds[4])
         # channel c's tail is G[c, c] dt (minus half the first sample), G = sum_j A^j ds ds' A'^j
         G = _gramian(A, np.outer(ds, ds))

@@ -26,7 +26,6 @@ import numpy as np
 from mjquad.controllers.gains import INTEGRAL_GENES, integral_genes_to_gains
 from mjquad.controllers.integral_backstepping import IntegralBacksteppingController
 from mjquad.errors import InputError
-from mjquad.references import get_scenario
 from mjquad.sim import simulate
 from mjquad.tuning.cost import TuningProblem, run_costs
 from mjquad.tuning.families import IntegralBackstepping, family
@@ -46,7 +45,7 @@ def evaluate(genes, problem: TuningProblem) -> np.ndarray:
     genes = np.atleast_2d(np.asarray(genes, dtype=float))
     if genes.ndim != 2 or genes.shape[1] != len(INTEGRAL_GENES) or not np.all(np.isfinite(genes)):
         raise InputError(f"genes must be finite with shape (P, {len(INTEGRAL_GENES)}), got {genes.shape}")
-    runs = [get_scenario(s).with_duration(problem.horizon) for s in problem.scenarios]
+    runs = problem.runs()
     P, R = len(genes), len(runs)
     plant = problem.make_plant(P * R)
     k, ki = integral_genes_to_gains(genes)
@@ -57,7 +56,7 @@ def evaluate(genes, problem: TuningProblem) -> np.ndarray:
     lead = (lambda a: a[None]) if P * R == 1 else (lambda a: a)
     # vehicle p * R + r is candidate p in run r (runs * P lists the runs per candidate)
     J, _, _ = run_costs(log.time, lead(log.errors)[..., :4], lead(log.saturated), np.atleast_1d(log.t_fail),
-                        horizon=problem.horizon, weights=problem.weights, rho_sat=problem.rho_sat,
+                        horizon=problem.horizon, weights=problem.cost_weights, rho_sat=problem.rho_sat,
                         sat_scale=problem.sat_scale)
     return J.reshape(P, R).sum(axis=1)
 

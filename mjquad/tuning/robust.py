@@ -49,7 +49,7 @@ import numpy as np
 from mjquad.errors import InputError, check_seed
 from mjquad.plant.conditions import SCALE_RANGE, WEAK_THRUST, FlightConditions
 from mjquad.plant.perturbations import Perturber, VehicleDisturbances
-from mjquad.references import get_scenario, state_at
+from mjquad.references import state_at
 from mjquad.sim import simulate
 from mjquad.tuning.cost import (
     _HOLD,
@@ -304,7 +304,7 @@ class RobustEvaluator:
         delays = [c.delay_steps(self._rate) for _, c in problem.plant_cases]
         self.groups = [_Group(problem, self.chunk, [q for q, d in enumerate(delays) if d == dl], dl, self._rate)
                        for dl in sorted(set(delays))]
-        runs = [get_scenario(s).with_duration(base.horizon) for s in base.scenarios]
+        runs = base.runs()
         self._runs = runs
         self._holds = [state_at(sc.reference, base.horizon) for sc in runs]
         self._limits = base.limits()
@@ -341,6 +341,9 @@ class RobustEvaluator:
                 state, w = log.state.reshape(N, -1, 12), log.omegas_actual.reshape(N, -1, 4)
                 cmd = log.omegas.reshape(N, -1, 4)
                 sat_end = log.saturated.reshape(N, -1)[:, -2] if len(log.time) > 1 else np.zeros(N, bool)
+                # the actuators' delay buffers at T (the group's plant has just flown to T), when the model has them
+                n_hist = int(getattr(g.plant, "command_history", 0))
+                hist = g.plant.read_command_history() if n_hist else [None] * N
                 for v in np.flatnonzero(np.isnan(tf)):
                     i, rest = divmod(v, g.per)
                     if i >= n:
@@ -353,13 +356,14 @@ class RobustEvaluator:
                     if isinstance(lin, CaseLinearisation):
                         c = g.plant.params.to_commands
                         s_end = np.concatenate([state[v, -1, _HOLD], c(w[v, -1])]
-                                               + ([c(cmd[v, -2])] if lin.delay else []))
+                                               + ([c(cmd[v, -2])] if lin.delay else [])
+                                               + ([hist[v].ravel()] if n_hist else []))
                         tl[v], gr[v] = lin.tail_about(gains[v], self._holds[r], s_end, self._offset_time)
                     else:
-                        tl[v], gr[v] = lin.tail(gains[v], self._holds[r], state[v, -1], w[v, -1])
+                        tl[v], gr[v] = lin.tail(gains[v], self._holds[r], state[v, -1], w[v, -1], hist[v])
                 tf[gr >= 0.0] = log.time[-1]
             j, e, ts = run_costs(log.time, log.errors.reshape(N, -1, 6)[..., :4], log.saturated.reshape(N, -1), tf,
-                                 horizon=base.horizon, weights=base.weights, rho_sat=base.rho_sat,
+                                 horizon=base.horizon, weights=base.cost_weights, rho_sat=base.rho_sat,
                                  sat_scale=base.sat_scale, tail=tl)
             sub = (self.chunk, len(g.cases), R)
             J[:, g.cases], ise[:, g.cases] = j.reshape(sub), e.reshape(sub + (4,))
