@@ -179,3 +179,41 @@ def make_controller(name: str, params, *, gains=None, position_gains=None, sched
         raise raised(name, f"{what}.__init__" if isinstance(entry, type) else what, exc) from exc
     check_controller(ctrl)
     return cast(Controller, ctrl)       # check_controller has checked its members at run time
+
+
+def controller_with_gains(name: str, params, gains=None) -> Controller:
+    """The controller ``name`` for the vehicle params, flying ``gains``: a gains file (str or Path, JSON
+    ``{"k": [k1..k8], "position": [k9..k12], "c": [...], "integral_gains": [...]}``, as tune.py writes it), its
+    parsed content (a mapping with those keys, or what :func:`mjquad.controllers.gains.load_gains_file`
+    returns), or None: :func:`make_controller`'s defaults. As fly.py's ``--gains``: k (and position) for
+    back-stepping; IOFL takes the file's "c", else its k through the §5 map; integral back-stepping takes
+    "integral_gains" too. Raises InputError for gains given to a controller that is not a compiled built-in
+    (cf-pid, cf-mellinger, lqr, se3, a user's: they bring their own), for integral back-stepping's gains
+    given to another controller, and for a file whose "controller" names another one."""
+    if gains is None:
+        return make_controller(name, params)
+    from collections.abc import Mapping
+
+    from mjquad.controllers.gains import gains_mapping, iofl_from_backstepping, load_gains_file
+    if not is_builtin(name):
+        raise InputError(f"gains apply to the compiled built-in controllers "
+                         f"({', '.join(n for n in CONTROLLERS if is_builtin(n))}); {name!r} brings its own gains")
+    if isinstance(gains, (str, Path)):
+        g, what = load_gains_file(gains), f"gains file '{gains}'"
+    elif isinstance(gains, Mapping):
+        g, what = gains_mapping(gains.get("raw", gains)), "gains"
+    else:
+        raise InputError(f"gains must be a gains file path or a mapping with \"k\": [k1..k8], got {type(gains).__name__}")
+    declared = g["raw"].get("controller")
+    if declared is not None and declared != name:
+        raise InputError(f"{what} are {declared!r} gains, not {name!r}'s: fly them with controller {declared!r}")
+    if g["integral"] is not None and name != "integral-backstepping":
+        raise InputError(f"{what} have \"integral_gains\" (integral back-stepping's): fly them with controller "
+                         f"'integral-backstepping', or use gains without them to fly k1..k8 with {name!r}")
+    if name == "iofl":
+        if g["c"] is not None:
+            pos = None if g["position"] is None else iofl_from_backstepping(g["position"])
+            return make_controller("iofl", params, gains=g["c"], position_gains=pos)
+        return make_controller("iofl", params, gains=g["k"], position_gains=g["position"], mapped=True)
+    extra = {"integral_gains": g["integral"]} if g["integral"] is not None else {}
+    return make_controller(name, params, gains=g["k"], position_gains=g["position"], **extra)

@@ -55,6 +55,13 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--closed-loop", action="store_true",
                    help="also fly each flight's setpoints closed loop with its firmware controller on --model and "
                         "the baseline model (closed_loop)")
+    p.add_argument("--controllers", metavar="NAME,...",
+                   help="with --closed-loop: also fly each flight's setpoints with these controllers of mjquad's "
+                        "(e.g. backstepping,lqr,se3, or a module:Class of yours) on --model, beside the firmware's "
+                        "(own_controllers: median tracking RMS per trajectory type, failures counted)")
+    p.add_argument("--gains", action="append", default=[], metavar="NAME=FILE",
+                   help="gains file of one of the --controllers (a built-in's: backstepping, iofl, "
+                        "integral-backstepping), e.g. backstepping=assets/gains/crazyflie21_ga.json; repeatable")
     p.add_argument("--held-out-only", action="store_true",
                    help="leave out the flights the model was identified from (its header names them); without "
                         "it they are scored and marked training_flight in validation.json")
@@ -74,6 +81,7 @@ def run(argv=None, *, stdout=None) -> int:
         raise InputError(f"--every must be a positive number of seconds, got {a.every}")
     if a.workers < 1:
         raise InputError(f"--workers must be >= 1, got {a.workers}")
+    own = _own_controllers(a)
     out = check_writable_folder(a.out, "--out")
     a.model = a.model or str(DEFAULT_MODEL)
     a.baseline_model = a.baseline_model or str(LITERATURE)
@@ -127,10 +135,15 @@ def run(argv=None, *, stdout=None) -> int:
         "flight_sha256": {f.source: sha256(f.source) for f in flights}, "wall_s": time.perf_counter() - t0}
     summary["provenance"] = meta["provenance"]
     replay_results, closed_results = _controller_checks(a, flights, model_path, base_path, summary, stdout)
+    if own is not None:
+        summary["own_controllers"] = _own_block(own, flights, model_path, closed_results, stdout)
     text = report.markdown(summary, meta)
     if a.controller_replay or a.closed_loop:
         from mjquad.sim2real.blocks import markdown
         text += "\n" + markdown(summary.get("controller_replay"), summary.get("closed_loop"))
+    if own is not None:
+        from mjquad.sim2real.comparison import markdown as own_markdown
+        text += "\n" + own_markdown(summary["own_controllers"])
     with OutputSet() as outputs:
         outputs.folder(out)
         figs = out / "figures"
@@ -180,6 +193,58 @@ def _controller_checks(a, flights, model_path, base_path, summary, stdout):
         for key, row in block["types"].items():
             print(f"  closed loop {key}: ratio median {row['model']['ratio_median']}", file=stdout)
     return replay, closed
+
+
+def _own_controllers(a) -> tuple[list[str], dict] | None:
+    """--controllers and --gains, checked before any work: (names, {name: gains file}) or None."""
+    from mjquad.errors import InputError
+    if a.controllers is None:
+        if a.gains:
+            raise InputError("--gains is for the --controllers (with --closed-loop)")
+        return None
+    if not a.closed_loop:
+        raise InputError("--controllers flies beside the firmware's closed loop: add --closed-loop")
+    names = [n.strip() for n in a.controllers.split(",")]
+    gains = {}
+    for item in a.gains:
+        name, eq, path = item.partition("=")
+        if not eq or not name.strip() or not path:
+            raise InputError(f"--gains must be NAME=FILE (e.g. backstepping=assets/gains/crazyflie21_ga.json), got {item!r}")
+        if name.strip() in gains:
+            raise InputError(f"--gains names {name.strip()!r} twice")
+        gains[name.strip()] = str(check_input_file(path, f"--gains {name.strip()}", "a gains JSON file"))
+    from mjquad.factory import known_controller
+    from mjquad.sim2real.comparison import check_controllers
+    names = check_controllers(names, gains)
+    unknown = [n for n in names if not known_controller(n)]
+    if unknown:
+        from mjquad.factory import controller_names
+        raise InputError(f"--controllers: unknown {', '.join(unknown)}; expected names of {controller_names()}")
+    from mjquad.controllers.gains import load_gains_file
+    from mjquad.factory import is_builtin
+    for name, path in gains.items():
+        if not is_builtin(name):
+            raise InputError(f"--gains {name}: gains apply to the compiled built-in controllers; {name!r} brings its own")
+        load_gains_file(path)        # a bad file is bad input now, not after the flights
+    return names, gains
+
+
+def _own_block(own, flights, model_path, closed_results, stdout) -> dict:
+    """The own_controllers block, flown beside the closed loop's firmware results on --model."""
+    from mjquad.sim2real.comparison import own_controllers_block
+    names, gains = own
+    block = own_controllers_block(flights, model_path, names, gains=gains, firmware=closed_results or None)
+    block["gains_sha256"] = {n: sha256(p) for n, p in gains.items()}
+    for key, row in block["types"].items():
+        cells = ", ".join(f"{n} {_m(row['own'][n])}" for n in names)
+        print(f"  own controllers {key}: real {_m({'rms_median_m': row['real_rms_median_m'], 'failed': 0})}, "
+              f"firmware {_m(row['firmware_sim'])}, {cells}", file=stdout)
+    return block
+
+
+def _m(col) -> str:
+    v = col["rms_median_m"]
+    return ("-" if v is None else f"{v:.3f} m") + (f" ({col['failed']} failed)" if col.get("failed") else "")
 
 
 def _stage_controller_figures(outputs, figs, replay, closed) -> None:

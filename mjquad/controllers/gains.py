@@ -146,19 +146,28 @@ def load_gains_file(path: str | Path) -> dict:
         raw = json.loads(p.read_text())
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         raise InputError(f"gains file '{p}' is not valid JSON: {exc}") from None
-    if not isinstance(raw, dict) or "k" not in raw:
-        raise InputError(f"gains file '{p}' must be a JSON object with key \"k\": [k1..k8]")
-    out = {"k": check_gains(raw["k"], 8, f"gains file '{p}': \"k\""), "raw": raw, "position": None, "c": None,
+    return gains_mapping(raw, f"gains file '{p}'")
+
+
+def gains_mapping(raw, what: str = "gains") -> dict:
+    """Validate the parsed content of a gains file (a mapping with "k" and optionally "position", "c",
+    "integral_gains", "integral_rates") -> the dict of :func:`load_gains_file`. ``what`` names the source in
+    the messages. Raises InputError."""
+    from collections.abc import Mapping
+    if not isinstance(raw, Mapping) or "k" not in raw:
+        raise InputError(f"{what} must be a JSON object with key \"k\": [k1..k8], got {type(raw).__name__}")
+    raw = dict(raw)
+    out = {"k": check_gains(raw["k"], 8, f"{what}: \"k\""), "raw": raw, "position": None, "c": None,
            "integral": None}
     if raw.get("integral_gains") is not None:
-        out["integral"] = check_integral(raw["integral_gains"], f"gains file '{p}': \"integral_gains\"")
+        out["integral"] = check_integral(raw["integral_gains"], f"{what}: \"integral_gains\"")
         if out["integral"].ndim != 1:
-            raise InputError(f"gains file '{p}': \"integral_gains\" must be 6 numbers, not a batch")
+            raise InputError(f"{what}: \"integral_gains\" must be 6 numbers, not a batch")
     if raw.get("integral_rates") is not None:     # written beside integral_gains by the integral GA
-        check_gains(raw["integral_rates"], 4, f"gains file '{p}': \"integral_rates\"")
+        check_gains(raw["integral_rates"], 4, f"{what}: \"integral_rates\"")
     if raw.get("position") is not None:
-        out["position"] = check_gains(raw["position"], 4, f"gains file '{p}': \"position\"")
+        out["position"] = check_gains(raw["position"], 4, f"{what}: \"position\"")
     if raw.get("c") is not None:
-        out["c"] = check_gains(raw["c"], 8, f"gains file '{p}': \"c\"")
+        out["c"] = check_gains(raw["c"], 8, f"{what}: \"c\"")
     return out
 

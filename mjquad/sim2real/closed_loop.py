@@ -30,7 +30,9 @@ and RMS of the four motor PWM, simulated and logged.
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -38,6 +40,8 @@ from mjquad.controllers.crazyflie.controller import CfMellingerController, CfPid
 from mjquad.errors import InputError
 from mjquad.vehicle import state as S
 
+#: what ``closed_loop(gains=...)`` takes: a gains file path, its parsed content (a mapping), or None
+GainsSource = str | Path | Mapping | None
 #: controller of each Flight.controller value
 CONTROLLER_OF = {"pid": "cf-pid", "other": "cf-mellinger"}
 #: the firmware's controllers, which take the logged battery voltage
@@ -74,6 +78,16 @@ class ClosedLoopResult:
         return _rms(self.real_pos[k] - self.setpoint[k])
 
     @property
+    def tracking_rms_real_all_m(self) -> float:
+        """The real flight's over every compared sample, whatever the simulation flew."""
+        return _rms(self.real_pos - self.setpoint)
+
+    @property
+    def flown_fraction(self) -> float:
+        """The fraction of the compared samples the simulation flew (1 unless it failed)."""
+        return float(np.mean(self._flown)) if len(self.t) else 0.0
+
+    @property
     def ratio(self) -> float:
         """tracking_rms_sim_m / tracking_rms_real_m."""
         return self.tracking_rms_sim_m / self.tracking_rms_real_m
@@ -92,7 +106,7 @@ class ClosedLoopResult:
                 "ratio": self.ratio, "path_rmse_m": self.path_rmse_m,
                 "pwm_mean_sim": _mean(self.pwm_sim), "pwm_mean_real": _mean(self.pwm_real),
                 "pwm_rms_sim": _rms1(self.pwm_sim), "pwm_rms_real": _rms1(self.pwm_real),
-                "flown": float(np.mean(self._flown)) if len(self.t) else 0.0}
+                "flown": self.flown_fraction}
 
     @property
     def _flown(self) -> np.ndarray:
@@ -178,14 +192,21 @@ class _Reference:
 
 
 class _Recorder:
-    """Wraps a firmware controller: records its motor PWM at every control step."""
+    """Wraps a controller: records its motor PWM (a firmware controller's; NaN for others) at every control
+    step, and hands on what the loop gives it as the contract does: ``position_loop`` to a reset that takes
+    it, the applied commands to its ``observe`` if it has one (LQR's actuator states, back-stepping's
+    Omega_r)."""
 
     def __init__(self, inner):
+        from mjquad.controllers.contract import takes_keyword
         self.inner, self.name, self.pwm = inner, inner.name, []
+        self._loop_kw = takes_keyword(inner.reset, "position_loop")
+        if getattr(inner, "observe", None) is not None:
+            self.observe = inner.observe
 
     def reset(self, n_vehicles, *, dt, position_loop=True):
         self.pwm = []
-        self.inner.reset(n_vehicles, dt=dt, position_loop=position_loop)
+        self.inner.reset(n_vehicles, dt=dt, **({"position_loop": position_loop} if self._loop_kw else {}))
 
     def compute(self, t, X, ref):
         cmd = self.inner.compute(t, X, ref)
@@ -195,14 +216,17 @@ class _Recorder:
 
 
 def closed_loop(flights, model, *, pre_roll: float = 3.0, control_rate: float = 500.0,
-                controller: str | None = None) -> list[ClosedLoopResult]:
+                controller: str | None = None, gains: GainsSource = None) -> list[ClosedLoopResult]:
     """Fly each flight's setpoint stream closed loop on ``model`` (an MJCF path) and compare it with the
     real flight (module docstring). controller: a controller name for every flight ("cf-pid",
-    "cf-mellinger" -- given the logged voltage -- or any of ``mjquad.CONTROLLERS``, e.g. "lqr", "se3", built
-    with its defaults for the model; those report no PWM, NaN); default the one each flight used (its
-    ``controller``: "pid" -> cf-pid, else cf-mellinger). Flights of different controllers are flown as
-    separate batches. Returns one result per flight, in order."""
-    from mjquad.factory import make_controller
+    "cf-mellinger" -- given the logged voltage -- any of ``mjquad.CONTROLLERS``, e.g. "backstepping", "lqr",
+    "se3", or a user's "module:Class" built as ``Class(params)``: they report no PWM, NaN); default the one
+    each flight used (its ``controller``: "pid" -> cf-pid, else cf-mellinger). Flights of different
+    controllers are flown as separate batches. gains: for a compiled built-in controller (backstepping,
+    iofl, integral-backstepping), a gains file path or its parsed content
+    (:func:`mjquad.factory.controller_with_gains`; None: the controller's defaults); InputError for gains
+    of another controller or given to one that brings its own. Returns one result per flight, in order."""
+    from mjquad.factory import controller_with_gains
     from mjquad.plant.mujoco import MujocoPlant
     from mjquad.sim.loop import simulate
 
@@ -212,6 +236,10 @@ def closed_loop(flights, model, *, pre_roll: float = 3.0, control_rate: float = 
     if not (np.isfinite(pre_roll) and pre_roll >= 0):
         raise InputError(f"closed_loop: pre_roll must be >= 0 s, got {pre_roll!r}")
     names = [controller or CONTROLLER_OF.get(f.controller, "cf-mellinger") for f in flights]
+    if gains is not None and (controller is None or controller in FIRMWARE):
+        raise InputError(f"closed_loop: gains are for mjquad's built-in controllers (backstepping, iofl, "
+                         f"integral-backstepping), not the firmware's {controller or 'cf-pid / cf-mellinger'}: "
+                         "name the controller they are for")
     results: list[ClosedLoopResult | None] = [None] * len(flights)
     for name in dict.fromkeys(names):
         idx = [i for i, n in enumerate(names) if n == name]
@@ -231,7 +259,7 @@ def closed_loop(flights, model, *, pre_roll: float = 3.0, control_rate: float = 
         if name in FIRMWARE:
             inner = FIRMWARE[name](plant.params, vbat=vbat)
         else:
-            inner = make_controller(name, plant.params)
+            inner = controller_with_gains(name, plant.params, gains)
         rec = _Recorder(inner)
         log = simulate(plant, rec, refs, duration=duration, control_rate=control_rate, initial_state=X0,
                        position_loop=True)
