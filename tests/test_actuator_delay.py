@@ -54,3 +54,20 @@ def test_tail_on_a_delayed_model_equals_flying_on(scenario):
     # the stepped channel to 1e-4; the others (the altitude's sag in an attitude step, second order) to 1e-5 m^2 s
     np.testing.assert_allclose(tail.channel_ise((scenario,)), long.channel_ise((scenario,)), rtol=1e-4)
     np.testing.assert_allclose(tail.ise[0, 0], long.ise[0, 0], rtol=0, atol=1e-5)
+
+
+def test_the_shipped_crazyflie_gains_are_what_their_cost_says(assert_stored_costs):
+    """assets/gains/crazyflie21_ga.json (tune.py --model assets/crazyflie21.xml --step-size 0.25): tuned on
+    today's model (its SHA), its cost is what its gains score on its problem, and it beats the defaults."""
+    import hashlib
+    import json
+    from pathlib import Path
+    shipped = json.loads((Path(CRAZYFLIE).parent / "gains" / "crazyflie21_ga.json").read_text())
+    meta = shipped["meta"]
+    assert meta["provenance"]["model_sha256"] == hashlib.sha256(Path(CRAZYFLIE).read_bytes()).hexdigest(), \
+        f"assets/crazyflie21.xml changed since its gains were tuned: re-run {meta['command']}"
+    P = TuningProblem(model=CRAZYFLIE, step_size=0.25)
+    assert meta["problem"] == dict(P.describe(), model="assets/crazyflie21.xml")
+    b = evaluate(np.array(shipped["k"]), P)
+    assert_stored_costs(shipped, P, b)
+    assert np.isnan(b.t_fail).all() and shipped["cost"] < 0.5 * shipped["reference"]["cost"]
