@@ -84,6 +84,19 @@ class _PlantBase:
     def _shape_out(self, a: np.ndarray) -> np.ndarray:
         return a[0] if self._single else a
 
+    # the actuators' delay buffers (MuJoCo's control history; MujocoPlant of a model with an actuator delay)
+    @property
+    def command_history(self) -> int:
+        """Samples per actuator of the actuators' delay buffers (0: none, as here)."""
+        return 0
+
+    def read_command_history(self) -> np.ndarray:
+        """The commands in the delay buffers (N, 4, command_history), oldest first (here: none)."""
+        return np.empty((self.n_vehicles, 4, 0))
+
+    def set_command_history(self, values: np.ndarray, mask: np.ndarray | None = None) -> None:
+        """Fill the delay buffers (here: there are none to fill)."""
+
     def _w_cmd(self, omegas: np.ndarray) -> np.ndarray:
         """The actuator commands (N, 4) of the per-actuator channel, saturated (QuadParams.commands)."""
         return self.params.commands(self._batch(omegas, 4, None, "omegas"))

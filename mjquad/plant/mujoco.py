@@ -270,6 +270,8 @@ class MujocoPlant(_PlantBase):
         physics steps t - n dt .. t - dt (at a reset: the reset's command)."""
         m, h, n = self.model, self.data.history, self._n_hist
         out = np.empty((self.n_vehicles, 4, n))
+        if not n:
+            return out
         for a in range(m.nu):
             adr = int(m.actuator_historyadr[a])
             cursor = int(h[adr + 1])
@@ -282,6 +284,8 @@ class MujocoPlant(_PlantBase):
         per actuator for every sample (a vehicle that has been commanding it), or (M, 4, command_history),
         oldest first; the samples keep their times (t - n dt .. t - dt)."""
         m, d, n = self.model, self.data, self._n_hist
+        if not n:
+            return
         idx = np.arange(self.n_vehicles) if mask is None else np.flatnonzero(np.asarray(mask, bool))
         v = np.asarray(values, dtype=float)
         v = np.broadcast_to(v[..., None] if v.ndim == 2 else v, (len(idx), 4, n))

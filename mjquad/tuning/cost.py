@@ -305,7 +305,7 @@ class BatchEvaluator:
         if self._lin is not None:
             X_end, w_end = lead(log.state)[:, -1], lead(log.omegas_actual)[:, -1]
             # the actuators' delay buffers at T (the plant has just flown the batch to T), when the model has them
-            hist = self.plant.read_command_history() if self._lin.n_hist else [None] * N
+            hist = self.plant.read_command_history()     # (N, 4, 0) without them
             sat_end = lead(log.saturated)[:, -2] if len(log.time) > 1 else np.zeros(N, bool)
             for v in np.flatnonzero(np.isnan(t_fail[:n * R])):    # flown to the end; padding skipped
                 if sat_end[v]:            # still clipping at T: not in the hold's linear regime
@@ -348,7 +348,7 @@ class HoldLinearisation:
         self.delay = delay
         probe = problem.make_plant(1, sensors=False)
         #: samples of the model's actuator delay buffer (MuJoCo's ``delay``; 0 without): states of the map too
-        self.n_hist = int(getattr(probe, "command_history", 0))
+        self.n_hist = probe.command_history
         self.n = len(_HOLD) + 4 + 4 * delay + 4 * self.n_hist
         self.plant = problem.make_plant(2 * self.n, sensors=False)
         self.params = self.plant.params

@@ -342,8 +342,7 @@ class RobustEvaluator:
                 cmd = log.omegas.reshape(N, -1, 4)
                 sat_end = log.saturated.reshape(N, -1)[:, -2] if len(log.time) > 1 else np.zeros(N, bool)
                 # the actuators' delay buffers at T (the group's plant has just flown to T), when the model has them
-                n_hist = int(getattr(g.plant, "command_history", 0))
-                hist = g.plant.read_command_history() if n_hist else [None] * N
+                hist = g.plant.read_command_history()     # (N, 4, 0) without them
                 for v in np.flatnonzero(np.isnan(tf)):
                     i, rest = divmod(v, g.per)
                     if i >= n:
@@ -357,7 +356,7 @@ class RobustEvaluator:
                         c = g.plant.params.to_commands
                         s_end = np.concatenate([state[v, -1, _HOLD], c(w[v, -1])]
                                                + ([c(cmd[v, -2])] if lin.delay else [])
-                                               + ([hist[v].ravel()] if n_hist else []))
+                                               + [hist[v].ravel()])
                         tl[v], gr[v] = lin.tail_about(gains[v], self._holds[r], s_end, self._offset_time)
                     else:
                         tl[v], gr[v] = lin.tail(gains[v], self._holds[r], state[v, -1], w[v, -1], hist[v])
