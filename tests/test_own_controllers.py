@@ -153,14 +153,15 @@ def test_own_controllers_block(pid_flight, mellinger_flight, user_module):
         for n in names[:4]:
             col = row["own"][n]
             assert col["failed"] == 0 and col["flown_to_end"] == 1, (n, col)
-            assert col["rms_median_m"] == entry["own"][n]["tracking_rms_sim_m"] > 0
+            assert col["rms_median_m"] == col["rms_median_all_m"] == entry["own"][n]["tracking_rms_sim_m"] > 0
         assert row["own"]["backstepping"]["rms_median_m"] == backstepping[i].tracking_rms_sim_m   # its gains
         cut = row["own"][f"{user_module}:Cutoff"]
+        cut_entry = entry["own"][f"{user_module}:Cutoff"]
         assert cut == {"flights": 1, "flown_to_end": 0, "rms_median_m": None, "failed": 1,
-                       "failed_flights": [f.name]}
+                       "failed_flights": [f.name], "rms_median_all_m": cut_entry["tracking_rms_sim_m"]}
         assert entry["own"][f"{user_module}:Cutoff"]["status"] == "crashed"
     text = markdown(block)
-    assert "| cf-pid:figure_eight | 1 |" in text and "(1 failed)" in text and f"{user_module}:CascadePD" in text
+    assert "| cf-pid:figure_eight | 1 |" in text and "- (1 failed; all " in text and f"{user_module}:CascadePD" in text
 
 
 @pytest.mark.parametrize("controllers, gains, match", [

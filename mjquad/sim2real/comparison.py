@@ -8,8 +8,9 @@ RMS (position against the setpoint, m) of each, beside the firmware's simulated 
                                   gains={"backstepping": "assets/gains/crazyflie21_ga.json"})
 
 A simulated flight that failed (crashed, diverged) is counted under ``failed`` and named under
-``failed_flights``; its RMS (up to the failure) is kept per flight but left out of the median, which is
-over the flights flown to the end. The real RMS is over every compared sample of the flight.
+``failed_flights``; its RMS (up to the failure) is kept per flight, left out of ``rms_median_m`` (over
+the flights flown to the end) and counted in ``rms_median_all_m`` (over every flight, a failed one up to
+its failure: the closed_loop block's rule). The real RMS is over every compared sample of the flight.
 """
 from __future__ import annotations
 
@@ -31,11 +32,15 @@ def _flown(r: ClosedLoopResult) -> dict:
 
 
 def _column(entries: list[dict]) -> dict:
-    """Median RMS over the flights flown to the end, and the failed ones counted and named."""
+    """Median RMS over the flights flown to the end, the median over every flight (a failed one up to its
+    failure), and the failed ones counted and named."""
     ok = [e["tracking_rms_sim_m"] for e in entries if e["status"] == "ok" and e["tracking_rms_sim_m"] is not None]
+    every = [e["tracking_rms_sim_m"] for e in entries if e["tracking_rms_sim_m"] is not None]
     failed = [e["flight"] for e in entries if e["status"] != "ok"]
     return {"flights": len(entries), "flown_to_end": len(ok),
-            "rms_median_m": _num(np.median(ok)) if ok else None, "failed": len(failed), "failed_flights": failed}
+            "rms_median_m": _num(np.median(ok)) if ok else None,
+            "rms_median_all_m": _num(np.median(every)) if every else None,
+            "failed": len(failed), "failed_flights": failed}
 
 
 def check_controllers(controllers: Sequence[str], gains: Mapping[str, GainsSource] | None) -> list[str]:
@@ -95,8 +100,12 @@ def own_controllers_block(flights, model, controllers: Sequence[str], *,
 
 
 def _cell(col: dict) -> str:
+    """The median over the flights flown to the end; with failures, their count and the median over all."""
     m = "-" if col["rms_median_m"] is None else f"{col['rms_median_m']:.3f}"
-    return m + (f" ({col['failed']} failed)" if col["failed"] else "")
+    if not col["failed"]:
+        return m
+    a = "-" if col["rms_median_all_m"] is None else f"{col['rms_median_all_m']:.3f}"
+    return f"{m} ({col['failed']} failed; all {a})"
 
 
 def markdown(block: dict | None) -> str:
@@ -107,7 +116,7 @@ def markdown(block: dict | None) -> str:
     out = ["## mjquad's controllers on the flights' setpoints (tracking-error RMS, m, median per type)", "",
            f"Model: `{block['model']}`. Each flight's logged setpoints flown in simulation by the firmware "
            "controller it used and by each controller below; median over the flights flown to the end, "
-           "failed simulations counted.", "",
+           "failed simulations counted, with the median over all flights (a failed one up to its failure).", "",
            "| firmware:trajectory | flights | real | firmware (sim) | " + " | ".join(names) + " |",
            "|---|---|---|---|" + "---|" * len(names)]
     for group, row in block["types"].items():
