@@ -160,3 +160,86 @@ def test_identification_recovers_a_synthetic_vehicle(true_model):
     tm = ThrustMap.from_model(ident.spec.compile())
     assert tm.gains[0] == pytest.approx(4 - sum(tm.gains[1:]))
     assert ident.spec.compile().actuator_delay[0] == pytest.approx(got["delay"].value)
+
+
+def test_the_thrust_stage_alone_recovers_the_voltage_exponent_from_flights_across_the_battery(true_model):
+    """Oracle: two noisy flights of the known vehicle, one on a full battery (4.15-3.85 V) and one on a flat
+    one (3.45-3.15 V), refitted with ``stages=("thrust",)`` from a model whose thrust map is wrong (gamma
+    0.4 against the true 0.8, a and b 20 % off): gamma, a and b come back within 3 % or three of their
+    95 % half-widths. Nothing else moves: the starting model's lag and delay (no first guess resets
+    them), its gains and inertia (kept: stage "kept", no interval), and no rotation stage runs."""
+    pytest.importorskip("mujoco.sysid")
+    from mjquad.identification.identify import Config, identify
+    flights = [fly_synthetic(true_model, duration=4.0, seed=s, noise=0.5, z_excitation=0.25, vbat=v)
+               for s, v in ((21, (4.15, 3.85)), (22, (3.45, 3.15)))]
+    start = true_spec(gamma=0.4, a=0.8 * TRUE_MAP.a, b=1.2 * TRUE_MAP.b, Ixx=2.2e-5)
+    config = Config(force_knobs=("thrust_a", "thrust_b", "thrust_gamma"), stages=("thrust",), max_iters=30,
+                    force_every=3)
+    ident = identify(start, flights, config)
+    got = {e.name: e for e in ident.estimates}
+    for k, v in {"thrust_a": TRUE_MAP.a, "thrust_b": TRUE_MAP.b, "thrust_gamma": TRUE_MAP.gamma}.items():
+        e = got[k]
+        assert abs(e.value - v) < max(3 * e.ci95, 0.03 * abs(v)), (k, e.value, v, e.ci95)
+        assert e.stage.startswith("thrust") and np.isfinite(e.ci95) and e.ci95 > 0
+    assert [s.name for s in ident.stages] == ["thrust (specific force)"]
+    for k in (*config.window_knobs, "thrust_c", "motor_tau", "delay"):
+        assert got[k].stage == "kept" and np.isnan(got[k].ci95) and got[k].value == KNOBS[k].read(start), k
+    m = ident.spec.compile()
+    assert m.body_inertia[1, 0] == pytest.approx(2.2e-5)
+    assert m.actuator_delay[0] == pytest.approx(TRUE["delay"]) and m.actuator_dynprm[0, 0] == pytest.approx(TRUE["motor_tau"])
+    assert ThrustMap.from_model(m).gains == pytest.approx(TRUE_MAP.gains)
+
+
+def test_the_rotation_stage_alone_recovers_the_motor_gains(true_model):
+    """Oracle: the known vehicle's noisy flight, the per-motor gains refitted alone (``stages=("rotation",)``)
+    from equal gains: they come back within 1 % or three of their 95 % half-widths, and the thrust map, lag
+    and delay are the starting model's (kept)."""
+    pytest.importorskip("mujoco.sysid")
+    from mjquad.identification.identify import Config, identify
+    f = fly_synthetic(true_model, duration=4.0, seed=24, noise=0.5, vbat=(4.0, 3.4))
+    start = true_spec(gains=(1.0, 1.0, 1.0, 1.0))
+    config = Config(window_knobs=("gain_m2", "gain_m3", "gain_m4"), stages=("rotation",), window=0.4, stride=0.8,
+                    max_iters=20)
+    ident = identify(start, [f], config)
+    got = {e.name: e for e in ident.estimates}
+    for i, k in enumerate(config.window_knobs, start=1):
+        assert abs(got[k].value - TRUE_MAP.gains[i]) < max(3 * got[k].ci95, 0.01), (k, got[k].value)
+        assert got[k].stage.startswith("rotation")
+    assert [s.name for s in ident.stages] == ["rotation (open-loop windows)"]
+    for k in ("thrust_a", "thrust_b", "thrust_gamma", "motor_tau", "delay", "Ixx"):
+        assert got[k].stage == "kept" and got[k].value == KNOBS[k].read(start), k
+    tm = ThrustMap.from_model(ident.spec.compile())
+    assert (tm.a, tm.b, tm.gamma) == (TRUE_MAP.a, TRUE_MAP.b, TRUE_MAP.gamma)
+
+
+def test_the_stages_are_both_or_one_alone():
+    from mjquad.errors import InputError
+    from mjquad.identification.identify import Config
+    assert Config().stages == ("thrust", "rotation")
+    assert Config(stages=("rotation",)).stages == ("rotation",)
+    for bad in ((), ("thrust", "thrust"), ("rotation", "thrust"), ("drag",)):
+        with pytest.raises(InputError, match="stages must be"):
+            Config(stages=bad)
+
+
+def test_vicon_anchors_the_thrust_level_an_imu_bias_leaves_free(true_model):
+    """Oracle: the known vehicle's flight with its IMU reading 0.3 m/s^2 high, the thrust map's constant c
+    refitted from 0.01 N (true: 0). On the IMU alone c trades one for one with the IMU's fitted bias (no
+    finite interval: the data do not fix it); with Vicon's specific force beside it (``vicon_weight=1``)
+    c comes back within 1 mN and the bias within 0.05 m/s^2 of 0.3."""
+    pytest.importorskip("mujoco.sysid")
+    import dataclasses
+
+    from mjquad.identification.identify import Config, identify
+    f = fly_synthetic(true_model, duration=4.0, seed=23, noise=0.5, z_excitation=0.25, vbat=(4.0, 3.4))
+    f = dataclasses.replace(f, imu_acc=f.imu_acc + np.array([0.0, 0.0, 0.3]))
+    start = true_spec(c=0.01)
+    got = {}
+    for w in (0.0, 1.0):
+        config = Config(force_knobs=("thrust_c",), stages=("thrust",), vicon_weight=w, max_iters=20, force_every=3)
+        got[w] = {e.name: e for e in identify(start, [f], config).estimates}
+    assert not np.isfinite(got[0.0]["thrust_c"].ci95) or got[0.0]["thrust_c"].ci95 > 0.01
+    c, bias = got[1.0]["thrust_c"], got[1.0]["imu_bias_z"]
+    assert np.isfinite(c.ci95) and abs(c.value) < 1e-3, (c.value, c.ci95)
+    assert bias.value == pytest.approx(0.3, abs=0.05)
+

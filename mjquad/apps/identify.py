@@ -15,6 +15,7 @@ import time
 from pathlib import Path
 
 from mjquad.apps.cli import ArgumentParser, doc_part, path_arg, raise_if_signalled, run_command
+from mjquad.identification import STAGES
 from mjquad.io import OutputSet, check_input_file, check_writable_file, command_line, json_text, provenance
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -43,6 +44,18 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--max-iters", type=int, default=60, help="iterations per stage")
     p.add_argument("--window", type=float, default=0.5, help="open-loop window length of stage 2, s")
     p.add_argument("--stride", type=float, default=1.0, help="window spacing of stage 2, s")
+    p.add_argument("--stages", nargs="+", default=list(STAGES), choices=STAGES, metavar="STAGE",
+                   help="the stages run: thrust rotation (default: both, from a first guess of the thrust map), or "
+                        "one of them alone from --model's values (an identified model: what the other stage "
+                        "fitted is kept), e.g. thrust: the thrust map, motor lag and delay alone")
+    p.add_argument("--thrust-knobs", nargs="+", metavar="KNOB",
+                   help="the thrust stage's parameters (default: thrust_a thrust_b thrust_c thrust_gamma motor_tau "
+                        "delay); the others keep --model's values")
+    p.add_argument("--rotation-knobs", nargs="+", metavar="KNOB",
+                   help="the rotation stage's parameters (default: gain_m2 gain_m3 gain_m4 Ixx Iyy yaw_coefficient)")
+    p.add_argument("--vicon-weight", type=float, default=0.0,
+                   help="weight of Vicon's specific force beside the IMU's in the thrust stage (default 0: the "
+                        "IMU alone; its bias is fitted, so Vicon is what anchors the thrust's mean level)")
     p.add_argument("--skip-bad-files", action="store_true",
                    help="leave out flight files that cannot be read (listed in the JSON) instead of stopping")
     return p
@@ -91,11 +104,15 @@ def run(argv=None, *, stdout=None) -> int:
     import mujoco
 
     from mjquad import __version__
-    from mjquad.identification.identify import Config, identify
-    from mjquad.identification.mjcf import json_record, mjcf_text
+    from mjquad.identification.identify import FORCE_KNOBS, WINDOW_KNOBS, Config, identify
+    from mjquad.identification.mjcf import json_record, mjcf_text, training_flights
     from mjquad.vehicle.params import load_model
     load_model(start)                         # a clear ModelError for an invalid file
-    config = Config(max_iters=a.max_iters, window=a.window, stride=a.stride)
+    # refitting the thrust alone keeps what the starting model was identified from: its flights stay training ones
+    inherited = (training_flights(Path(start).read_text()) or ()) if len(set(a.stages)) < len(STAGES) else ()
+    config = Config(max_iters=a.max_iters, window=a.window, stride=a.stride, vicon_weight=a.vicon_weight,
+                    stages=tuple(s for s in STAGES if s in a.stages),
+                    force_knobs=tuple(a.thrust_knobs or FORCE_KNOBS), window_knobs=tuple(a.rotation_knobs or WINDOW_KNOBS))
     flights, rejected = load_flights(a.flights, skip_bad=a.skip_bad_files)
     if not any(f.segments for f in flights):
         raise InputError("none of the --flights has a flying segment (motors on, clear of the ground)")
@@ -106,9 +123,9 @@ def run(argv=None, *, stdout=None) -> int:
     wall = time.perf_counter() - t0
     command = command_line("identify.py", argv)
     text = mjcf_text(ident, name=out.stem.replace("_", "-"), version=__version__, command=command,
-                     start=shown(a.model))
+                     start=shown(a.model), inherited=inherited)
     prov = provenance(model=start, command=command)
-    record = json_record(ident, model_path=str(out), start=shown(a.model), provenance=prov)
+    record = json_record(ident, model_path=str(out), start=shown(a.model), provenance=prov, inherited=inherited)
     record["rejected_files"] = rejected
     record["wall_s"] = wall
     mujoco.MjModel.from_xml_string(text)      # the file written compiles
@@ -122,7 +139,8 @@ def run(argv=None, *, stdout=None) -> int:
     for st in ident.stages:
         print(f"  {st.name}: cost {st.cost_start:.4g} -> {st.cost_end:.4g} in {st.iterations} iterations", file=stdout)
     for e in ident.estimates:
-        print(f"  {e.name:16s} {e.value:.5g} +- {e.ci95:.3g} {e.unit}", file=stdout)
+        spread = "(kept)" if e.stage == "kept" else f"+- {e.ci95:.3g}"
+        print(f"  {e.name:16s} {e.value:.5g} {spread} {e.unit}", file=stdout)
     print(f"wrote {out} and {js} in {wall:.0f} s", file=stdout)
     return 0
 

@@ -14,6 +14,12 @@ then 1 and 2 again (``Config.rounds``): the total thrust stage 1 fits depends on
 controller gives a weaker motor more duty, and the map is not linear). The estimates (and their intervals)
 are the last round's, each from its own stage.
 
+``Config.stages`` = ("thrust",) or ("rotation",) refits that stage alone from an already identified starting
+model: no first guess (its values are the start), one round, and every other parameter of the default
+stages kept as the starting model has it (each an :class:`Estimate` of stage "kept", its interval NaN: not
+refitted). The relative bounds are about the starting model's values, so a rotation refit from an
+identified model is best kept to the per-motor gains (absolute bounds).
+
 The mass is not identified (the data see thrust over mass only): it stays the starting model's; so does Izz
 (yaw sees the yaw-moment coefficient over Izz only: on synthetic flights the two trade). The physical
 parameters are bounded about the starting (literature) model's values (``knobs.Knob.relative``). The result
@@ -30,33 +36,48 @@ import numpy as np
 
 from mjquad.errors import InputError
 from mjquad.flightdata import Flight
+from mjquad.identification import STAGES
 from mjquad.identification.knobs import KNOBS, check_spec, size_history, vehicle_of
 from mjquad.identification.problem import ForceProblem, WindowProblem, _Problem
 from mjquad.vehicle.params import find_vehicle
 from mjquad.vehicle.thrustmap import ThrustMap
 
+#: the parameters of each stage by default
+FORCE_KNOBS = ("thrust_a", "thrust_b", "thrust_c", "thrust_gamma", "motor_tau", "delay")
+WINDOW_KNOBS = ("gain_m2", "gain_m3", "gain_m4", "Ixx", "Iyy", "yaw_coefficient")
+
 
 @dataclass(frozen=True)
 class Config:
     """What is identified and how. Times in s."""
-    force_knobs: tuple = ("thrust_a", "thrust_b", "thrust_c", "thrust_gamma", "motor_tau", "delay")
-    window_knobs: tuple = ("gain_m2", "gain_m3", "gain_m4", "Ixx", "Iyy", "yaw_coefficient")
+    force_knobs: tuple = FORCE_KNOBS
+    window_knobs: tuple = WINDOW_KNOBS
     start: tuple = (("motor_tau", 0.03), ("delay", 0.02))
     window: float = 0.5
     stride: float = 1.0
     sample: float = 0.02
     force_every: int = 2
+    #: weight of Vicon's specific force beside the IMU's in stage 1 (ForceProblem; 0: the IMU alone, whose
+    #: free bias leaves the thrust's mean level to the map's shape: with thrust_c fitted, undetermined)
+    vicon_weight: float = 0.0
     max_iters: int = 60
     #: stage 1 then 2, this many times: stage 1 sees the total thrust, which depends on the gains stage 2 fits
     rounds: int = 2
     nthread: int = 2
+    #: the stages run: both (from a first guess), or ("thrust",): stage 1 alone from the starting model
+    stages: tuple = STAGES
 
     def __post_init__(self):
         for k in (*self.force_knobs, *self.window_knobs):
             if k not in KNOBS:
                 raise InputError(f"unknown parameter {k!r}; expected one of {', '.join(KNOBS)}")
+        if tuple(self.stages) not in (STAGES, *((s,) for s in STAGES)):
+            raise InputError(f"stages must be {' '.join(STAGES)} (both) or one of them (that stage alone, from "
+                             f"the starting model), got {' '.join(map(str, self.stages)) or 'none'}")
         if not (0 < self.sample <= self.window) or self.stride <= 0 or self.max_iters < 1 or self.rounds < 1:
             raise InputError("identification needs 0 < sample <= window, stride > 0, max_iters >= 1, rounds >= 1")
+        if not (np.isfinite(self.vicon_weight) and self.vicon_weight >= 0):
+            raise InputError(f"the Vicon weight must be a number >= 0, got {self.vicon_weight}")
 
 
 @dataclass(frozen=True)
@@ -118,6 +139,13 @@ def initial_thrust_map(flights: list[Flight], mass: float, start: ThrustMap, *, 
     return ThrustMap(a=float(coef[0]), b=float(coef[1]), c=c, gamma=gamma, v_ref=start.v_ref, gains=start.gains)
 
 
+def _kept(name: str, spec: mujoco.MjSpec) -> Estimate:
+    """A knob not refitted (stage "kept"): the starting model's value, no interval (NaN)."""
+    k, v = KNOBS[name], KNOBS[name].read(spec)
+    return Estimate(name=name, value=v, ci95=float("nan"), start=v, lo=v, hi=v, unit=k.unit, stage="kept",
+                    doc=k.doc)
+
+
 def intervals(problem: _Problem, x: np.ndarray, r: np.ndarray) -> np.ndarray:
     """95 % confidence half-widths of the parameters at ``x`` (residual ``r``): ``sysid.calculate_intervals``
     on the finite-difference Jacobian in parameters scaled to order one (then scaled back)."""
@@ -166,13 +194,15 @@ def identify(spec: mujoco.MjSpec, flights: list[Flight], config: Config = Config
     model = spec.copy().compile()
     priors = {k: KNOBS[k].read(spec) for k in (*config.force_knobs, *config.window_knobs)}
     mass = float(model.body_subtreemass[find_vehicle(model).body])
-    tm = initial_thrust_map(used, mass, ThrustMap.from_model(model), fit_c="thrust_c" in config.force_knobs,
-                            fit_gamma="thrust_gamma" in config.force_knobs)
-    tm.write(spec)
-    for k, v in config.start:
-        KNOBS[k].write(spec, v)
+    both = tuple(config.stages) == STAGES
+    if both:
+        tm = initial_thrust_map(used, mass, ThrustMap.from_model(model), fit_c="thrust_c" in config.force_knobs,
+                                fit_gamma="thrust_gamma" in config.force_knobs)
+        tm.write(spec)
+        for k, v in config.start:
+            KNOBS[k].write(spec, v)
     stages = []
-    for _ in range(config.rounds):
+    for _ in range(config.rounds if both else 1):
         estimates = []
 
         def record(opt, ci, stage_name):
@@ -185,18 +215,25 @@ def identify(spec: mujoco.MjSpec, flights: list[Flight], config: Config = Config
                 if knob:
                     knob.write(spec, float(p.value[0]))
 
-        fp = ForceProblem(spec, used, list(config.force_knobs), every=config.force_every, priors=priors,
-                          nthread=config.nthread)
-        opt, ci, st = _run(fp, "thrust (specific force)", config)
-        record(opt, ci, st.name)
-        st.extra = {"rows": int(fp.imu.size), "round": len(stages) // 2 + 1}
-        stages.append(st)
-        wp = WindowProblem(spec, used, list(config.window_knobs), window=config.window, stride=config.stride,
-                           sample=config.sample, priors=priors, nthread=config.nthread)
-        opt, ci, st = _run(wp, "rotation (open-loop windows)", config)
-        record(opt, ci, st.name)
-        st.extra = {"windows": int(wp.nwin), "round": len(stages) // 2 + 1}
-        stages.append(st)
+        fitted = []
+        if "thrust" in config.stages:
+            fp = ForceProblem(spec, used, list(config.force_knobs), every=config.force_every, priors=priors,
+                              vicon_weight=config.vicon_weight, nthread=config.nthread)
+            opt, ci, st = _run(fp, "thrust (specific force)", config)
+            record(opt, ci, st.name)
+            st.extra = {"rows": int(fp.imu.size), "round": len(stages) // 2 + 1}
+            stages.append(st)
+            fitted += config.force_knobs
+        if "rotation" in config.stages:
+            wp = WindowProblem(spec, used, list(config.window_knobs), window=config.window, stride=config.stride,
+                               sample=config.sample, priors=priors, nthread=config.nthread)
+            opt, ci, st = _run(wp, "rotation (open-loop windows)", config)
+            record(opt, ci, st.name)
+            st.extra = {"windows": int(wp.nwin), "round": len(stages) // 2 + 1}
+            stages.append(st)
+            fitted += config.window_knobs
+        if not both:            # the rest of what a full identification reports: as the starting model has it
+            estimates += [_kept(k, spec) for k in dict.fromkeys((*FORCE_KNOBS, *WINDOW_KNOBS)) if k not in fitted]
     size_history(spec)
     final = ThrustMap.from_numeric(next(n.data for n in spec.numerics if n.name == "mjquad_thrust_map"))
     for a in vehicle_of(spec)[1]:
