@@ -11,6 +11,7 @@ Both take the paper state X (..., 12) (layout in mjquad.vehicle.state) and rotor
 """
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Protocol
 
 import numpy as np
@@ -25,10 +26,20 @@ class Derivative(Protocol):
     def __call__(self, X: np.ndarray, omegas: np.ndarray, params: QuadParams, *, gyro: bool = True) -> np.ndarray: ...
 
 
+@lru_cache(maxsize=64)
+def _mixing(params: QuadParams) -> tuple[np.ndarray, np.ndarray]:
+    """M^T (4, 4) and the spin signs (4,) of a vehicle, read-only: the same arrays for equal parameters (a
+    derivative is evaluated thousands of times a flight; building M takes longer than the rest of it)."""
+    mt, spin = matrices(params)[2].T, np.array(params.spin_signs)   # the transposed view, as before
+    mt.flags.writeable = spin.flags.writeable = False
+    return mt, spin
+
+
 def _inputs(omegas: np.ndarray, params: QuadParams) -> tuple[np.ndarray, np.ndarray]:
     omegas = np.asarray(omegas, dtype=float)
-    U = (omegas if params.wrench else np.square(omegas)) @ matrices(params)[2].T
-    return U, omegas @ np.array(params.spin_signs)
+    mt, spin = _mixing(params)
+    U = (omegas if params.wrench else np.square(omegas)) @ mt
+    return U, omegas @ spin
 
 
 def _translation(X, U1, params, out):
