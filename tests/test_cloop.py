@@ -3,6 +3,7 @@ per-step path, and the process-global MuJoCo hook leaves everything else in the 
 from __future__ import annotations
 
 import ctypes
+import dataclasses
 import threading
 from pathlib import Path
 
@@ -143,7 +144,12 @@ def test_the_robust_cost_flies_the_c_loop_with_the_per_step_costs(monkeypatch):
     """The robust GA cost's batches (perturbed plants, the delayed group) on the C-side loop score what they
     score per step."""
     from mjquad.tuning import cost, robust
-    problem = robust.RobustProblem(base=cost.TuningProblem(horizon=0.4))
+    full = robust.RobustProblem(base=cost.TuningProblem(horizon=0.4))
+    # four of the plant set's cases: the nominal, a perturbed mass and inertia, a weak rotor, and the control
+    # delay that makes a second batch (the whole set scores each case the same way, four times longer)
+    cases = tuple(c for c in full.cases if c[0] in ("nominal", "heavy", "delay") or c[0].startswith("rotor1"))
+    assert len(cases) == 4
+    problem = dataclasses.replace(full, cases=cases)
     k = np.array(DEFAULT_BACKSTEPPING) * np.array([[1.0], [0.5]])
     paths = []
     plain = robust.simulate

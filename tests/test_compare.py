@@ -36,8 +36,10 @@ def test_quick_run_writes_everything_and_the_report_numbers_are_the_json(tmp_pat
     # the timeout only catches a hang: the run takes 190 s beside the rest of the suite on 2 cores and timed out at
     # 300 s on a machine with twice as many jobs as cores
     out = tmp_path / "cmp"
-    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "compare.py"), "--quick", "--out", str(out),
-                           "--workers", "2", "--gains", str(_gains_file(tmp_path))],
+    # 2 Monte-Carlo runs a condition, not --quick's 3: every part of the study is still made (SE(3) and LQR, in
+    # Python at each control step, are 63 % of the quick study's flight time, most of it in those runs)
+    proc = subprocess.run([sys.executable, str(ROOT / "scripts" / "compare.py"), "--quick", "--runs", "2",
+                           "--out", str(out), "--workers", "2", "--gains", str(_gains_file(tmp_path))],
                           check=False, capture_output=True, text=True, timeout=900,
                           env={**os.environ, "MUJOCO_GL": "egl"})
     assert proc.returncode == 0, proc.stderr[-2000:]
@@ -64,7 +66,7 @@ def test_quick_run_writes_everything_and_the_report_numbers_are_the_json(tmp_pat
             assert cell == verdict.fmt(res["steps"][plant][m][ch]["ise"])
     for plant, d in res["identity"].items():
         assert d["max_state_diff"] <= 1e-9, plant
-    assert res["meta"]["quick"] and res["meta"]["gains"]["meta"] == {"source": "test"}
+    assert res["meta"]["quick"] and res["meta"]["runs"] == 2 and res["meta"]["gains"]["meta"] == {"source": "test"}
     # the new rows (robust gains by default), who wins where and the integrator check are in the quick run too
     from mjquad.study import standings
     cell = res["robust"]["steps"]["combined"]

@@ -330,8 +330,10 @@ def test_validate_command_with_the_controller_checks(tmp_path):
 
     from mjquad.apps.validate import main
     out = tmp_path / "v"
+    # the controller checks are under test: open-loop windows every 1 s, no translational replay (both are
+    # run by tests/test_identify_validate_commands.py)
     assert main(["--flights", str(SHIPPED / "B3_figure8_slow_rep1.csv.gz"), "--controller-replay", "--closed-loop",
-                 "--out", str(out)]) == 0
+                 "--every", "1.0", "--no-translational", "--out", str(out)]) == 0
     summary = json.loads((out / "validation.json").read_text())
     assert summary["controller_replay"]["outputs"]["roll"]["flights"] == 1
     entry = summary["closed_loop"]["flights"]["B3_figure8_slow_rep1"]

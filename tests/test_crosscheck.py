@@ -192,7 +192,9 @@ def test_a_small_rotor_armature_fails_the_armature_budget(tmp_path):
 
 
 # --- the script ------------------------------------------------------------------------------------------
-def test_script_runs_writes_json_and_exits_0(tmp_path, capsys):
+def test_script_runs_writes_json_and_exits_0(results, tmp_path, capsys, monkeypatch):
+    """The script on the default vehicle (its cases: the module's run of the same vehicle, checked above)."""
+    monkeypatch.setattr(crosscheck, "run_all", lambda model=None: results)
     out = tmp_path / "cc.json"
     code = _script().main(["--json", str(out)])
     stdout = capsys.readouterr().out

@@ -462,15 +462,18 @@ def test_check_writable_folder_names_the_file_in_the_way(tmp_path):
 
 
 @pytest.mark.parametrize("mask, mode", [(0o022, 0o644), (0o077, 0o600)])
-def test_every_output_follows_the_umask(tmp_path, fake_render, mask, mode):
+def test_every_output_follows_the_umask(tmp_path, fake_render, mask, mode, monkeypatch):
     from mjquad.tuning.ga import checkpoint_path, convergence_path
+    from mjquad.verify import crosscheck
+    # the cross-check's JSON is written the same whatever its cases found: one case stands in for its run
+    monkeypatch.setattr(crosscheck, "run_all", lambda model=None: [crosscheck.CaseResult("fine", 0.5, 1.0, "m", True, "")])
     old = os.umask(mask)
     try:
         assert fly("--duration", "0.2", "--out", tmp_path / "fly") == 0
         out = tmp_path / "tune" / "ga.json"
         assert _main("tune")(["--plant", "analytic", "--population", "4", "--generations", "1", "--horizon",
                               "0.2", "--workers", "1", "--out", str(out), "--no-progress"]) == 0
-        assert _main("crosscheck")(["--json", str(tmp_path / "cc.json")]) in (0, 1)
+        assert _main("crosscheck")(["--json", str(tmp_path / "cc.json")]) == 0
     finally:
         os.umask(old)
     files = [*(tmp_path / "fly").iterdir(), out, checkpoint_path(out), convergence_path(out), tmp_path / "cc.json"]
