@@ -66,3 +66,7 @@ def test_ci_runs_the_whole_suite_on_the_oldest_and_newest_python_and_the_smoke_o
         assert any(s.startswith(f"python {v} (") and "compare --quick in" in s for s in summary), v
     for v in skipped:
         assert f"python {v}: skipped (no python{v} on PATH or under pyenv)" in summary
+    # the summary is kept in the record, after a header with the date, the commit and the outcome
+    record = (tmp_path / ".cache" / "mjquad" / "ci-runs.txt").read_text().splitlines()
+    assert record[0].startswith("=== ") and " commit ?: passed in " in record[0]
+    assert record[1:] == summary[1:]
