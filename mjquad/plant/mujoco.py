@@ -289,9 +289,15 @@ class MujocoPlant(_PlantBase):
         idx = np.arange(self.n_vehicles) if mask is None else np.flatnonzero(np.asarray(mask, bool))
         v = np.asarray(values, dtype=float)
         v = np.broadcast_to(v[..., None] if v.ndim == 2 else v, (len(idx), 4, n))
+        ring = (np.arange(n) + 1) % n               # logical (0 = oldest) -> ring slot, after the cursor
         for j, vehicle in enumerate(idx):
             for i in range(4):
-                mujoco.mj_initCtrlHistory(m, d, int(4 * vehicle + i), None, np.ascontiguousarray(v[j, i, :, None]))
+                a = int(4 * vehicle + i)
+                adr = int(m.actuator_historyadr[a])
+                # the samples' own times, oldest first, passed on: MuJoCo 3.17's mj_initCtrlHistory without
+                # times reads them in ring order and refuses them once the cursor has moved
+                times = d.history[adr + 2 + (int(d.history[adr + 1]) + ring) % n]
+                mujoco.mj_initCtrlHistory(m, d, a, np.ascontiguousarray(times), np.ascontiguousarray(v[j, i, :, None]))
 
     def _history_layout(self) -> int:
         """command_history of the model: one sample count for every actuator (scalar controls), 0 without."""
