@@ -701,3 +701,31 @@ def test_stale_file_judgement_by_writer_identity(tmp_path):
     removed = io.clean_stale(tmp_path)
     assert [p.name for p in removed] == [names["reused"]]
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(v for k, v in names.items() if k != "reused")
+
+
+def test_a_signal_inside_a_finalizer_is_still_one_line(capsys, monkeypatch):
+    """SIGINT arriving while a __del__ runs (llvmlite's, as numba compiles at import): Python swallows the
+    interruption raised there and printed "Exception ignored in ... Traceback"; now nothing is printed for it
+    and the command ends at its next raise_if_signalled, exit 130 in one line."""
+    import gc
+
+    from mjquad.apps.cli import raise_if_signalled, run_command
+
+    class Finalized:
+        def __del__(self):
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(1000):          # the handler runs here, inside the finalizer
+                pass
+
+    def body():
+        Finalized()
+        gc.collect()
+        raise_if_signalled()
+        return 0
+
+    printed = []       # what Python's own hook (which prints the traceback) would have been handed
+    monkeypatch.setattr(sys, "unraisablehook", printed.append)
+    assert run_command("probe", body) == 130
+    assert printed == [] and sys.unraisablehook == printed.append      # the hook is put back afterwards
+    err = capsys.readouterr().err
+    assert err == "probe: interrupted by SIGINT; nothing half-written\n", err

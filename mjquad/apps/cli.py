@@ -63,6 +63,16 @@ def _on_signal(signum, frame):
         raise Terminated() if signum == signal.SIGTERM else KeyboardInterrupt()
 
 
+def _unraisable(args) -> None:
+    """sys.unraisablehook while a command runs: the interruption _on_signal raised inside a finalizer (a
+    ``__del__`` that the signal came in, e.g. llvmlite's while numba compiles) is swallowed by Python; it is
+    not printed (no traceback: the command still ends in one line, at its next :func:`raise_if_signalled`).
+    Anything else goes to Python's own hook."""
+    if _received and isinstance(args.exc_value, KeyboardInterrupt):
+        return
+    sys.__unraisablehook__(args)
+
+
 #: MUJOCO_GL values MuJoCo accepts (mujoco/rendering/classic/gl_context.py; others make its import fail).
 GL_VALUES = {"linux": ("glx", "egl", "osmesa"), "win32": ("wgl",), "darwin": ("cgl",)}
 GL_COMMON = ("disable", "disabled", "off", "false", "0", "enable", "enabled", "on", "true", "1", "glfw", "")
@@ -194,9 +204,11 @@ def _run_command(prog: str, body: Callable[[], int]) -> int:
     _owner[:] = [os.getpid()]
     main_thread = signal.getsignal(signal.SIGINT) is not None and _is_main_thread()
     previous = {}
+    hook = sys.unraisablehook
     if main_thread:
         for s in EXIT_SIGNAL:
             previous[s] = signal.signal(s, _on_signal)
+        sys.unraisablehook = _unraisable
     try:
         try:
             check_gl_env()
@@ -205,6 +217,7 @@ def _run_command(prog: str, body: Callable[[], int]) -> int:
             if main_thread:
                 for s, h in previous.items():
                     signal.signal(s, h)
+                sys.unraisablehook = hook
     except KeyboardInterrupt as exc:
         sig = _received[0] if _received else signal.SIGINT
         what = str(exc) if isinstance(exc, Interrupted) else "nothing half-written"
