@@ -137,15 +137,27 @@ class MellingerParams:
 
 #: Motor voltage (V) -> thrust (N) per motor, c0 + c1 V + c2 V^2 + c3 V^3, and the thrust range (N) the
 #: battery compensation maps: (c0, c1, c2, c3, THRUST_MIN, THRUST_MAX) per propeller type
-#: (platform_defaults_cf2.h, CONFIG_THRUST_BAT_COMPENSATION_TYPE 1: 2.1+ propellers, 2: thrust upgrade kit,
-#: otherwise the legacy propellers).
+#: (platform_defaults_cf2.h of 2025.12.1 under CONFIG_ENABLE_THRUST_BAT_COMPENSATED: "cf21plus" is
+#: CONFIG_CRAZYFLIE_21_PLUS, the default 2.1+ propellers; "thrust-upgrade" CONFIG_CRAZYFLIE_THRUST_UPGRADE_KIT;
+#: "legacy" CONFIG_CRAZYFLIE_LEGACY_PROPELLERS). There THRUST_MAX is 0.12 N (0.18 N with the upgrade kit) and
+#: THRUST_MIN 0.0128 N, beside a comment citing PR 1526 and Bitcraze's blog post "Keeping thrust consistent as
+#: the battery drains" (2025-10); the header before it had 0.1125 N and 0.02 N (0.1625 N and 0.03 N, and other
+#: coefficients, for the upgrade kit). The "-before-1526" entries are that earlier table
+#: (CONFIG_THRUST_BAT_COMPENSATION_TYPE 1, 2, else legacy): 34 of the 38 NanoBench PID flights' logged PWM
+#: agree with 0.12 N, four with 0.1125 N (docs/guide/crazyflie_firmware.md, "The power path against the logs").
 PROPELLERS = {
     "cf21plus": (-0.02476537915958403, 0.06523793527519485, -0.026792504967750107, 0.006776789303971145,
-                 0.02, 0.1125),
-    "thrust-upgrade": (-0.03978221591250353, 0.10979738851226176, -0.05545304285403245, 0.016215002062640885,
-                       0.03, 0.1625),
+                 0.012817578393224994, 0.12),
+    "thrust-upgrade": (0.006728127583707208, 0.01011557616217668, 0.010263198062061085, 0.0028358638322392503,
+                       0.01922636758983749, 0.18),
     "legacy": (-0.014830744918356092, 0.04724465241828281, -0.01847364358025878, 0.005960923942142,
-               0.02, 0.1125),
+               0.012817578393224994, 0.12),
+    "cf21plus-before-1526": (-0.02476537915958403, 0.06523793527519485, -0.026792504967750107,
+                             0.006776789303971145, 0.02, 0.1125),
+    "thrust-upgrade-before-1526": (-0.03978221591250353, 0.10979738851226176, -0.05545304285403245,
+                                   0.016215002062640885, 0.03, 0.1625),
+    "legacy-before-1526": (-0.014830744918356092, 0.04724465241828281, -0.01847364358025878, 0.005960923942142,
+                           0.02, 0.1125),
 }
 
 
@@ -153,9 +165,11 @@ PROPELLERS = {
 class PowerParams:
     """Power distribution and battery compensation.
 
-    propellers: a key of :data:`PROPELLERS` ("cf21plus" by default: the NanoBench flights' logged PWM
-    against their logged thrust command and voltage agree with its polynomial to 2.5 %, with the legacy one
-    to 5.5 %).  battery_compensation: CONFIG_ENABLE_THRUST_BAT_COMPENSATED (on by default on the supported
+    propellers: a key of :data:`PROPELLERS` ("cf21plus" by default: on 34 of the 38 NanoBench PID flights
+    the thrust the firmware's own motor model gives for the logged PWM at the filtered logged voltage is the
+    logged thrust command times THRUST_MAX / 65535 with THRUST_MAX = 0.1200 N to 0.05 % in each flight's
+    median; the four others agree with "cf21plus-before-1526", 0.1125 N, to 0.1 %).  battery_compensation:
+    CONFIG_ENABLE_THRUST_BAT_COMPENSATED (on by default on the supported
     platforms: the firmware's docs, "Battery Compensation").  supply_filter: the per-tick gain b of the
     supply voltage's low-pass filter at the 1 kHz main loop, and its start value supply_start in V
     (stabilizer.c batteryCompensation: b = 0.01, 4.2 V).  min_supply: V below which the compensation gives
