@@ -242,7 +242,7 @@ def test_bad_containers_and_paths(tmp_path):
 
 
 def test_find_flights_expands_folders(tmp_path):
-    assert [p.name for p in find_flights([DATA])] == [FIG8.name, MELLINGER.name]
+    assert [p.name for p in find_flights([DATA])] == ["B3_figure8_medium_rep2.csv.gz", FIG8.name, MELLINGER.name]
     assert find_flights([FIG8, FIG8]) == [FIG8]
     with pytest.raises(Exception, match="has no .csv"):
         find_flights([tmp_path])
