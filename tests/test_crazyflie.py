@@ -321,7 +321,7 @@ def test_on_the_identified_model_the_airborne_start_holds_hover_and_a_cold_start
     assert log.status == "ok" and np.all(np.abs(z - 1.0) < 0.05), (log.status, z.min(), z.max())
     cold = simulate(p, CfPidController(p.params, vbat=3.4, airborne=False), get_scenario("hover"), duration=2.5)
     z_cold = np.asarray(cold.state).reshape(-1, 12)[:, 6]
-    assert z_cold.min() < 0.7, z_cold.min()          # measured: down to 0.595 m from 1 m
+    assert z_cold.min() < 0.7, z_cold.min()          # measured: down to 0.548 m from 1 m
 
 
 def test_validate_command_with_the_controller_checks(tmp_path):

@@ -78,3 +78,16 @@ def test_power_path_refuses_what_it_cannot_check():
         power_path([])
     with pytest.raises(InputError, match="by must be one of"):
         binned([], "speed", [0, 1])
+
+
+def test_a_flight_of_an_earlier_build_gives_the_earlier_thrust_max():
+    """B3_figure8_medium_rep2 (its excerpt at 2.96-3.37 V) is one of the four NanoBench flights whose logs
+    agree with the THRUST_MAX of 0.1125 N the firmware had before 0.12 N, not the release's: with the earlier
+    table ("cf21plus-before-1526") the median ratio per voltage bin is 1 within 0.5 % (measured 1.0001 and
+    1.0000), with the default 0.9376 and 0.9375."""
+    f = load_nanobench(SHIPPED / "B3_figure8_medium_rep2.csv.gz")
+    today = power_path(f)[0]
+    assert today.implied_thrust_max == pytest.approx(0.1125, abs=2e-4)
+    earlier = power_path(f, params=PowerParams(propellers="cf21plus-before-1526"))[0]
+    bins = binned([earlier], "vbat", [2.9, 3.1, 3.4])
+    assert all(b["n"] >= 50 and b["median"] == pytest.approx(1.0, abs=0.005) for b in bins), bins
