@@ -1,23 +1,22 @@
 <!-- crazyflie21: a Crazyflie 2.1 identified from real flights by scripts/identify.py (mujoco.sysid).
-     Written by mjquad 0.3.0.dev0; command: identify.py - -model /tmp/s11_thrust/fit6/crazyflie21.xml - -stages thrust - -thrust-knobs thrust_a thrust_b thrust_gamma - -vicon-weight 1 - -max-iters 30 - -flights /work/shared/data/nanobench/flights/B2_circle_medium_rep3.csv /work/shared/data/nanobench/flights/B5_helix_medium_rep1.csv /work/shared/data/nanobench/flights/B2_circle_slow_rep1.csv /work/shared/data/nanobench/flights/B3_figure8_fast_rep1.csv /work/shared/data/nanobench/flights/B7_oval_medium_rep2.csv - -out /tmp/s11_thrust/fit7/crazyflie21.xml
-     Started from /tmp/s11_thrust/fit6/crazyflie21.xml; mass 0.027 kg kept (the flights see thrust over mass only).
-     Training flights (6): B2_circle_medium_rep3, B5_helix_medium_rep1, B2_circle_slow_rep1, B3_figure8_fast_rep1, B7_oval_medium_rep2, B2_circle_medium_rep1
-     (this fit's: the first 5; the parameters kept from /tmp/s11_thrust/fit6/crazyflie21.xml were identified from B2_circle_medium_rep3, B5_helix_medium_rep1, B2_circle_slow_rep1, B3_figure8_fast_rep1, B7_oval_medium_rep2, B2_circle_medium_rep1)
+     Written by mjquad 0.3.0.dev0; command: identify.py - -flights /work/shared/data/nanobench/flights/B2_circle_medium_rep1.csv /work/shared/data/nanobench/flights/B3_figure8_fast_rep1.csv /work/shared/data/nanobench/flights/B2_circle_slow_rep1.csv - -out /tmp/fd_ident2/crazyflie21.xml - -stride 2.0 - -max-iters 20
+     Started from assets/crazyflie21_literature.xml; mass 0.027 kg kept (the flights see thrust over mass only).
+     Training flights (3): B2_circle_medium_rep1, B3_figure8_fast_rep1, B2_circle_slow_rep1
      Identified (value +- 95 % confidence half-width; the JSON beside this file has every number):
-       thrust_a = 0.07802 +- 0.001948 N
-       thrust_b = -0.03478 +- 0.001443 N
-       thrust_gamma = 0.6385 +- 0.007201 1
-       imu_bias_z = 0.01903 +- 0.006901 m/s^2
-       thrust_c = 0.0482 N (kept from the starting model)
-       motor_tau = 0.03894 s (kept from the starting model)
-       delay = 0.004 s (kept from the starting model)
-       gain_m2 = 1.004 1 (kept from the starting model)
-       gain_m3 = 1.03 1 (kept from the starting model)
-       gain_m4 = 0.9477 1 (kept from the starting model)
-       Ixx = 2.486e-05 kg m^2 (kept from the starting model)
-       Iyy = 2.498e-05 kg m^2 (kept from the starting model)
-       yaw_coefficient = 0.002982 m (kept from the starting model)
-     Conventions as the starting model's (docs/guide/airframes.md "Fly your own MJCF"; mjquad.vehicle.thrustmap): ctrl = thrust
+       thrust_a = 0.1923 +- 0.019 N
+       thrust_b = -0.1099 +- 0.02592 N
+       thrust_c = 0.0482 +- inf N
+       thrust_gamma = 0.934 +- 0.013 1
+       motor_tau = 0.03894 +- 0.004424 s
+       delay = 0.004 +- 0.002269 s
+       imu_bias_z = -0.1785 +- inf m/s^2
+       gain_m2 = 1.025 +- 0.01723 1
+       gain_m3 = 1.057 +- 0.0165 1
+       gain_m4 = 0.9 +- 0.01519 1 (at its bound)
+       Ixx = 2.486e-05 +- 9.558e-07 kg m^2 (at its bound)
+       Iyy = 2.498e-05 +- 6.725e-07 kg m^2 (at its bound)
+       yaw_coefficient = 0.002982 +- 0.001659 m (at its bound)
+     Conventions as the starting model's (README "Fly your own MJCF"; mjquad.vehicle.thrustmap): ctrl = thrust
      in N on sites m1..m4; the numeric mjquad_thrust_map maps the logged PWM and battery voltage to it:
      v_ref gamma a b c g1 g2 g3 g4, x = PWM/65535 (Vbat/v_ref)^gamma, T_i = g_i (a x^2 + b x + c) N; motor lag
      dynprm[0] (filterexact), transport delay = the actuator delay (MuJoCo's history buffer). -->
@@ -46,10 +45,10 @@
   </worldbody>
 
   <actuator>
-    <general name="m1" site="m1" nsample="5" interp="linear" delay="0.00400013" ctrlrange="0 0.094191" gear="0 0 1 0 0 -0.00298228" dyntype="filterexact" dynprm="0.0389355"/>
-    <general name="m2" site="m2" nsample="5" interp="linear" delay="0.00400013" ctrlrange="0 0.094191" gear="0 0 1 0 0 0.00298228" dyntype="filterexact" dynprm="0.0389355"/>
-    <general name="m3" site="m3" nsample="5" interp="linear" delay="0.00400013" ctrlrange="0 0.094191" gear="0 0 1 0 0 -0.00298228" dyntype="filterexact" dynprm="0.0389355"/>
-    <general name="m4" site="m4" nsample="5" interp="linear" delay="0.00400013" ctrlrange="0 0.094191" gear="0 0 1 0 0 0.00298228" dyntype="filterexact" dynprm="0.0389355"/>
+    <general name="m1" site="m1" nsample="5" interp="linear" delay="0.00400013" ctrlrange="0 0.137995" gear="0 0 1 0 0 -0.00298228" dyntype="filterexact" dynprm="0.0389355"/>
+    <general name="m2" site="m2" nsample="5" interp="linear" delay="0.00400013" ctrlrange="0 0.137995" gear="0 0 1 0 0 0.00298228" dyntype="filterexact" dynprm="0.0389355"/>
+    <general name="m3" site="m3" nsample="5" interp="linear" delay="0.00400013" ctrlrange="0 0.137995" gear="0 0 1 0 0 -0.00298228" dyntype="filterexact" dynprm="0.0389355"/>
+    <general name="m4" site="m4" nsample="5" interp="linear" delay="0.00400013" ctrlrange="0 0.137995" gear="0 0 1 0 0 0.00298228" dyntype="filterexact" dynprm="0.0389355"/>
   </actuator>
 
   <sensor>
@@ -58,6 +57,6 @@
   </sensor>
 
   <custom>
-    <numeric name="mjquad_thrust_map" size="9" data="4.2 0.638502 0.0780185 -0.0347847 0.0481978 1.01823 1.00393 1.03018 0.947667"/>
+    <numeric name="mjquad_thrust_map" size="9" data="4.2 0.93398 0.192311 -0.109948 0.0481978 1.0178 1.02527 1.05693 0.9"/>
   </custom>
 </mujoco>

@@ -305,23 +305,22 @@ def test_cf_mellinger_flies_a_shipped_mellinger_flight_on_the_identified_model()
 
 
 def test_on_the_identified_model_the_airborne_start_holds_hover_and_a_cold_start_falls():
-    """assets/crazyflie21.xml hovers near the firmware's full command (its thrust map, read from the MJCF) at
-    3.4 V, the middle of its training flights' battery voltage: a firmware started cold in mid-air (thrust
-    integral 0: thrust base 36000) falls far below its setpoint; one that has taken off (the default) holds
-    the hover."""
+    """assets/crazyflie21.xml hovers near the firmware's full command (its thrust map, read from the MJCF):
+    a firmware started cold in mid-air (thrust integral 0: thrust base 36000) falls far below its setpoint;
+    one that has taken off (the default) holds the hover."""
     p = MujocoPlant(IDENTIFIED)
-    warm = CfPidController(p.params, vbat=3.4)
+    warm = CfPidController(p.params, vbat=3.7)
     assert "thrust map" in warm.motor_model_name
-    c = warm.hover_command(np.array([3.4]))
-    pwm, _ = cap(compensate(np.repeat(c[:, None], 4, axis=1), np.array([3.4])))
+    c = warm.hover_command(np.array([3.7]))
+    pwm, _ = cap(compensate(np.repeat(c[:, None], 4, axis=1), np.array([3.7])))
     weight = p.params.mass * p.params.g / 4
-    assert np.asarray(warm.motor_model(pwm, np.array([3.4]))).mean() == pytest.approx(weight, rel=1e-3)
+    assert np.asarray(warm.motor_model(pwm, np.array([3.7]))).mean() == pytest.approx(weight, rel=1e-3)
     log = simulate(p, warm, get_scenario("hover"), duration=2.0)
     z = np.asarray(log.state).reshape(-1, 12)[:, 6]
     assert log.status == "ok" and np.all(np.abs(z - 1.0) < 0.05), (log.status, z.min(), z.max())
-    cold = simulate(p, CfPidController(p.params, vbat=3.4, airborne=False), get_scenario("hover"), duration=2.5)
+    cold = simulate(p, CfPidController(p.params, vbat=3.7, airborne=False), get_scenario("hover"), duration=2.5)
     z_cold = np.asarray(cold.state).reshape(-1, 12)[:, 6]
-    assert z_cold.min() < 0.7, z_cold.min()          # measured: down to 0.548 m from 1 m
+    assert z_cold.min() < 0.7, z_cold.min()          # measured: down to 0.595 m from 1 m
 
 
 def test_validate_command_with_the_controller_checks(tmp_path):

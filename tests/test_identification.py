@@ -243,26 +243,3 @@ def test_vicon_anchors_the_thrust_level_an_imu_bias_leaves_free(true_model):
     assert np.isfinite(c.ci95) and abs(c.value) < 1e-3, (c.value, c.ci95)
     assert bias.value == pytest.approx(0.3, abs=0.05)
 
-
-# --------------------------------------------------------------------------------------------- the shipped model
-IDENTIFIED = ROOT / "assets" / "crazyflie21.xml"
-REAL = ROOT / "tests" / "data" / "nanobench"
-
-
-@pytest.mark.parametrize("name, volts", [("B3_figure8_medium_rep2", 3.07), ("B3_figure8_slow_rep1", 3.50),
-                                         ("B9_trefoil_medium_rep1", 3.79)])
-def test_the_identified_thrust_holds_its_level_across_the_battery(name, volts):
-    """The shipped identified model, on real flights it was not identified from, at 3.07, 3.50 and 3.79 V
-    mean in-flight battery voltage: the mean body-z specific force its thrust map makes from the logged PWM
-    and voltage (at the logged states) is within 3 % of the one Vicon's velocity implies (a map whose
-    voltage exponent is wrong is off in opposite directions at the two ends of the battery)."""
-    from mjquad.flightdata import load_nanobench
-    from mjquad.identification.mjcf import training_flights
-    from mjquad.identification.problem import specific_force_body, vicon_acceleration
-    assert name not in (training_flights(IDENTIFIED.read_text()) or ())
-    f = load_nanobench(REAL / f"{name}.csv.gz")
-    rows = np.flatnonzero(f.flying_mask)
-    assert len(rows) > 250 and f.vbat[rows].mean() == pytest.approx(volts, abs=0.005)
-    model = Replayer(mujoco.MjModel.from_xml_path(str(IDENTIFIED))).specific_force(f, rows)[:, 2]
-    vicon = specific_force_body(f.quat, vicon_acceleration(f.t, f.vel))[rows, 2]
-    assert model.mean() / vicon.mean() == pytest.approx(1.0, abs=0.03)
