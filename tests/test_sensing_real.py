@@ -2,6 +2,7 @@
 noise terms read back from mjquad's own simulated IMU, the Crazyflie preset traced to the stored
 measurement, the estimators on a real flight (ATE and RMSE oracles, the command's outputs and exit codes),
 and the study's sensing condition (seeds, jobs, the cost table)."""
+import dataclasses
 import json
 import math
 from pathlib import Path
@@ -104,7 +105,8 @@ def test_the_crazyflie_preset_is_the_stored_measurement():
         assert CRAZYFLIE_IMU_NOISE[field] == float(f"{fitted:.4g}"), field
         assert getattr(crazyflie_sensors(), field).noise_density == CRAZYFLIE_IMU_NOISE[field]
     assert estimation_real.GYRO_BIAS_STD == float(f"{math.sqrt(np.mean(np.square(stored['gyro']['mean_rms']))):.2g}")
-    assert estimation_real.ACCEL_BIAS_STD == float(f"{stored['accelerometer']['mean_rms'][2]:.2g}")
+    xy = stored["accelerometer"]["mean_rms"][:2]
+    assert estimation_real.ACCEL_BIAS_STD == float(f"{math.sqrt(np.mean(np.square(xy))):.2g}")
 
 
 # ------------------------------------------------------------------------------- estimators on real data
@@ -133,6 +135,36 @@ def test_the_real_data_sensor_model_is_the_crazyflie_imu_at_the_log_rate_with_a_
     assert sm.gyro.rate_hz == sm.accelerometer.rate_hz == estimation_real.IMU_RATE
     assert sm.gyro.noise_density == cf.gyro.noise_density
     assert sm.accelerometer.noise_density == cf.accelerometer.noise_density
+
+
+def _still_flight(f_imu, seconds=8.0, rate=100.0):
+    """A vehicle at rest, level, at yaw 0, for seconds at rate Hz (a Flight's fields that run_estimator
+    reads): its IMU reads f_imu (3,) m/s^2 and no rotation, Vicon the origin."""
+    from types import SimpleNamespace
+    n = int(seconds * rate)
+    return SimpleNamespace(t=np.arange(n) / rate, fresh={"imu": np.ones(n, bool)}, pos=np.zeros((n, 3)),
+                           X=np.zeros((n, 12)), imu_gyro=np.zeros((n, 3)), imu_acc=np.tile(f_imu, (n, 1)))
+
+
+def test_a_level_start_learns_an_accelerometer_offset_as_its_bias_not_a_tilt():
+    """Oracle: a level vehicle at rest whose accelerometer reads an x offset b = 0.2 m/s^2. The EKF of a real
+    flight (started level, EKF_OPTIONS) keeps pitch 0 and learns b as the accelerometer's bias; started by
+    the accelerometer (the default) with a bias std of 0.025 m/s^2 it takes the offset for a tilt, pitch
+    atan2(-b, g) (hand-computed: -0.02038 rad) and keeps it, having nothing that tells the two apart."""
+    from mjquad.estimation import ErrorStateEKF
+    from mjquad.vehicle import state as S
+    b, g = 0.2, 9.81
+    fl = _still_flight(np.array([b, 0.0, g]))
+    sm = estimation_real.sensor_model()
+    real = estimation_real.estimator("ekf", sm)
+    assert isinstance(real, ErrorStateEKF) and real.start_level
+    assert real.tilt_std0 == estimation_real.EKF_OPTIONS["tilt_std0"]
+    out = estimation_real.run_estimator(real, fl, noise_m=0.0)      # Vicon exact: only the offset moves them
+    assert abs(out[-1, S.THETA]) < 3e-3 and abs(out[-1, S.PHI]) < 3e-3
+    assert real.x[0, 13] == pytest.approx(b, abs=0.03)             # b_a, x axis
+    tight = dataclasses.replace(sm, accelerometer=dataclasses.replace(sm.accelerometer, bias_init_std=0.025))
+    plain = estimation_real.run_estimator(ErrorStateEKF(tight), fl, noise_m=0.0)     # the previous real-flight setup
+    assert plain[-1, S.THETA] == pytest.approx(math.atan2(-b, g), abs=1e-3)
 
 
 def test_the_command_compares_the_estimators_with_the_onboard_one(tmp_path):

@@ -41,7 +41,9 @@ class ErrorStateEKF:
     velocity_std0 the same without (the filter starts at rest).  Without a capture attitude (a position-only
     motion capture) the filter starts level by the accelerometer (tilt std tilt_std0, rad) at the initial
     state's yaw (0 without one; yaw std yaw_std0, rad) and the attitude is observed through the IMU and the
-    positions alone.
+    positions alone.  start_level: start level instead (roll and pitch 0, std tilt_std0): the vehicle at rest
+    on a level floor, as the Crazyflie's onboard filter assumes, so that an offset of the accelerometer is
+    learnt as its bias (std: the sensor model's) rather than taken for a tilt.
 
     The state is x (N, 22) [p, v, q (w, x, y, z), b_g, b_a, s_g, s_a] and P (N, 21, 21)
     (:mod:`mjquad.estimation.ekf_kernel`)."""
@@ -49,7 +51,8 @@ class ErrorStateEKF:
     name = "ekf"
 
     def __init__(self, sensors: SensorModel, params=None, *, velocity_std: float = 0.01,
-                 velocity_std0: float = 0.5, tilt_std0: float = 0.05, yaw_std0: float = 0.1):
+                 velocity_std0: float = 0.5, tilt_std0: float = 0.05, yaw_std0: float = 0.1,
+                 start_level: bool = False):
         g, a, pos = require(sensors, ("gyro", "accelerometer", "mocap_position"), self.name)
         self.sensors = sensors
         self.gravity = np.array([0.0, 0.0, -(params.g if params is not None else 9.81)])
@@ -63,6 +66,7 @@ class ErrorStateEKF:
         self.r_att = None if att is None else att.sample_variance
         self.velocity_std, self.velocity_std0 = velocity_std, velocity_std0
         self.tilt_std0, self.yaw_std0 = tilt_std0, yaw_std0
+        self.start_level = bool(start_level)
         self.bias_var = (g.bias_init_std ** 2 + 1e-12, a.bias_init_std ** 2 + 1e-12,
                          g.scale_std ** 2 + 1e-12, a.scale_std ** 2 + 1e-12)
         caps = [c for c in (pos, att) if c is not None]
@@ -91,8 +95,9 @@ class ErrorStateEKF:
                 return Estimate(np.full((self.n, S.SIZE), np.nan))
             t0, p0, q0 = full[-1]
             # without a capture attitude, the accelerometer has a sample (checked above)
-            self._start(t0, p0, q0 if q0 is not None else level(acc.value[:, -1],
-                                                                0.0 if self.yaw0 is None else self.yaw0))
+            yaw = 0.0 if self.yaw0 is None else self.yaw0
+            f0 = np.broadcast_to([0.0, 0.0, 1.0], (self.n, 3)) if self.start_level else acc.value[:, -1]
+            self._start(t0, p0, q0 if q0 is not None else level(f0, yaw))
             caps = [c for c in caps if c[0] > t0]
         assert self.t is not None                  # _start set it
         self.pending.extend(caps)

@@ -8,7 +8,7 @@ default), plus white noise of std ``noise_m`` (seeded), delivered ``delay_s`` af
 attitude is not given: it is estimated from the IMU and the positions, and compared with Vicon's. The
 estimators are built on :func:`sensor_model` (the Crazyflie preset's IMU noise at the log's rate, the
 logged IMU's biases, and that capture) and reset with the Vicon state of the first row (the vehicle at rest
-before take-off: its yaw).
+before take-off: its yaw); the EKF starts level (:data:`EKF_OPTIONS`), its roll and pitch not taken from Vicon.
 
 Metrics, over the flight's flying segments (the same rows for every estimator and for the onboard one,
 ``est_euler`` and ``est_pos`` of the file, forward-filled by the log as they are):
@@ -36,10 +36,18 @@ IMU_RATE = 100.0
 #: RMS over the slow flights' segments and the axes of the residual's mean against Vicon (0.0045, 0.0050,
 #: 0.0041 rad/s: ``mean_rms`` of docs/results/estimation/imu_noise.json), not the datasheet's 1 deg/s.
 GYRO_BIAS_STD = 0.0046
-#: The logged accelerometer's bias std, m/s^2: the z axis's residual mean (0.025 m/s^2, ``mean_rms``); the x
-#: and y means (0.23, 0.19 m/s^2) are the IMU's tilt against Vicon's body frame (1.4 deg times g), which is
-#: attitude, not bias: a bias prior that large lets the filter trade the two as the flight excites them.
-ACCEL_BIAS_STD = 0.025
+#: The logged accelerometer's bias std, m/s^2: the RMS of the x and y axes' residual means against Vicon over
+#: the slow flights' segments (0.23, 0.19 m/s^2, ``mean_rms``; z's is 0.025). With the EKF started level
+#: (:data:`EKF_OPTIONS`) that offset is the accelerometer's bias in the frame the floor defines; started by
+#: the accelerometer with a bias prior of z's 0.025 the EKF took it for a tilt (1.4 deg times g), which put
+#: its pitch 7.9 mrad further from Vicon's than the onboard estimate's (the median over the flights).
+ACCEL_BIAS_STD = 0.21
+#: The EKF's options on a real flight: it starts level, the vehicle at rest on the floor (roll and pitch 0), not
+#: by its accelerometer, as the Crazyflie's onboard filter does. The tilt std, rad, was chosen on the training
+#: flights (the first of each flight type, docs/guide/sensing.md) among 0.02, 0.01 (the firmware's
+#: stdDevInitialAttitude_rollpitch), 0.005 and 0.0025: flight types at or below the onboard estimate 8, 11, 12,
+#: 12 of 17; mean roll/pitch RMSE 26.75, 25.03, 24.30, 24.08 mrad (onboard 24.25).
+EKF_OPTIONS = {"start_level": True, "tilt_std0": 0.0025}
 
 
 def sensor_model(*, every: int = EVERY, delay_s: float = DELAY_S, noise_m: float = NOISE_M,
@@ -55,6 +63,13 @@ def sensor_model(*, every: int = EVERY, delay_s: float = DELAY_S, noise_m: float
                                                          bias_init_std=ACCEL_BIAS_STD),
                        mocap_position=SensorSpec.from_sample_std(rate, noise_m, delay_s=delay_s),
                        max_control_period_s=0.02)
+
+
+def estimator(name: str, sensors: SensorModel):
+    """The estimator ``name`` (registered) built on sensors for a real flight: the EKF with
+    :data:`EKF_OPTIONS`, the others as the registry builds them."""
+    from mjquad.estimation import ErrorStateEKF, make_estimator
+    return ErrorStateEKF(sensors, **EKF_OPTIONS) if name == "ekf" else make_estimator(name, sensors)
 
 
 def _samples(t: np.ndarray, v: np.ndarray) -> Samples:
@@ -117,7 +132,6 @@ def flight_estimation(flight, estimators=("ekf", "complementary"), *, every: int
     """``flights[].estimation`` of validation.json for one flight: {name: {"roll_pitch_rmse_rad",
     "position_ate_m"}} for each built-in estimator (registered names) and for "onboard", over the flying
     segments, plus "rows" (how many) and "capture" (the input's parameters)."""
-    from mjquad.estimation import make_estimator
     mask = flight.flying_mask
     if not mask.any():
         raise InputError(f"{flight.source}: no flying segment to compare the estimators on")
@@ -129,7 +143,7 @@ def flight_estimation(flight, estimators=("ekf", "complementary"), *, every: int
     out = {"rows": int(mask.sum()),
            "capture": {"rate_hz": sm.mocap_position.rate_hz, "delay_s": delay_s, "noise_m": noise_m, "seed": seed}}
     for name in estimators:
-        est = run_estimator(make_estimator(name, sm), flight, every=every, delay_s=delay_s, noise_m=noise_m,
+        est = run_estimator(estimator(name, sm), flight, every=every, delay_s=delay_s, noise_m=noise_m,
                             seed=seed)[mask]
         if not np.all(np.isfinite(est)):
             out[name] = {"roll_pitch_rmse_rad": None, "position_ate_m": None, "failed": "estimate not finite"}
