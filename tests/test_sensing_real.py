@@ -2,7 +2,6 @@
 noise terms read back from mjquad's own simulated IMU, the Crazyflie preset traced to the stored
 measurement, the estimators on a real flight (ATE and RMSE oracles, the command's outputs and exit codes),
 and the study's sensing condition (seeds, jobs, the cost table)."""
-import dataclasses
 import json
 import math
 from pathlib import Path
@@ -105,8 +104,9 @@ def test_the_crazyflie_preset_is_the_stored_measurement():
         assert CRAZYFLIE_IMU_NOISE[field] == float(f"{fitted:.4g}"), field
         assert getattr(crazyflie_sensors(), field).noise_density == CRAZYFLIE_IMU_NOISE[field]
     assert estimation_real.GYRO_BIAS_STD == float(f"{math.sqrt(np.mean(np.square(stored['gyro']['mean_rms']))):.2g}")
+    assert estimation_real.ACCEL_BIAS_STD == float(f"{stored['accelerometer']['mean_rms'][2]:.2g}")
     xy = stored["accelerometer"]["mean_rms"][:2]
-    assert estimation_real.ACCEL_BIAS_STD == float(f"{math.sqrt(np.mean(np.square(xy))):.2g}")
+    assert estimation_real.LEVEL_BIAS_STD == float(f"{math.sqrt(np.mean(np.square(xy))):.2g}")
 
 
 # ------------------------------------------------------------------------------- estimators on real data
@@ -149,22 +149,45 @@ def _still_flight(f_imu, seconds=8.0, rate=100.0):
 def test_a_level_start_learns_an_accelerometer_offset_as_its_bias_not_a_tilt():
     """Oracle: a level vehicle at rest whose accelerometer reads an x offset b = 0.2 m/s^2. The EKF of a real
     flight (started level, EKF_OPTIONS) keeps pitch 0 and learns b as the accelerometer's bias; started by
-    the accelerometer (the default) with a bias std of 0.025 m/s^2 it takes the offset for a tilt, pitch
-    atan2(-b, g) (hand-computed: -0.02038 rad) and keeps it, having nothing that tells the two apart."""
+    the accelerometer (the default, bias std 0.025 m/s^2) it takes the offset for a tilt, pitch atan2(-b, g)
+    (hand-computed: -0.02038 rad) and keeps it, having nothing that tells the two apart."""
     from mjquad.estimation import ErrorStateEKF
     from mjquad.vehicle import state as S
     b, g = 0.2, 9.81
     fl = _still_flight(np.array([b, 0.0, g]))
     sm = estimation_real.sensor_model()
     real = estimation_real.estimator("ekf", sm)
-    assert isinstance(real, ErrorStateEKF) and real.start_level
-    assert real.tilt_std0 == estimation_real.EKF_OPTIONS["tilt_std0"]
+    assert isinstance(real, ErrorStateEKF) and real.level_std == estimation_real.EKF_OPTIONS["level_std"]
+    assert real.level_bias_std == estimation_real.LEVEL_BIAS_STD
     out = estimation_real.run_estimator(real, fl, noise_m=0.0)      # Vicon exact: only the offset moves them
     assert abs(out[-1, S.THETA]) < 3e-3 and abs(out[-1, S.PHI]) < 3e-3
     assert real.x[0, 13] == pytest.approx(b, abs=0.03)             # b_a, x axis
-    tight = dataclasses.replace(sm, accelerometer=dataclasses.replace(sm.accelerometer, bias_init_std=0.025))
-    plain = estimation_real.run_estimator(ErrorStateEKF(tight), fl, noise_m=0.0)     # the previous real-flight setup
+    plain = estimation_real.run_estimator(ErrorStateEKF(sm), fl, noise_m=0.0)     # the previous real-flight setup
     assert plain[-1, S.THETA] == pytest.approx(math.atan2(-b, g), abs=1e-3)
+
+
+def test_a_vehicle_not_at_rest_starts_by_its_accelerometer_and_a_bad_level_std_is_named():
+    """A first accelerometer sample that is not g within REST_G (a flight logged from take-off: 1.15 g, tilted
+    0.05 rad in pitch) is no level start: the EKF of a real flight starts where the accelerometer is vertical,
+    as without level_std (hand-computed pitch atan2(-f_x, f_z) = -0.05), and that first sample is all it
+    reads before its first estimate."""
+    from mjquad.estimation import ErrorStateEKF
+    from mjquad.estimation.ekf import REST_G
+    from mjquad.vehicle import state as S
+    f = 1.15 * 9.81 * np.array([math.sin(0.05), 0.0, math.cos(0.05)])
+    assert abs(np.linalg.norm(f) / 9.81 - 1) > REST_G
+    fl = _still_flight(f, seconds=0.05)
+    sm = estimation_real.sensor_model()
+    for est in (estimation_real.estimator("ekf", sm), ErrorStateEKF(sm)):
+        out = estimation_real.run_estimator(est, fl, noise_m=0.0)
+        first = out[np.isfinite(out[:, 0])][0]
+        assert first[S.THETA] == pytest.approx(-0.05, abs=1e-9) and abs(first[S.PHI]) < 1e-12
+        assert est.P[0, 7, 7] < 0.05 ** 2 + 1e-6          # the accelerometer start's tilt std, not the level one's
+        assert est.P[0, 13, 13] < estimation_real.ACCEL_BIAS_STD ** 2 + 1e-6    # and the sensor model's bias std
+    for bad in (0.0, -1.0, float("nan")):
+        for option in ("level_std", "level_bias_std"):
+            with pytest.raises(InputError, match=option):
+                ErrorStateEKF(sm, **{option: bad})
 
 
 def test_the_command_compares_the_estimators_with_the_onboard_one(tmp_path):

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from mjquad.errors import InputError
 from mjquad.estimation import ekf_kernel as K
 from mjquad.estimation.common import ImuStream, given, level, mocap_samples, require, twelve_state
 from mjquad.estimation.contract import Estimate
@@ -23,6 +24,10 @@ from mjquad.sensors.measurements import Measurements
 from mjquad.sensors.model import SensorModel
 from mjquad.vehicle import quaternion as Q
 from mjquad.vehicle import state as S
+
+#: How far from g (a fraction) the first accelerometer sample may read for a level start (level_std): a
+#: vehicle at rest reads g; NanoBench's flights logged from take-off read 14 to 19 % more.
+REST_G = 0.05
 
 
 class _Step:
@@ -41,9 +46,11 @@ class ErrorStateEKF:
     velocity_std0 the same without (the filter starts at rest).  Without a capture attitude (a position-only
     motion capture) the filter starts level by the accelerometer (tilt std tilt_std0, rad) at the initial
     state's yaw (0 without one; yaw std yaw_std0, rad) and the attitude is observed through the IMU and the
-    positions alone.  start_level: start level instead (roll and pitch 0, std tilt_std0): the vehicle at rest
-    on a level floor, as the Crazyflie's onboard filter assumes, so that an offset of the accelerometer is
-    learnt as its bias (std: the sensor model's) rather than taken for a tilt.
+    positions alone.  level_std: None, or a tilt std, rad: a vehicle whose first accelerometer sample reads g
+    to within :data:`REST_G` (at rest) then starts level instead (roll and pitch 0, that std), the vehicle on
+    a level floor as the Crazyflie's onboard filter assumes, so that an offset of the accelerometer is learnt
+    as its bias (x and y std level_bias_std, m/s^2, or the sensor model's) rather than taken for a tilt; one
+    that does not (already flying) starts by its accelerometer as without.
 
     The state is x (N, 22) [p, v, q (w, x, y, z), b_g, b_a, s_g, s_a] and P (N, 21, 21)
     (:mod:`mjquad.estimation.ekf_kernel`)."""
@@ -52,7 +59,7 @@ class ErrorStateEKF:
 
     def __init__(self, sensors: SensorModel, params=None, *, velocity_std: float = 0.01,
                  velocity_std0: float = 0.5, tilt_std0: float = 0.05, yaw_std0: float = 0.1,
-                 start_level: bool = False):
+                 level_std: float | None = None, level_bias_std: float | None = None):
         g, a, pos = require(sensors, ("gyro", "accelerometer", "mocap_position"), self.name)
         self.sensors = sensors
         self.gravity = np.array([0.0, 0.0, -(params.g if params is not None else 9.81)])
@@ -66,7 +73,13 @@ class ErrorStateEKF:
         self.r_att = None if att is None else att.sample_variance
         self.velocity_std, self.velocity_std0 = velocity_std, velocity_std0
         self.tilt_std0, self.yaw_std0 = tilt_std0, yaw_std0
-        self.start_level = bool(start_level)
+        if level_std is not None and not (np.isfinite(level_std) and level_std > 0):
+            raise InputError(f"estimator {self.name!r}: level_std must be a positive number of rad or None, got "
+                             f"{level_std!r}")
+        if level_bias_std is not None and not (np.isfinite(level_bias_std) and level_bias_std > 0):
+            raise InputError(f"estimator {self.name!r}: level_bias_std must be a positive number of m/s^2 or None, "
+                             f"got {level_bias_std!r}")
+        self.level_std, self.level_bias_std = level_std, level_bias_std
         self.bias_var = (g.bias_init_std ** 2 + 1e-12, a.bias_init_std ** 2 + 1e-12,
                          g.scale_std ** 2 + 1e-12, a.scale_std ** 2 + 1e-12)
         caps = [c for c in (pos, att) if c is not None]
@@ -96,8 +109,12 @@ class ErrorStateEKF:
             t0, p0, q0 = full[-1]
             # without a capture attitude, the accelerometer has a sample (checked above)
             yaw = 0.0 if self.yaw0 is None else self.yaw0
-            f0 = np.broadcast_to([0.0, 0.0, 1.0], (self.n, 3)) if self.start_level else acc.value[:, -1]
-            self._start(t0, p0, q0 if q0 is not None else level(f0, yaw))
+            f0 = acc.value[:, -1]
+            rest = np.zeros(self.n, bool)
+            if q0 is None and self.level_std is not None:    # at rest: the accelerometer reads g within REST_G
+                rest = np.abs(np.linalg.norm(f0, axis=1) / -self.gravity[2] - 1.0) <= REST_G
+                f0 = np.where(rest[:, None], [0.0, 0.0, 1.0], f0)
+            self._start(t0, p0, q0 if q0 is not None else level(f0, yaw), rest)
             caps = [c for c in caps if c[0] > t0]
         assert self.t is not None                  # _start set it
         self.pending.extend(caps)
@@ -114,7 +131,7 @@ class ErrorStateEKF:
         return self._output(t)
 
     # ------------------------------------------------------------------------------------- internals
-    def _start(self, t0, p0, q0):
+    def _start(self, t0, p0, q0, rest):
         n = self.n
         self.x = np.zeros((n, K.NX))
         self.x[:, 0:3], self.x[:, 6:10] = p0, Q.normalize(q0)
@@ -124,7 +141,12 @@ class ErrorStateEKF:
         att = [self.r_att] * 3 if self.r_att is not None else [self.tilt_std0 ** 2, self.tilt_std0 ** 2,
                                                                (self.yaw_std0 if self.yaw0 is None else 0.01) ** 2]
         diag = np.concatenate([[self.r_pos] * 3, [sv ** 2] * 3, att, np.repeat(self.bias_var, 3)])
-        self.P = np.broadcast_to(np.diag(diag), (n, K.NE, K.NE)).copy()
+        P = np.broadcast_to(np.diag(diag), (n, K.NE, K.NE)).copy()
+        if self.level_std is not None:           # the vehicles that started level: their tilt std
+            P[rest, 6, 6] = P[rest, 7, 7] = self.level_std ** 2
+            if self.level_bias_std is not None:  # and their accelerometer's x and y bias std
+                P[rest, 12, 12] = P[rest, 13, 13] = self.level_bias_std ** 2
+        self.P = P
         self.t = t0
 
     def _advance(self, w: np.ndarray, f: np.ndarray, dt: float) -> None:
@@ -202,4 +224,4 @@ def covariance(P: np.ndarray, x: np.ndarray, X: np.ndarray, gyro_var: float) -> 
     return C
 
 
-__all__ = ["ErrorStateEKF", "covariance"]
+__all__ = ["REST_G", "ErrorStateEKF", "covariance"]

@@ -8,7 +8,7 @@ default), plus white noise of std ``noise_m`` (seeded), delivered ``delay_s`` af
 attitude is not given: it is estimated from the IMU and the positions, and compared with Vicon's. The
 estimators are built on :func:`sensor_model` (the Crazyflie preset's IMU noise at the log's rate, the
 logged IMU's biases, and that capture) and reset with the Vicon state of the first row (the vehicle at rest
-before take-off: its yaw); the EKF starts level (:data:`EKF_OPTIONS`), its roll and pitch not taken from Vicon.
+before take-off: its yaw); the EKF starts level when at rest (:data:`EKF_OPTIONS`), its roll and pitch not taken from Vicon.
 
 Metrics, over the flight's flying segments (the same rows for every estimator and for the onboard one,
 ``est_euler`` and ``est_pos`` of the file, forward-filled by the log as they are):
@@ -36,18 +36,22 @@ IMU_RATE = 100.0
 #: RMS over the slow flights' segments and the axes of the residual's mean against Vicon (0.0045, 0.0050,
 #: 0.0041 rad/s: ``mean_rms`` of docs/results/estimation/imu_noise.json), not the datasheet's 1 deg/s.
 GYRO_BIAS_STD = 0.0046
-#: The logged accelerometer's bias std, m/s^2: the RMS of the x and y axes' residual means against Vicon over
-#: the slow flights' segments (0.23, 0.19 m/s^2, ``mean_rms``; z's is 0.025). With the EKF started level
-#: (:data:`EKF_OPTIONS`) that offset is the accelerometer's bias in the frame the floor defines; started by
-#: the accelerometer with a bias prior of z's 0.025 the EKF took it for a tilt (1.4 deg times g), which put
-#: its pitch 7.9 mrad further from Vicon's than the onboard estimate's (the median over the flights).
-ACCEL_BIAS_STD = 0.21
-#: The EKF's options on a real flight: it starts level, the vehicle at rest on the floor (roll and pitch 0), not
-#: by its accelerometer, as the Crazyflie's onboard filter does. The tilt std, rad, was chosen on the training
-#: flights (the first of each flight type, docs/guide/sensing.md) among 0.02, 0.01 (the firmware's
-#: stdDevInitialAttitude_rollpitch), 0.005 and 0.0025: flight types at or below the onboard estimate 8, 11, 12,
-#: 12 of 17; mean roll/pitch RMSE 26.75, 25.03, 24.30, 24.08 mrad (onboard 24.25).
-EKF_OPTIONS = {"start_level": True, "tilt_std0": 0.0025}
+#: The logged accelerometer's bias std, m/s^2: the z axis's residual mean (0.025 m/s^2, ``mean_rms``); the x
+#: and y means (0.23, 0.19 m/s^2) are the IMU's tilt against Vicon's body frame (1.4 deg times g) to an EKF
+#: that starts by its accelerometer, which takes them for attitude.
+ACCEL_BIAS_STD = 0.025
+#: The x and y bias std, m/s^2, of an EKF that starts level (:data:`EKF_OPTIONS`): the RMS of those x and y
+#: means. Started level, the offset is the accelerometer's bias in the frame the floor defines; started by the
+#: accelerometer it is taken for a tilt, which put the EKF's pitch 7.9 mrad further from Vicon's than the
+#: onboard estimate's (the median over the flights).
+LEVEL_BIAS_STD = 0.21
+#: The EKF's options on a real flight: a vehicle at rest at the first row starts level, on the floor (roll and
+#: pitch 0, ``level_std`` rad), not by its accelerometer, as the Crazyflie's onboard filter does; one logged
+#: from take-off starts by its accelerometer. The std was chosen on the training flights (the first of each
+#: flight type, docs/guide/sensing.md) among 0.01 (the firmware's stdDevInitialAttitude_rollpitch), 0.005,
+#: 0.0025 and 0.001 rad: flight types at or below the onboard estimate 10, 11, 11, 11 of 17, mean roll/pitch
+#: RMSE 25.07, 24.31, 24.09, 24.03 mrad (onboard 24.25); the most types, then the lowest mean.
+EKF_OPTIONS = {"level_std": 0.001, "level_bias_std": LEVEL_BIAS_STD}
 
 
 def sensor_model(*, every: int = EVERY, delay_s: float = DELAY_S, noise_m: float = NOISE_M,
