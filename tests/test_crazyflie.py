@@ -272,6 +272,11 @@ def test_validation_blocks_on_the_shipped_flights():
     roll = rb["outputs"]["roll"]
     assert roll["flights"] == 1 and roll["corr_median"] == roll["corr_min"] == rb["flights"][pid.name]["roll"]["corr"]
     assert rb["goal"]["met"] == all(rb["flights"][pid.name][k]["corr"] >= 0.9 for k in ("roll", "pitch", "thrust"))
+    # the power path's check: the log implies mjquad's THRUST_MAX (measured 0.12001 N on 487 rows)
+    pp = rb["power_path"]
+    assert list(pp["flights"]) == [pid.name] and pp["thrust_max_n"] == 0.12
+    assert pp["flights"][pid.name]["rows"] > 400
+    assert pp["flights"][pid.name]["implied_thrust_max_n"] == pytest.approx(0.12, rel=0.002)
     cb, results = closed_loop_block([pid], CF_MODEL, baseline=CF_MODEL, pre_roll=1.0)
     json.dumps(cb)
     e = cb["flights"][pid.name]
@@ -282,6 +287,7 @@ def test_validation_blocks_on_the_shipped_flights():
     from mjquad.sim2real.blocks import markdown
     text = markdown(rb, cb)
     assert "| roll | 1 |" in text and "| cf-pid:figure_eight | 1 |" in text
+    assert "over 1 flights (mjquad's: 0.1200 N); off by more than 0.5 %: none." in text
 
 
 IDENTIFIED = ROOT.parent / "assets" / "crazyflie21.xml"

@@ -39,14 +39,24 @@ def _num(x) -> float | None:
 def controller_replay_block(flights) -> dict:
     """cf-pid replayed on each flight flown by the PID (others listed under ``not_pid``): per flight the
     metrics of every output, per output the median and minimum correlation and how many flights meet the
-    goal."""
+    goal; under ``power_path`` per flight the power path's check on its logs
+    (:mod:`mjquad.sim2real.power_path`: compared rows, the THRUST_MAX the log implies, the median
+    recovered-thrust and PWM ratios) beside the THRUST_MAX mjquad's compensation uses."""
+    from mjquad.controllers.crazyflie.params import PowerParams
     from mjquad.controllers.crazyflie.replay import OUTPUTS, replay_pid
+    from mjquad.sim2real.power_path import power_path
     pid = [f for f in flights if f.controller == "pid" and f.segments]
     block = {"not_pid": [f.name for f in flights if f.controller != "pid"],
              "no_flying_segment": [f.name for f in flights if f.controller == "pid" and not f.segments],
-             "flights": {}, "outputs": {}}
+             "flights": {}, "outputs": {},
+             "power_path": {"thrust_max_n": PowerParams().thrust_max, "flights": {}}}
     if not pid:
         return block
+    for key, r in zip(keys(pid), power_path(pid)):
+        block["power_path"]["flights"][key] = {
+            "rows": r.n, "implied_thrust_max_n": _num(r.implied_thrust_max),
+            "thrust_ratio_median": _num(np.median(r.thrust_ratio)) if r.n else None,
+            "pwm_ratio_median": _num(np.median(r.pwm_ratio)) if r.n else None}
     results = replay_pid(pid)
     for key, r in zip(keys(pid), results):
         block["flights"][key] = {k: {m: _num(v) if m != "n" else v for m, v in r.metrics[k].items()}
@@ -121,6 +131,14 @@ def markdown(replay: dict | None, closed: dict | None) -> str:
         for k, v in replay["outputs"].items():
             out.append(f"| {k} | {v['flights']} | {_f(v['corr_median'])} | {_f(v['corr_min'])} | "
                        f"{v['flights_corr_at_least_goal']} |")
+        pp = replay.get("power_path", {"flights": {}})
+        implied = [e["implied_thrust_max_n"] for e in pp["flights"].values() if e["implied_thrust_max_n"] is not None]
+        if implied:
+            off = sorted(k for k, e in pp["flights"].items() if e["implied_thrust_max_n"] is not None
+                         and abs(e["implied_thrust_max_n"] / pp["thrust_max_n"] - 1) > 0.005)
+            out += ["", f"Power path (logged PWM against the logged thrust command): the THRUST_MAX the logs imply "
+                    f"is {min(implied):.4f}-{max(implied):.4f} N over {len(implied)} flights (mjquad's: "
+                    f"{pp['thrust_max_n']:.4f} N); off by more than 0.5 %: {', '.join(off) if off else 'none'}."]
         out.append("")
     if closed is not None:
         out += ["## Closed loop (the logged setpoints flown in simulation with the flight's controller)", "",
