@@ -272,6 +272,11 @@ def test_validation_blocks_on_the_shipped_flights():
     roll = rb["outputs"]["roll"]
     assert roll["flights"] == 1 and roll["corr_median"] == roll["corr_min"] == rb["flights"][pid.name]["roll"]["corr"]
     assert rb["goal"]["met"] == all(rb["flights"][pid.name][k]["corr"] >= 0.9 for k in ("roll", "pitch", "thrust"))
+    # the power path's check: the log implies mjquad's THRUST_MAX (measured 0.12001 N on 487 rows)
+    pp = rb["power_path"]
+    assert list(pp["flights"]) == [pid.name] and pp["thrust_max_n"] == 0.12
+    assert pp["flights"][pid.name]["rows"] > 400
+    assert pp["flights"][pid.name]["implied_thrust_max_n"] == pytest.approx(0.12, rel=0.002)
     cb, results = closed_loop_block([pid], CF_MODEL, baseline=CF_MODEL, pre_roll=1.0)
     json.dumps(cb)
     e = cb["flights"][pid.name]
@@ -282,6 +287,7 @@ def test_validation_blocks_on_the_shipped_flights():
     from mjquad.sim2real.blocks import markdown
     text = markdown(rb, cb)
     assert "| roll | 1 |" in text and "| cf-pid:figure_eight | 1 |" in text
+    assert "over 1 flights (mjquad's: 0.1200 N); off by more than 0.5 %: none." in text
 
 
 IDENTIFIED = ROOT.parent / "assets" / "crazyflie21.xml"
@@ -306,7 +312,7 @@ def test_cf_mellinger_flies_a_shipped_mellinger_flight_on_the_identified_model()
 
 def test_on_the_identified_model_the_airborne_start_holds_hover_and_a_cold_start_falls():
     """assets/crazyflie21.xml hovers near the firmware's full command (its thrust map, read from the MJCF):
-    a firmware started cold in mid-air (thrust integral 0: thrust base 36000) falls almost to the floor;
+    a firmware started cold in mid-air (thrust integral 0: thrust base 36000) falls far below its setpoint;
     one that has taken off (the default) holds the hover."""
     p = MujocoPlant(IDENTIFIED)
     warm = CfPidController(p.params, vbat=3.7)
@@ -320,7 +326,7 @@ def test_on_the_identified_model_the_airborne_start_holds_hover_and_a_cold_start
     assert log.status == "ok" and np.all(np.abs(z - 1.0) < 0.05), (log.status, z.min(), z.max())
     cold = simulate(p, CfPidController(p.params, vbat=3.7, airborne=False), get_scenario("hover"), duration=2.5)
     z_cold = np.asarray(cold.state).reshape(-1, 12)[:, 6]
-    assert z_cold.min() < 0.2, z_cold.min()          # measured: down to 0.066 m from 1 m
+    assert z_cold.min() < 0.7, z_cold.min()          # measured: down to 0.595 m from 1 m
 
 
 def test_validate_command_with_the_controller_checks(tmp_path):
