@@ -119,6 +119,23 @@ class Command:
         return next(k for k in KINDS if getattr(self, k) is not None)
 
 
+def own_command(wrench: np.ndarray, attitude_ref: np.ndarray) -> Command:
+    """The Command(wrench=wrench, attitude_ref=attitude_ref) of a built-in controller, without the checks and
+    copies the constructor makes for any other caller: wrench (N, 4) and attitude_ref (N, 2) float arrays the
+    caller made for this Command alone and never touches again (they are made read-only here). The same
+    Command, field for field, as the checked constructor builds (tests/test_fast_laws.py)."""
+    full = np.full(attitude_ref.shape + (3,), np.nan)       # derivatives not given, as __post_init__
+    full[..., 0] = attitude_ref
+    wrench.flags.writeable = False
+    full.flags.writeable = False
+    cmd = object.__new__(Command)
+    set_ = object.__setattr__
+    for name, value in (("wrench", wrench), ("rotor_speeds", None), ("actuators", None), ("attitude_ref", full),
+                        ("gains", None), ("lyapunov", None)):
+        set_(cmd, name, value)
+    return cmd
+
+
 @dataclasses.dataclass(frozen=True)
 class Applied:
     """What simulate applied after mixing a Command (given to ``observe``).

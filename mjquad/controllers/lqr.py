@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
-from mjquad.controllers.contract import Applied, Command, default_substeps
+from mjquad.controllers.contract import Applied, Command, default_substeps, own_command
 from mjquad.controllers.direct import DirectController, check_positive
 from mjquad.errors import InputError
 from mjquad.vehicle import state as S
@@ -43,6 +43,8 @@ DEFAULT_STATE_SCALE = (0.1, 1.0, 0.1, 1.0, 0.1, 1.0, 0.05, 0.5, 0.1, 0.5, 0.1, 0
 #: Bryson scale of each rotor command, as a fraction of its hover command.
 DEFAULT_INPUT_FRACTION = 0.3
 _FREE = ("x", "dx", "y", "dy")
+_RATE_INDEX = S.CHANNEL_INDEX + 1
+_ANGLES, _TILT, _TILT_RATES = [S.PHI, S.THETA, S.PSI], [S.PHI, S.THETA], [S.DPHI, S.DTHETA]
 
 
 def dlqr(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -127,13 +129,17 @@ class LQRController(DirectController):
         loop = self.position_loop
         Xd = np.zeros((N, S.SIZE))
         Xd[:, S.CHANNEL_INDEX] = ref[:, :, 0]
-        Xd[:, S.CHANNEL_INDEX + 1] = ref[:, :, 1]
-        if loop.any():
+        Xd[:, _RATE_INDEX] = ref[:, :, 1]
+        if loop.all():
+            att = self.trajectory_attitude(ref, X[:, S.PSI])
+            Xd[:, _TILT] = att
+            Xd[:, _TILT_RATES] = 0.0
+        elif loop.any():
             att = self.trajectory_attitude(ref, X[:, S.PSI])
             Xd[loop, S.PHI], Xd[loop, S.THETA] = att[loop, 0], att[loop, 1]
             Xd[loop, S.DPHI], Xd[loop, S.DTHETA] = 0.0, 0.0
         dx = X - Xd
-        dx[:, [S.PHI, S.THETA, S.PSI]] = S.wrap_angle(dx[:, [S.PHI, S.THETA, S.PSI]])
+        dx[:, _ANGLES] = S.wrap_angle(dx[:, _ANGLES])
         c, s = np.cos(X[:, S.PSI]), np.sin(X[:, S.PSI])
         for i, j in ((S.X, S.Y), (S.DX, S.DY)):    # world -> heading frame
             dx[:, i], dx[:, j] = c * dx[:, i] + s * dx[:, j], -s * dx[:, i] + c * dx[:, j]
@@ -149,7 +155,7 @@ class LQRController(DirectController):
         dW = -np.einsum("nij,nj->ni", K, full)
         W = W_ff + dW
         W[:, 0] = (T_ff + dW[:, 0]) / tilt
-        return Command(wrench=W, attitude_ref=Xd[:, [S.PHI, S.THETA]])
+        return own_command(W, Xd[:, _TILT])
 
     def observe(self, applied: Applied) -> None:
         """Advance the predicted actuator states with the applied rotor commands (the lag over one period)."""

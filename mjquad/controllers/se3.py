@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mjquad.controllers.contract import Command
+from mjquad.controllers.contract import Command, own_command
 from mjquad.controllers.direct import DirectController, check_positive
 from mjquad.vehicle import state as S
 
@@ -42,47 +42,89 @@ DEFAULT_KR = (37.0, 37.0, 10.0)
 DEFAULT_KW = (12.0, 12.0, 6.0)
 
 
+# Index arrays for np.take along axis 1, whose results are C-ordered like the np.empty / np.stack arrays of
+# the plain formulas (a[:, [..]] is not: its rows are strided), so that every einsum, matmul and norm below sees
+# its operands in the same layout, hence sums in the same order (numpy's kernels depend on the strides).
+#: vee(D - D') of (N, 3, 3) D, flattened to (N, 9): its entries (2, 1), (0, 2), (1, 0) minus (1, 2), (2, 0), (0, 1).
+_VEE, _VEE_T = np.array([7, 2, 3]), np.array([5, 6, 1])
+_ROLL = (np.array([1, 2, 0]), np.array([2, 0, 1]))     # cross(a, b) = a[:, r1] b[:, r2] - a[:, r2] b[:, r1]
+_ANGLES, _RATES = [S.PHI, S.THETA, S.PSI], [S.DPHI, S.DTHETA, S.DPSI]
+_POS, _VEL = [S.X, S.Y, S.Z], [S.DX, S.DY, S.DZ]
+_REF_XYZ = [4, 5, 3]           # the reference's x, y, z channels
+
+
 def hat(w: np.ndarray) -> np.ndarray:
     """(..., 3) -> (..., 3, 3) skew matrices, hat(a) b = a x b."""
-    z = np.zeros_like(w[..., 0])
-    return np.stack([np.stack([z, -w[..., 2], w[..., 1]], -1), np.stack([w[..., 2], z, -w[..., 0]], -1),
-                     np.stack([-w[..., 1], w[..., 0], z], -1)], -2)
+    H = np.zeros(w.shape + (3,), dtype=w.dtype)
+    H[..., 0, 1], H[..., 0, 2], H[..., 1, 2] = -w[..., 2], w[..., 1], -w[..., 0]
+    H[..., 1, 0], H[..., 2, 0], H[..., 2, 1] = w[..., 2], -w[..., 1], w[..., 0]
+    return H
 
 
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross products of (N, 3) arrays (np.cross costs ~15 us a call at N = 1)."""
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
-    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
-    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-    return out
+    """Row-wise cross products of (N, 3) arrays, each entry a_i b_j - a_j b_i, C-ordered (np.cross costs
+    ~15 us a call at N = 1)."""
+    r1, r2 = _ROLL
+    return np.take(a, r1, axis=1) * np.take(b, r2, axis=1) - np.take(a, r2, axis=1) * np.take(b, r1, axis=1)
 
 
 def vee(M: np.ndarray) -> np.ndarray:
     """(..., 3, 3) skew -> (..., 3)."""
-    return np.stack([M[..., 2, 1], M[..., 0, 2], M[..., 1, 0]], -1)
+    out = np.empty(M.shape[:-1], dtype=M.dtype)
+    out[..., 0], out[..., 1], out[..., 2] = M[..., 2, 1], M[..., 0, 2], M[..., 1, 0]
+    return out
+
+
+def vee_of_difference(D: np.ndarray, *, transposed: bool = False) -> np.ndarray:
+    """vee(D - D') (N, 3) of C-ordered (N, 3, 3) matrices D (transposed: vee(D' - D)), C-ordered, without
+    forming D - D' (the same numbers)."""
+    flat = D.reshape(D.shape[0], 9)
+    a, b = (_VEE_T, _VEE) if transposed else (_VEE, _VEE_T)
+    return np.take(flat, a, axis=1) - np.take(flat, b, axis=1)
 
 
 def euler_of(R: np.ndarray) -> np.ndarray:
     """ZYX Euler angles (..., 3) [phi, theta, psi] of rotations R (..., 3, 3) (mjquad.vehicle.state.rotation)."""
-    return np.stack([np.arctan2(R[..., 2, 1], R[..., 2, 2]), -np.arcsin(np.clip(R[..., 2, 0], -1.0, 1.0)),
-                     np.arctan2(R[..., 1, 0], R[..., 0, 0])], -1)
+    out = np.empty(R.shape[:-1], dtype=R.dtype)
+    out[..., :2] = tilt_of(R)
+    out[..., 2] = np.arctan2(R[..., 1, 0], R[..., 0, 0])
+    return out
+
+
+def tilt_of(R: np.ndarray) -> np.ndarray:
+    """[phi, theta] (..., 2) of rotations R (..., 3, 3): the first two of :func:`euler_of`."""
+    out = np.empty(R.shape[:-2] + (2,), dtype=R.dtype)
+    out[..., 0] = np.arctan2(R[..., 2, 1], R[..., 2, 2])
+    out[..., 1] = -np.arcsin(np.clip(R[..., 2, 0], -1.0, 1.0))
+    return out
 
 
 def body_rates(X: np.ndarray) -> np.ndarray:
     """Omega = W(phi, theta) eta' (N, 3), rad/s, body frame."""
     W = S.euler_rate_matrix(X[:, S.PHI], X[:, S.THETA])
-    return np.einsum("nij,nj->ni", W, X[:, [S.DPHI, S.DTHETA, S.DPSI]])
+    return np.einsum("nij,nj->ni", W, X[:, _RATES])
+
+
+def unit_rows(F: np.ndarray) -> np.ndarray:
+    """F (N, 3) / |F| row by row (np.linalg.norm's own arithmetic, without its Python layers)."""
+    return F / np.sqrt(np.add.reduce(F * F, axis=1, keepdims=True))
 
 
 def desired_attitude(F: np.ndarray, psi_d: np.ndarray) -> np.ndarray:
     """R_d (N, 3, 3) = [b2 x b3, b2, b3] with b3 along the force F (N, 3) and b2 = b3 x b1_c / |.|, b1_c the
     heading psi_d (N,) (Lee et al. 2010, in ENU)."""
-    b3 = F / np.linalg.norm(F, axis=1, keepdims=True)
-    b1c = np.stack([np.cos(psi_d), np.sin(psi_d), np.zeros_like(psi_d)], -1)
-    b2 = cross(b3, b1c)
-    b2 /= np.linalg.norm(b2, axis=1, keepdims=True)
-    return np.stack([cross(b2, b3), b2, b3], -1)
+    b1c = np.zeros((psi_d.shape[0], 3))
+    b1c[:, 0], b1c[:, 1] = np.cos(psi_d), np.sin(psi_d)
+    return _attitude_along(F, b1c)
+
+
+def _attitude_along(F: np.ndarray, b1c: np.ndarray) -> np.ndarray:
+    """:func:`desired_attitude` for the heading vectors b1c (N, 3)."""
+    b3 = unit_rows(F)
+    b2 = unit_rows(cross(b3, b1c))
+    Rd = np.empty((F.shape[0], 3, 3))
+    Rd[:, :, 0], Rd[:, :, 1], Rd[:, :, 2] = cross(b2, b3), b2, b3
+    return Rd
 
 
 class SE3Controller(DirectController):
@@ -103,8 +145,10 @@ class SE3Controller(DirectController):
         super().__init__(params, tilt_max=tilt_max, min_cos=min_cos)
 
     def _design(self, dt: float) -> None:
-        N = self.n_vehicles
+        N, p = self.n_vehicles, self.params
         self._R_prev, self._O_prev, self._samples = np.zeros((N, 3, 3)), np.zeros((N, 3)), 0
+        # constants of the law, the very numbers it multiplied by at every step (-k_x, g e3)
+        self._neg_kx, self._g_e3 = -self.kx, p.g * np.array([0.0, 0.0, 1.0])
 
     def _feedforward(self, R_ff: np.ndarray, ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(Omega_d, Omega_d') (N, 3) of the reference's own attitude R_ff (the thrust along m (g e3 + x_d''),
@@ -112,48 +156,56 @@ class SE3Controller(DirectController):
         R_ff' R_prev) / (2 dt), Omega_d' = (Omega_d - Omega_prev) / dt; (0, 0, psi_d') and (0, 0, psi_d'')
         until the samples exist. The reference is exact, so this differentiates no measurement."""
         dt = self.dt
-        Od = np.zeros((R_ff.shape[0], 3))
-        Od[:, 2] = ref[:, 2, 1]
-        dOd = np.zeros_like(Od)
-        dOd[:, 2] = ref[:, 2, 2]
         if self._samples >= 1:
             D = np.einsum("nji,njk->nik", self._R_prev, R_ff)
-            Od = 0.5 * vee(D - np.swapaxes(D, 1, 2)) / dt
-            if self._samples >= 2:
-                dOd = (Od - self._O_prev) / dt
+            Od = 0.5 * vee_of_difference(D) / dt
+        else:
+            Od = np.zeros((R_ff.shape[0], 3))
+            Od[:, 2] = ref[:, 2, 1]
+        if self._samples >= 2:
+            dOd = (Od - self._O_prev) / dt
+        else:
+            dOd = np.zeros_like(Od)
+            dOd[:, 2] = ref[:, 2, 2]
         self._R_prev, self._O_prev, self._samples = R_ff, Od, self._samples + 1
         return Od.copy(), dOd
 
     def _law(self, X: np.ndarray, ref: np.ndarray) -> Command:
         p, J = self.params, self._J
         loop = self.position_loop
-        R = S.rotation(X[:, S.PHI], X[:, S.THETA], X[:, S.PSI])
-        Om = body_rates(X)
-        pos, vel = X[:, [S.X, S.Y, S.Z]], X[:, [S.DX, S.DY, S.DZ]]
-        r_pos, r_vel, r_acc = (ref[:, [4, 5, 3], i] for i in range(3))
-        e3 = np.array([0.0, 0.0, 1.0])
+        cf, sf = np.cos(X[:, S.PHI]), np.sin(X[:, S.PHI])
+        ct, st = np.cos(X[:, S.THETA]), np.sin(X[:, S.THETA])
+        cp, sp = np.cos(X[:, S.PSI]), np.sin(X[:, S.PSI])
+        R = S.rotation_of_trig(cf, sf, ct, st, cp, sp)
+        Om = np.einsum("nij,nj->ni", S.euler_rate_matrix_of_trig(cf, sf, ct, st), X[:, _RATES])
+        # (the operands of the sums below keep the plain formulas' layouts: these fancy-indexed copies are strided)
+        r_pos, r_vel, r_acc = (ref[:, _REF_XYZ, i] for i in range(3))
         # trajectories: the force to supply and the attitude that points the thrust along it
-        F = p.mass * (-self.kx * (pos - r_pos) - self.kv * (vel - r_vel) + p.g * e3 + r_acc)
+        F = p.mass * (self._neg_kx * (X[:, _POS] - r_pos) - self.kv * (X[:, _VEL] - r_vel) + self._g_e3 + r_acc)
         psi_d = ref[:, 2, 0]
-        Rd = desired_attitude(F, psi_d)
+        b1c = np.zeros((X.shape[0], 3))
+        b1c[:, 0], b1c[:, 1] = np.cos(psi_d), np.sin(psi_d)
+        Rd = _attitude_along(F, b1c)
         f = np.einsum("ni,ni->n", F, R[:, :, 2])
-        Od, dOd = self._feedforward(desired_attitude(p.mass * (p.g * e3 + r_acc), psi_d), ref)
+        Od, dOd = self._feedforward(_attitude_along(p.mass * (self._g_e3 + r_acc), b1c), ref)
         # steps: the reference attitude, the thrust holding the altitude
-        off = ~loop
-        if off.any():
+        if not loop.all():
+            off = ~loop
             eta, deta, ddeta = (ref[off][:, :3, i] for i in range(3))
             Rd[off] = S.rotation(eta[:, 0], eta[:, 1], eta[:, 2])
             Wd = S.euler_rate_matrix(eta[:, 0], eta[:, 1])
             Od[off] = np.einsum("nij,nj->ni", Wd, deta)
             dOd[off] = np.einsum("nij,nj->ni", Wd, ddeta)
-            az = r_acc[off, 2] - self.kx[2] * (pos[off, 2] - r_pos[off, 2]) - self.kv[2] * (vel[off, 2] - r_vel[off, 2])
+            az = (r_acc[off, 2] - self.kx[2] * (X[off, S.Z] - r_pos[off, 2])
+                  - self.kv[2] * (X[off, S.DZ] - r_vel[off, 2]))
             f[off] = p.mass * (p.g + az) / np.maximum(R[off, 2, 2], self.min_cos)
         RtRd = np.einsum("nji,njk->nik", R, Rd)
-        eR = 0.5 * vee(np.swapaxes(RtRd, 1, 2) - RtRd)
+        eR = 0.5 * vee_of_difference(RtRd, transposed=True)
         Od_b = np.einsum("nij,nj->ni", RtRd, Od)
         eW = Om - Od_b
         M = (-np.einsum("ij,nj->ni", J, self.kR * eR + self.kW * eW)
              + cross(Om, Om @ J.T)
              - np.einsum("ij,nj->ni", J, cross(Om, Od_b) - np.einsum("nij,nj->ni", RtRd, dOd)))
-        W = np.concatenate([f[:, None], M], axis=1)
-        return Command(wrench=W, attitude_ref=euler_of(Rd)[:, :2])
+        W = np.empty((X.shape[0], 4))
+        W[:, 0], W[:, 1:] = f, M
+        return own_command(W, tilt_of(Rd))

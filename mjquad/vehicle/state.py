@@ -103,26 +103,42 @@ def to_mujoco(X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def rotation(phi, theta, psi) -> np.ndarray:
     """Body-to-world rotation R = Rz(psi) Ry(theta) Rx(phi) (§2.1, erratum E1), shape (..., 3, 3)."""
-    cf, sf = np.cos(phi), np.sin(phi)
-    ct, st = np.cos(theta), np.sin(theta)
-    cp, sp = np.cos(psi), np.sin(psi)
-    return np.stack([
-        np.stack([cp * ct, cp * st * sf - sp * cf, cp * st * cf + sp * sf], -1),
-        np.stack([sp * ct, sp * st * sf + cp * cf, sp * st * cf - cp * sf], -1),
-        np.stack([-st, ct * sf, ct * cf], -1),
-    ], -2)
+    return rotation_of_trig(np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta), np.cos(psi), np.sin(psi))
+
+
+def rotation_of_trig(cf, sf, ct, st, cp, sp) -> np.ndarray:
+    """:func:`rotation` from the cosines and sines of phi, theta, psi (arrays of one shape (...)), for a caller
+    that has them already: (..., 3, 3), the same numbers."""
+    R = np.empty(np.shape(cf) + (3, 3), dtype=np.result_type(cf, ct, cp))
+    cpst, spst = cp * st, sp * st
+    R[..., 0, 0] = cp * ct
+    R[..., 0, 1] = cpst * sf - sp * cf
+    R[..., 0, 2] = cpst * cf + sp * sf
+    R[..., 1, 0] = sp * ct
+    R[..., 1, 1] = spst * sf + cp * cf
+    R[..., 1, 2] = spst * cf - cp * sf
+    R[..., 2, 0] = -st
+    R[..., 2, 1] = ct * sf
+    R[..., 2, 2] = ct * cf
+    return R
 
 
 def euler_rate_matrix(phi, theta) -> np.ndarray:
     """W with omega = W eta_dot (§2.1, erratum E2), shape (..., 3, 3)."""
-    cf, sf = np.cos(phi), np.sin(phi)
-    ct, st = np.cos(theta), np.sin(theta)
-    zero, one = np.zeros_like(cf), np.ones_like(cf)
-    return np.stack([
-        np.stack([one, zero, -st], -1),
-        np.stack([zero, cf, sf * ct], -1),
-        np.stack([zero, -sf, cf * ct], -1),
-    ], -2)
+    return euler_rate_matrix_of_trig(np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta))
+
+
+def euler_rate_matrix_of_trig(cf, sf, ct, st) -> np.ndarray:
+    """:func:`euler_rate_matrix` from the cosines and sines of phi and theta (arrays of one shape (...)):
+    (..., 3, 3), the same numbers."""
+    W = np.zeros(np.shape(cf) + (3, 3), dtype=np.result_type(cf, ct))
+    W[..., 0, 0] = 1.0
+    W[..., 0, 2] = -st
+    W[..., 1, 1] = cf
+    W[..., 1, 2] = sf * ct
+    W[..., 2, 1] = -sf
+    W[..., 2, 2] = cf * ct
+    return W
 
 
 def wrap_angle(a):
