@@ -82,7 +82,7 @@ class DirectController:
         if X.shape not in ((12,), (N, 12)) or ref.shape not in ((6, 3), (N, 6, 3)) or X.reshape(-1, 12).shape[0] != N:
             raise InputError(f"{self.name}: X must have shape (N, 12) and ref (N, 6, 3) with N = {N} (the "
                              f"reset's), got {X.shape} and {ref.shape}")
-        return self._law(X.reshape(N, 12), np.broadcast_to(ref, (N, 6, 3)))
+        return self._law(X.reshape(N, 12), ref if ref.ndim == 3 else np.broadcast_to(ref, (N, 6, 3)))
 
     def trajectory_attitude(self, ref: np.ndarray, psi: np.ndarray) -> np.ndarray:
         """(N, 2) [phi_d, theta_d], rad: the tilt that gives the reference's acceleration (x'', y'', z'') at the

@@ -28,11 +28,13 @@ of a 1 rad roll hold, rotor gyroscopics at other speeds), and the reference's je
 """
 from __future__ import annotations
 
+import numba
 import numpy as np
 from scipy.linalg import solve_discrete_are
 
 from mjquad.controllers.contract import Applied, Command, default_substeps, own_command
 from mjquad.controllers.direct import DirectController, check_positive
+from mjquad.controllers.position import attitude_command
 from mjquad.errors import InputError
 from mjquad.vehicle import state as S
 from mjquad.vehicle.hover_model import analytic_model, design_model
@@ -43,8 +45,6 @@ DEFAULT_STATE_SCALE = (0.1, 1.0, 0.1, 1.0, 0.1, 1.0, 0.05, 0.5, 0.1, 0.5, 0.1, 0
 #: Bryson scale of each rotor command, as a fraction of its hover command.
 DEFAULT_INPUT_FRACTION = 0.3
 _FREE = ("x", "dx", "y", "dy")
-_RATE_INDEX = S.CHANNEL_INDEX + 1
-_ANGLES, _TILT, _TILT_RATES = [S.PHI, S.THETA, S.PSI], [S.PHI, S.THETA], [S.DPHI, S.DTHETA]
 
 
 def dlqr(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -52,6 +52,38 @@ def dlqr(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray) -> tuple[np
     P = solve_discrete_are(A, B, Q, R)
     K = np.linalg.solve(R + B.T @ P @ B, B.T @ P @ A)
     return K, P
+
+
+@numba.njit(cache=True)
+def _error(X, ref, loop, cos_psi, sin_psi, cos_tilt, mass, g, tilt_max, min_cos, dx, tilt, T_ff, W_ff, att):
+    """The law's elementwise part for N vehicles (module docstring), into dx (N, 12), tilt (N,), T_ff (N,),
+    W_ff (N, 4) and att (N, 2) [phi_d, theta_d]: X_d (the reference's channels, on trajectories the attitude
+    of the thrust-vector inversion with rates 0), dx = X - X_d with its angles wrapped to (-pi, pi] and x, y
+    rotated into the heading frame, max(cos phi cos theta, min_cos), m (g + z_d'') and [T_ff / tilt, 0, 0, 0].
+    cos_psi, sin_psi, cos_tilt (N,): numpy's cos psi, sin psi and cos phi cos theta of X (the same numbers as
+    the plain formulas' numpy calls: the trigonometry stays numpy's). Each number is the one operation of the
+    plain numpy formulas on the same operands (no sum is reordered, no multiply-add fused)."""
+    for n in range(X.shape[0]):
+        for k in range(6):
+            i = 2 * k                       # the channels' values and rates: the state's even and odd entries
+            dx[n, i] = X[n, i] - ref[n, k, 0]
+            dx[n, i + 1] = X[n, i + 1] - ref[n, k, 1]
+        att[n, 0], att[n, 1] = ref[n, 0, 0], ref[n, 1, 0]
+        if loop[n]:
+            att[n, 0], att[n, 1] = attitude_command(ref[n, 4, 2], ref[n, 5, 2], ref[n, 3, 2], X[n, S.PSI], g,
+                                                    tilt_max)
+            dx[n, S.PHI], dx[n, S.THETA] = X[n, S.PHI] - att[n, 0], X[n, S.THETA] - att[n, 1]
+            dx[n, S.DPHI], dx[n, S.DTHETA] = X[n, S.DPHI] - 0.0, X[n, S.DTHETA] - 0.0
+        for i in (S.PHI, S.THETA, S.PSI):
+            dx[n, i] = np.pi - np.mod(np.pi - dx[n, i], 2.0 * np.pi)         # state.wrap_angle
+        c, s = cos_psi[n], sin_psi[n]
+        for i, j in ((S.X, S.Y), (S.DX, S.DY)):                              # world -> heading frame
+            a, b = dx[n, i], dx[n, j]
+            dx[n, i], dx[n, j] = c * a + s * b, -s * a + c * b
+        t = cos_tilt[n]
+        tilt[n] = t if (t >= min_cos or t != t) else min_cos                 # np.maximum (NaN stays NaN)
+        T_ff[n] = mass * (g + ref[n, 3, 2])
+        W_ff[n, 0], W_ff[n, 1], W_ff[n, 2], W_ff[n, 3] = T_ff[n] / tilt[n], 0.0, 0.0, 0.0
 
 
 class LQRController(DirectController):
@@ -126,36 +158,20 @@ class LQRController(DirectController):
     # --- law -----------------------------------------------------------------------------------------
     def _law(self, X: np.ndarray, ref: np.ndarray) -> Command:
         p, N = self.params, X.shape[0]
-        loop = self.position_loop
-        Xd = np.zeros((N, S.SIZE))
-        Xd[:, S.CHANNEL_INDEX] = ref[:, :, 0]
-        Xd[:, _RATE_INDEX] = ref[:, :, 1]
-        if loop.all():
-            att = self.trajectory_attitude(ref, X[:, S.PSI])
-            Xd[:, _TILT] = att
-            Xd[:, _TILT_RATES] = 0.0
-        elif loop.any():
-            att = self.trajectory_attitude(ref, X[:, S.PSI])
-            Xd[loop, S.PHI], Xd[loop, S.THETA] = att[loop, 0], att[loop, 1]
-            Xd[loop, S.DPHI], Xd[loop, S.DTHETA] = 0.0, 0.0
-        dx = X - Xd
-        dx[:, _ANGLES] = S.wrap_angle(dx[:, _ANGLES])
-        c, s = np.cos(X[:, S.PSI]), np.sin(X[:, S.PSI])
-        for i, j in ((S.X, S.Y), (S.DX, S.DY)):    # world -> heading frame
-            dx[:, i], dx[:, j] = c * dx[:, i] + s * dx[:, j], -s * dx[:, i] + c * dx[:, j]
-        tilt = np.maximum(np.cos(X[:, S.PHI]) * np.cos(X[:, S.THETA]), self.min_cos)
-        T_ff = p.mass * (p.g + ref[:, 3, 2])
-        W_ff = np.zeros((N, 4))
-        W_ff[:, 0] = T_ff / tilt
+        dx, tilt, T_ff, W_ff, att = (np.empty((N, S.SIZE)), np.empty(N), np.empty(N), np.empty((N, 4)),
+                                     np.empty((N, 2)))
+        psi = X[:, S.PSI]
+        _error(X, ref, self.position_loop, np.cos(psi), np.sin(psi), np.cos(X[:, S.PHI]) * np.cos(X[:, S.THETA]),
+               p.mass, p.g, self.tilt_max, self.min_cos, dx, tilt, T_ff, W_ff, att)
         full = dx
         if self.design.augmented:
             w_ref = W_ff @ self._mixer.allocation_inverse.T
             full = np.concatenate([dx, self._w_act - w_ref], axis=1)
-        K = np.where(loop[:, None, None], self.K[None], self.K_attitude[None])
+        K = np.where(self.position_loop[:, None, None], self.K[None], self.K_attitude[None])
         dW = -np.einsum("nij,nj->ni", K, full)
         W = W_ff + dW
         W[:, 0] = (T_ff + dW[:, 0]) / tilt
-        return own_command(W, Xd[:, _TILT])
+        return own_command(W, att)
 
     def observe(self, applied: Applied) -> None:
         """Advance the predicted actuator states with the applied rotor commands (the lag over one period)."""

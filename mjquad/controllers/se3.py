@@ -26,6 +26,7 @@ plant: the helix's position RMS is 9.5 mm with these rates, 21.6 mm with (0, 0, 
 """
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from mjquad.controllers.contract import Command, own_command
@@ -65,7 +66,7 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise cross products of (N, 3) arrays, each entry a_i b_j - a_j b_i, C-ordered (np.cross costs
     ~15 us a call at N = 1)."""
     r1, r2 = _ROLL
-    return np.take(a, r1, axis=1) * np.take(b, r2, axis=1) - np.take(a, r2, axis=1) * np.take(b, r1, axis=1)
+    return a.take(r1, 1) * b.take(r2, 1) - a.take(r2, 1) * b.take(r1, 1)
 
 
 def vee(M: np.ndarray) -> np.ndarray:
@@ -80,7 +81,7 @@ def vee_of_difference(D: np.ndarray, *, transposed: bool = False) -> np.ndarray:
     forming D - D' (the same numbers)."""
     flat = D.reshape(D.shape[0], 9)
     a, b = (_VEE_T, _VEE) if transposed else (_VEE, _VEE_T)
-    return np.take(flat, a, axis=1) - np.take(flat, b, axis=1)
+    return flat.take(a, 1) - flat.take(b, 1)
 
 
 def euler_of(R: np.ndarray) -> np.ndarray:
@@ -105,25 +106,113 @@ def body_rates(X: np.ndarray) -> np.ndarray:
     return np.einsum("nij,nj->ni", W, X[:, _RATES])
 
 
-def unit_rows(F: np.ndarray) -> np.ndarray:
-    """F (N, 3) / |F| row by row (np.linalg.norm's own arithmetic, without its Python layers)."""
-    return F / np.sqrt(np.add.reduce(F * F, axis=1, keepdims=True))
-
-
 def desired_attitude(F: np.ndarray, psi_d: np.ndarray) -> np.ndarray:
     """R_d (N, 3, 3) = [b2 x b3, b2, b3] with b3 along the force F (N, 3) and b2 = b3 x b1_c / |.|, b1_c the
     heading psi_d (N,) (Lee et al. 2010, in ENU)."""
-    b1c = np.zeros((psi_d.shape[0], 3))
-    b1c[:, 0], b1c[:, 1] = np.cos(psi_d), np.sin(psi_d)
-    return _attitude_along(F, b1c)
+    F = np.asarray(F, dtype=float)
+    return _attitudes(F, F * F, np.cos(psi_d), np.sin(psi_d))
 
 
-def _attitude_along(F: np.ndarray, b1c: np.ndarray) -> np.ndarray:
-    """:func:`desired_attitude` for the heading vectors b1c (N, 3)."""
-    b3 = unit_rows(F)
-    b2 = unit_rows(cross(b3, b1c))
-    Rd = np.empty((F.shape[0], 3, 3))
-    Rd[:, :, 0], Rd[:, :, 1], Rd[:, :, 2] = cross(b2, b3), b2, b3
+# The law's elementwise stretches compiled (numba, no fast-math: each number is the one IEEE operation of the
+# plain formulas on the same operands, no multiply-add fused). The sums (einsum, matmul, norm's add.reduce) and
+# the trigonometry stay numpy's own calls on arrays of the plain formulas' layouts, because numpy's kernels sum
+# three terms in an order (and with fused multiply-adds) that depends on the machine's SIMD and on the strides:
+# measured here (AVX2), einsum("nij,nj->ni") gives (p0 + p2) + p1 and a (4, 3) @ (3, 3) matmul fused
+# multiply-adds, so no hand loop reproduces them on every machine.
+@numba.njit(cache=True)
+def _cross3(a0, a1, a2, b0, b1, b2):
+    return a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0
+
+
+@numba.njit(cache=True)
+def _forces(X, ref, trig, neg_kx, kv, g_e3, mass, R, W, F, F2, Fff, Fff2):
+    """R = state.rotation and W = state.euler_rate_matrix (N, 3, 3) of X's attitude from trig (6, N) [cos phi,
+    sin phi, cos theta, sin theta, cos psi, sin psi]; the force F = m (-kx e_x - kv e_v + g e3 + x_d'') and the
+    feed-forward force Fff = m (g e3 + x_d'') (N, 3), with their squares F2, Fff2 (norm's x * x)."""
+    for n in range(X.shape[0]):
+        cf, sf, ct, st, cp, sp = trig[0, n], trig[1, n], trig[2, n], trig[3, n], trig[4, n], trig[5, n]
+        cpst, spst = cp * st, sp * st
+        R[n, 0, 0], R[n, 0, 1], R[n, 0, 2] = cp * ct, cpst * sf - sp * cf, cpst * cf + sp * sf
+        R[n, 1, 0], R[n, 1, 1], R[n, 1, 2] = sp * ct, spst * sf + cp * cf, spst * cf - cp * sf
+        R[n, 2, 0], R[n, 2, 1], R[n, 2, 2] = -st, ct * sf, ct * cf
+        W[n, 0, 0], W[n, 0, 1], W[n, 0, 2] = 1.0, 0.0, -st
+        W[n, 1, 0], W[n, 1, 1], W[n, 1, 2] = 0.0, cf, sf * ct
+        W[n, 2, 0], W[n, 2, 1], W[n, 2, 2] = 0.0, -sf, cf * ct
+        for i in range(3):
+            c, q, v = (4, 5, 3)[i], (S.X, S.Y, S.Z)[i], (S.DX, S.DY, S.DZ)[i]
+            acc = ref[n, c, 2]
+            F[n, i] = mass * (neg_kx[i] * (X[n, q] - ref[n, c, 0]) - kv[i] * (X[n, v] - ref[n, c, 1]) + g_e3[i] + acc)
+            Fff[n, i] = mass * (g_e3[i] + acc)
+            F2[n, i] = F[n, i] * F[n, i]
+            Fff2[n, i] = Fff[n, i] * Fff[n, i]
+
+
+@numba.njit(cache=True)
+def _headings(F, sq, cos_psi, sin_psi, b3, b2, b2sq):
+    """b3 = F / sqrt(sq) (sq (N, 1): sum of F's squares) and b2 = b3 x b1_c (not yet unit) with its squares
+    b2sq, b1_c = (cos psi_d, sin psi_d, 0), for the (N, 3) rows of F."""
+    for n in range(F.shape[0]):
+        r = np.sqrt(sq[n, 0])
+        b3[n, 0], b3[n, 1], b3[n, 2] = F[n, 0] / r, F[n, 1] / r, F[n, 2] / r
+        b2[n, 0], b2[n, 1], b2[n, 2] = _cross3(b3[n, 0], b3[n, 1], b3[n, 2], cos_psi[n], sin_psi[n], 0.0)
+        for i in range(3):
+            b2sq[n, i] = b2[n, i] * b2[n, i]
+
+
+@numba.njit(cache=True)
+def _frames(b3, b2, sq, Rd):
+    """Rd (N, 3, 3) = [b2 x b3, b2, b3] with b2 made unit by sqrt(sq) (sq (N, 1): its sum of squares)."""
+    for n in range(b3.shape[0]):
+        r = np.sqrt(sq[n, 0])
+        u0, u1, u2 = b2[n, 0] / r, b2[n, 1] / r, b2[n, 2] / r
+        x0, x1, x2 = _cross3(u0, u1, u2, b3[n, 0], b3[n, 1], b3[n, 2])
+        Rd[n, 0, 0], Rd[n, 1, 0], Rd[n, 2, 0] = x0, x1, x2
+        Rd[n, 0, 1], Rd[n, 1, 1], Rd[n, 2, 1] = u0, u1, u2
+        Rd[n, 0, 2], Rd[n, 1, 2], Rd[n, 2, 2] = b3[n, 0], b3[n, 1], b3[n, 2]
+
+
+@numba.njit(cache=True)
+def _attitude_errors(RtRd, Om, Od_b, kR, kW, G):
+    """G = kR e_R + kW e_Om (N, 3): e_R = vee(RtRd' - RtRd) / 2 (RtRd = R' R_d), e_Om = Omega - Od_b."""
+    for n in range(Om.shape[0]):
+        e0 = 0.5 * (RtRd[n, 1, 2] - RtRd[n, 2, 1])
+        e1 = 0.5 * (RtRd[n, 2, 0] - RtRd[n, 0, 2])
+        e2 = 0.5 * (RtRd[n, 0, 1] - RtRd[n, 1, 0])
+        G[n, 0] = kR[0] * e0 + kW[0] * (Om[n, 0] - Od_b[n, 0])
+        G[n, 1] = kR[1] * e1 + kW[1] * (Om[n, 1] - Od_b[n, 1])
+        G[n, 2] = kR[2] * e2 + kW[2] * (Om[n, 2] - Od_b[n, 2])
+
+
+@numba.njit(cache=True)
+def _gyroscopic(Om, OmJ, Od_b, RdOd, C, H):
+    """C = Omega x (J Omega) and H = Omega x Od_b - RdOd (N, 3) (RdOd = R' R_d Omega_d')."""
+    for n in range(Om.shape[0]):
+        C[n, 0], C[n, 1], C[n, 2] = _cross3(Om[n, 0], Om[n, 1], Om[n, 2], OmJ[n, 0], OmJ[n, 1], OmJ[n, 2])
+        h0, h1, h2 = _cross3(Om[n, 0], Om[n, 1], Om[n, 2], Od_b[n, 0], Od_b[n, 1], Od_b[n, 2])
+        H[n, 0], H[n, 1], H[n, 2] = h0 - RdOd[n, 0], h1 - RdOd[n, 1], h2 - RdOd[n, 2]
+
+
+@numba.njit(cache=True)
+def _wrench(f, JG, C, JH, W):
+    """W (N, 4) = [f, -J G + C - J H]."""
+    for n in range(f.shape[0]):
+        W[n, 0] = f[n]
+        for i in range(3):
+            W[n, i + 1] = (-JG[n, i] + C[n, i]) - JH[n, i]
+
+
+def _strided(N: int) -> np.ndarray:
+    """An empty (N, 3) array laid out as a[:, [i, j, k]] lays out its copy (rows strided by 8 bytes): the
+    layout of the plain formulas' force, which einsum and add.reduce see."""
+    return np.empty((3, N)).T
+
+
+def _attitudes(F: np.ndarray, Fsq: np.ndarray, cos_psi: np.ndarray, sin_psi: np.ndarray) -> np.ndarray:
+    """:func:`desired_attitude` of the force F (N, 3) (its squares Fsq) for the heading's cos_psi, sin_psi (N,)."""
+    N = F.shape[0]
+    b3, b2, b2sq, Rd = np.empty((N, 3)), np.empty((N, 3)), np.empty((N, 3)), np.empty((N, 3, 3))
+    _headings(F, np.add.reduce(Fsq, axis=1, keepdims=True), cos_psi, sin_psi, b3, b2, b2sq)
+    _frames(b3, b2, np.add.reduce(b2sq, axis=1, keepdims=True), Rd)
     return Rd
 
 
@@ -173,21 +262,21 @@ class SE3Controller(DirectController):
     def _law(self, X: np.ndarray, ref: np.ndarray) -> Command:
         p, J = self.params, self._J
         loop = self.position_loop
-        cf, sf = np.cos(X[:, S.PHI]), np.sin(X[:, S.PHI])
-        ct, st = np.cos(X[:, S.THETA]), np.sin(X[:, S.THETA])
-        cp, sp = np.cos(X[:, S.PSI]), np.sin(X[:, S.PSI])
-        R = S.rotation_of_trig(cf, sf, ct, st, cp, sp)
-        Om = np.einsum("nij,nj->ni", S.euler_rate_matrix_of_trig(cf, sf, ct, st), X[:, _RATES])
-        # (the operands of the sums below keep the plain formulas' layouts: these fancy-indexed copies are strided)
-        r_pos, r_vel, r_acc = (ref[:, _REF_XYZ, i] for i in range(3))
+        N = X.shape[0]
+        trig = np.empty((8, N))
+        for k, (fn, i) in enumerate(((np.cos, S.PHI), (np.sin, S.PHI), (np.cos, S.THETA), (np.sin, S.THETA),
+                                     (np.cos, S.PSI), (np.sin, S.PSI))):
+            fn(X[:, i], out=trig[k])
+        np.cos(ref[:, 2, 0], out=trig[6])
+        np.sin(ref[:, 2, 0], out=trig[7])
+        R, Wr = np.empty((N, 3, 3)), np.empty((N, 3, 3))
+        F, Fsq, Fff, Fffsq = _strided(N), _strided(N), _strided(N), _strided(N)
+        _forces(X, ref, trig, self._neg_kx, self.kv, self._g_e3, p.mass, R, Wr, F, Fsq, Fff, Fffsq)
+        Om = np.einsum("nij,nj->ni", Wr, X[:, _RATES])
         # trajectories: the force to supply and the attitude that points the thrust along it
-        F = p.mass * (self._neg_kx * (X[:, _POS] - r_pos) - self.kv * (X[:, _VEL] - r_vel) + self._g_e3 + r_acc)
-        psi_d = ref[:, 2, 0]
-        b1c = np.zeros((X.shape[0], 3))
-        b1c[:, 0], b1c[:, 1] = np.cos(psi_d), np.sin(psi_d)
-        Rd = _attitude_along(F, b1c)
+        Rd = _attitudes(F, Fsq, trig[6], trig[7])
         f = np.einsum("ni,ni->n", F, R[:, :, 2])
-        Od, dOd = self._feedforward(_attitude_along(p.mass * (self._g_e3 + r_acc), b1c), ref)
+        Od, dOd = self._feedforward(_attitudes(Fff, Fffsq, trig[6], trig[7]), ref)
         # steps: the reference attitude, the thrust holding the altitude
         if not loop.all():
             off = ~loop
@@ -196,16 +285,14 @@ class SE3Controller(DirectController):
             Wd = S.euler_rate_matrix(eta[:, 0], eta[:, 1])
             Od[off] = np.einsum("nij,nj->ni", Wd, deta)
             dOd[off] = np.einsum("nij,nj->ni", Wd, ddeta)
-            az = (r_acc[off, 2] - self.kx[2] * (X[off, S.Z] - r_pos[off, 2])
-                  - self.kv[2] * (X[off, S.DZ] - r_vel[off, 2]))
+            az = (ref[off, 3, 2] - self.kx[2] * (X[off, S.Z] - ref[off, 3, 0])
+                  - self.kv[2] * (X[off, S.DZ] - ref[off, 3, 1]))
             f[off] = p.mass * (p.g + az) / np.maximum(R[off, 2, 2], self.min_cos)
         RtRd = np.einsum("nji,njk->nik", R, Rd)
-        eR = 0.5 * vee_of_difference(RtRd, transposed=True)
         Od_b = np.einsum("nij,nj->ni", RtRd, Od)
-        eW = Om - Od_b
-        M = (-np.einsum("ij,nj->ni", J, self.kR * eR + self.kW * eW)
-             + cross(Om, Om @ J.T)
-             - np.einsum("ij,nj->ni", J, cross(Om, Od_b) - np.einsum("nij,nj->ni", RtRd, dOd)))
-        W = np.empty((X.shape[0], 4))
-        W[:, 0], W[:, 1:] = f, M
+        G, C, H, W = np.empty((N, 3)), np.empty((N, 3)), np.empty((N, 3)), np.empty((N, 4))
+        _attitude_errors(RtRd, Om, Od_b, self.kR, self.kW, G)
+        JG = np.einsum("ij,nj->ni", J, G)
+        _gyroscopic(Om, Om @ J.T, Od_b, np.einsum("nij,nj->ni", RtRd, dOd), C, H)
+        _wrench(f, JG, C, np.einsum("ij,nj->ni", J, H), W)
         return own_command(W, tilt_of(Rd))
