@@ -307,7 +307,8 @@ def test_b_c_bench_closed_loop_flies_the_given_model(path, physics, control):
     from mjquad.bench.closed_loop import closed_loop
     out = closed_loop(duration=0.5, repeats=1, model=path)
     assert out["physics_rate_hz"] == pytest.approx(physics) and out["control_rate_hz"] == pytest.approx(control)
-    for k in ("rtf", "rtf_fuzzy", "rtf_python_controller", "step_cost_ratio", "bare_mj_step_us"):
+    for k in ("rtf", "rtf_fuzzy", "rtf_python_controller", "step_cost_ratio", "bare_mj_step_us",
+              "lqr_over_backstepping_ratio", "se3_over_backstepping_ratio", "se3_us_per_control_step"):
         assert np.isfinite(out[k]) and out[k] > 0, (k, out[k])
 
 

@@ -2,8 +2,9 @@
 
 The built-in controllers on the C-side loop (the default; against a Python loop of single ``mj_step`` calls
 and against C-side ``mj_step(m, d, nstep=N)``, the physics floor), the same on the per-step compiled path,
-back-stepping through the public contract path (the overhead of the contract itself), and a plain-numpy
-cascaded PD through the contract (what a user's controller costs).
+back-stepping through the public contract path (the overhead of the contract itself), a plain-numpy
+cascaded PD through the contract (what a user's controller costs), and the numpy baselines LQR and SE(3)
+(each a flight through the contract, against back-stepping's default flight).
 """
 from __future__ import annotations
 
@@ -12,6 +13,8 @@ import numpy as np
 
 from mjquad.bench.timing import _best
 from mjquad.controllers.backstepping import BacksteppingController
+from mjquad.controllers.lqr import LQRController
+from mjquad.controllers.se3 import SE3Controller
 
 
 def _example_controller():
@@ -44,7 +47,10 @@ def closed_loop(*, duration: float = 10.0, repeats: int = 3, model=None) -> dict
     relative to a Python loop of bare ``mj_step`` calls on the same model (step_cost_ratio) and to C-side
     ``mj_step(m, d, nstep=N)`` (floor_ratio), and the same for the per-step compiled path, for back-stepping
     through the contract path and for the plain-numpy cascaded PD (the floor is timed between any two of
-    these, and each is against the floors just before and after it); law_floor_ratio: C-side stepping with only
+    these, and each is against the floors just before and after it); lqr_over_backstepping_ratio,
+    se3_over_backstepping_ratio: the whole flight of LQR, SE(3) (through the contract) over back-stepping's
+    (fixed gains, its default path), with {lqr,se3,fixed}_us_per_control_step their flights' time per control
+    step, physics included; law_floor_ratio: C-side stepping with only
     the built-in control step in the hook (:mod:`mjquad.bench.law_floor`, fixed and fuzzy gains) over the floor,
     what no C-side loop with that controller can go below, and loop_over_law_ratio: the flight over it. Ratios:
     the median over the repeats of each repeat's own ratio (floor_ratio_spread: the smallest and largest of
@@ -70,14 +76,16 @@ def closed_loop(*, duration: float = 10.0, repeats: int = 3, model=None) -> dict
                ("per_step", BacksteppingController(plant.params), "per-step"),
                ("per_step_fuzzy", BacksteppingController(plant.params, scheduler=fuzzy), "per-step"),
                ("contract", _ThroughTheContract(plant.params), "auto"),
-               ("python", CascadedPD(plant.params), "auto"))
+               ("python", CascadedPD(plant.params), "auto"),
+               ("lqr", LQRController(plant.params), "auto"),
+               ("se3", SE3Controller(plant.params), "auto"))
     for label, ctrl, path in flights:
         log = simulate(plant, ctrl, scenario, duration=1.0, control_rate=rate, path=path)  # compile / warm up
         paths[label] = log.meta["path"]
     refused = unsupported(plant)
     built_in = "c-loop" if refused is None else "compiled"
     expect = {"fixed": built_in, "fuzzy": built_in, "per_step": "compiled", "per_step_fuzzy": "compiled",
-              "contract": "contract", "python": "contract"}
+              "contract": "contract", "python": "contract", "lqr": "contract", "se3": "contract"}
     if paths != expect:
         raise RuntimeError(f"unexpected loop paths {paths}")
     n_steps = int(round(duration / plant.timestep))
@@ -144,6 +152,8 @@ def closed_loop(*, duration: float = 10.0, repeats: int = 3, model=None) -> dict
             "python_controller_cost_ratio": ratio("python", "bare"),
             "contract_overhead_us_per_control_step": 1e6 * (out["contract"] - out["per_step"]) / n_control,
             "python_controller_us_per_control_step": 1e6 * (out["python"] - out["per_step"]) / n_control,
+            **{f"{c}_over_backstepping_ratio": ratio(c, "fixed") for c in ("lqr", "se3")},
+            **{f"{c}_us_per_control_step": 1e6 * out[c] / n_control for c in ("lqr", "se3", "fixed")},
             "bare_mj_step_us": 1e6 * bare_wall / n_steps, "floor_mj_step_us": 1e6 * floor_wall / n_steps,
             "loop_us_per_physics_step": 1e6 * out["fixed"] / n_steps, "duration_s": duration,
             "control_rate_hz": rate, "physics_rate_hz": 1.0 / plant.timestep, "paths": paths,
