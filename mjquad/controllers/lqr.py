@@ -25,6 +25,11 @@ W = W_ff - K dx with W_ff = [m (g + z_d''), 0, 0, 0], and the thrust is divided 
 min_cos) so that its vertical share holds the altitude when tilted (the one nonlinear correction).
 Neglected: everything the hover linearisation does not see (large-angle kinematics, the pitch-yaw coupling
 of a 1 rad roll hold, rotor gyroscopics at other speeds), and the reference's jerk.
+
+Implementation: the law's elementwise part is one compiled kernel (:func:`_error`); the gain product (einsum),
+the feed-forward's matmul and the state's cosines and sines are numpy's own calls (the thrust-vector inversion is
+the compiled attitude_command, as before), so the law is its plain numpy formulas
+bit for bit (tests/test_fast_laws.py; mjquad.controllers.se3 says why the sums stay numpy's).
 """
 from __future__ import annotations
 

@@ -23,6 +23,10 @@ reference, no measurement differentiated; the feedback part of R_d's rotation is
 two samples use (0, 0, psi_d') and (0, 0, psi_d'')); on the steps W(phi_d, theta_d) eta_d' and W eta_d''
 (the W' eta_d' term is neglected). The rotors' gyroscopic torque is not cancelled. Measured on the default
 plant: the helix's position RMS is 9.5 mm with these rates, 21.6 mm with (0, 0, psi_d') alone.
+
+Implementation: the elementwise stretches of the law are compiled (numba), its sums (einsum, matmul, the norms'
+add.reduce) and trigonometry are numpy's own calls on the arrays the plain formulas would make, so the law is
+those formulas bit for bit (tests/test_fast_laws.py; the comment above :func:`_cross3` says why the sums stay).
 """
 from __future__ import annotations
 
@@ -192,15 +196,6 @@ def _gyroscopic(Om, OmJ, Od_b, RdOd, C, H):
         H[n, 0], H[n, 1], H[n, 2] = h0 - RdOd[n, 0], h1 - RdOd[n, 1], h2 - RdOd[n, 2]
 
 
-@numba.njit(cache=True)
-def _wrench(f, JG, C, JH, W):
-    """W (N, 4) = [f, -J G + C - J H]."""
-    for n in range(f.shape[0]):
-        W[n, 0] = f[n]
-        for i in range(3):
-            W[n, i + 1] = (-JG[n, i] + C[n, i]) - JH[n, i]
-
-
 def _strided(N: int) -> np.ndarray:
     """An empty (N, 3) array laid out as a[:, [i, j, k]] lays out its copy (rows strided by 8 bytes): the
     layout of the plain formulas' force, which einsum and add.reduce see."""
@@ -294,5 +289,5 @@ class SE3Controller(DirectController):
         _attitude_errors(RtRd, Om, Od_b, self.kR, self.kW, G)
         JG = np.einsum("ij,nj->ni", J, G)
         _gyroscopic(Om, Om @ J.T, Od_b, np.einsum("nij,nj->ni", RtRd, dOd), C, H)
-        _wrench(f, JG, C, np.einsum("ij,nj->ni", J, H), W)
+        W[:, 0], W[:, 1:] = f, (-JG + C) - np.einsum("ij,nj->ni", J, H)      # f, -J G + C - J H
         return own_command(W, tilt_of(Rd))
