@@ -1,5 +1,6 @@
 """What the controllers written in plain numpy (LQR, SE(3)) share: the contract's reset and input checks, the
-per-vehicle position-loop flag, and the attitude a trajectory asks for.
+per-vehicle position-loop flag (LQR's kernel computes the attitude a trajectory asks for with
+:func:`mjquad.controllers.position.attitude_command`).
 
     ctrl.reset(n_vehicles=1, dt=0.002, position_loop=True)
     cmd = ctrl.compute(t, X, ref)      # X (N, 12) or (12,), ref (N, 6, 3) or (6, 3) -> Command(wrench (N, 4), ...)
@@ -8,7 +9,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from mjquad.controllers.position import attitude_command
 from mjquad.errors import InputError
 from mjquad.vehicle.params import QuadParams
 
@@ -83,12 +83,3 @@ class DirectController:
             raise InputError(f"{self.name}: X must have shape (N, 12) and ref (N, 6, 3) with N = {N} (the "
                              f"reset's), got {X.shape} and {ref.shape}")
         return self._law(X.reshape(N, 12), ref if ref.ndim == 3 else np.broadcast_to(ref, (N, 6, 3)))
-
-    def trajectory_attitude(self, ref: np.ndarray, psi: np.ndarray) -> np.ndarray:
-        """(N, 2) [phi_d, theta_d], rad: the tilt that gives the reference's acceleration (x'', y'', z'') at the
-        measured heading psi (N,) (the exact thrust-vector inversion of §4.3, clipped to tilt_max)."""
-        out = np.empty((ref.shape[0], 2))
-        for n in range(ref.shape[0]):
-            out[n] = attitude_command(ref[n, 4, 2], ref[n, 5, 2], ref[n, 3, 2], psi[n], self.params.g,
-                                      self.tilt_max)
-        return out
