@@ -279,3 +279,6 @@ def test_the_geometry_helpers_against_numpy():
     assert _same(tilt_of(R), euler_of(R)[:, :2])
     assert S.rotation(0.1, 0.2, 0.3).shape == (3, 3) and S.euler_rate_matrix(0.1, 0.2).shape == (3, 3)
     assert _same(S.rotation(0.1, 0.2, 0.3), _rotation(0.1, 0.2, 0.3))
+    th = np.array([0.2, -0.4])                         # angles that broadcast: one rotation per theta
+    assert _same(S.rotation(0.1, th, 0.3), np.stack([_rotation(0.1, t, 0.3) for t in th]))
+    assert _same(S.euler_rate_matrix(0.1, th), np.stack([_euler_rates(0.1, t) for t in th]))

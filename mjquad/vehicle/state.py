@@ -107,9 +107,9 @@ def rotation(phi, theta, psi) -> np.ndarray:
 
 
 def rotation_of_trig(cf, sf, ct, st, cp, sp) -> np.ndarray:
-    """:func:`rotation` from the cosines and sines of phi, theta, psi (arrays of one shape (...)), for a caller
-    that has them already: (..., 3, 3), the same numbers."""
-    R = np.empty(np.shape(cf) + (3, 3), dtype=np.result_type(cf, ct, cp))
+    """:func:`rotation` from the cosines and sines of phi, theta, psi (arrays that broadcast to one shape (...)),
+    for a caller that has them already: (..., 3, 3), the same numbers."""
+    R = np.empty(np.broadcast(cf, ct, cp).shape + (3, 3), dtype=np.result_type(cf, ct, cp))
     cpst, spst = cp * st, sp * st
     R[..., 0, 0] = cp * ct
     R[..., 0, 1] = cpst * sf - sp * cf
@@ -129,9 +129,9 @@ def euler_rate_matrix(phi, theta) -> np.ndarray:
 
 
 def euler_rate_matrix_of_trig(cf, sf, ct, st) -> np.ndarray:
-    """:func:`euler_rate_matrix` from the cosines and sines of phi and theta (arrays of one shape (...)):
-    (..., 3, 3), the same numbers."""
-    W = np.zeros(np.shape(cf) + (3, 3), dtype=np.result_type(cf, ct))
+    """:func:`euler_rate_matrix` from the cosines and sines of phi and theta (arrays that broadcast to one shape
+    (...)): (..., 3, 3), the same numbers."""
+    W = np.zeros(np.broadcast(cf, ct).shape + (3, 3), dtype=np.result_type(cf, ct))
     W[..., 0, 0] = 1.0
     W[..., 0, 2] = -st
     W[..., 1, 1] = cf
