@@ -81,6 +81,7 @@ nav:
       - Real Crazyflie flights: guide/real_flights.md
       - The committed validation: results/validation/report.md
       - The Crazyflie firmware's controllers: guide/crazyflie_firmware.md
+      - The committed closed loop: results/closed_loop/report.md
       - The comparison study and the paper's claims: guide/study.md
       - The committed report: results/compare/report.md
       - The sensing rows' report: results/sensing/report.md
