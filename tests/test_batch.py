@@ -267,8 +267,13 @@ def test_the_bench_section_prints_its_figures():
     from mjquad import bench
     out = bench.SECTIONS["batch"](quick=True)
     for key in ("scaling_ratio", "thread_efficiency", "floor_ratio", "call_floor_ratio",
-                "vehicle_steps_per_s_per_core", "bare_vehicle_steps_per_s_per_core"):
+                "vehicle_steps_per_s_per_core", "bare_vehicle_steps_per_s_per_core", "bare_scaling_ratio",
+                "bare_thread_efficiency"):
         assert np.isfinite(out[key]) and out[key] > 0, key
+    for key in ("scaling_ratio", "thread_efficiency", "floor_ratio", "call_floor_ratio", "bare_scaling_ratio",
+                "bare_thread_efficiency"):          # the median of the paired rounds lies within their range
+        lo, hi = out[f"{key}_range"]
+        assert lo <= out[key] <= hi, key
     assert out["threads"] >= 1 and out["sizes"] == [4, 16]
 
 
@@ -291,3 +296,14 @@ def test_a_reused_batch_flies_what_a_new_one_flies():
     assert list(reuse.batches.values()) == [batch] and reuse.model_for(plant) is reuse.model
     for a, b in zip(again, simulate_many(MujocoPlant(), law(plant.params, G2), sc, **kw)):
         identical(a, b)
+
+
+def test_paired_timings_alternate_and_the_ratio_is_their_median():
+    """The bench's paired rounds call the two sides alternately (a, b, a, b, ...) and report the median of the
+    per-round ratios with their range (hand-computed here)."""
+    from mjquad.bench.timing import paired, ratio_figures
+    calls, a_vals, b_vals = [], iter([2.0, 9.0, 3.0]), iter([1.0, 3.0, 1.0])
+    a, b = paired(lambda: calls.append("a") or next(a_vals), lambda: calls.append("b") or next(b_vals), 3)
+    assert calls == ["a", "b"] * 3
+    out = ratio_figures("r", a / b)                   # ratios 2, 3, 3
+    assert out == {"r": 3.0, "r_range": [2.0, 3.0]}

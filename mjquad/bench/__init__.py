@@ -55,8 +55,8 @@ def _sensing(quick: bool, model=None) -> dict:
 def _batch(quick: bool, model=None) -> dict:
     from mjquad.bench.batch import batch_bench
     if quick:
-        return batch_bench(sizes=(4, 16), floor_n=16, duration=0.1, repeats=1, model=model)
-    return batch_bench(sizes=(16, 256, 4096), floor_n=256, duration=2.0, repeats=3, model=model)
+        return batch_bench(sizes=(4, 16), floor_n=16, duration=0.1, pairs=1, model=model)
+    return batch_bench(sizes=(16, 256, 4096), floor_n=256, duration=2.0, pairs=5, model=model)
 
 
 #: The sections of scripts/bench.py, in order.

@@ -2,14 +2,22 @@
 control step inside the batch's step) against a bare ``Batch.step`` of the same model and N, as ratios within
 one run.
 
+Every ratio is the median over ``pairs`` rounds of two timings taken one right after the other (its
+``_range``: their [min, max]): this machine's speed drifts by tens of per cent over a minute, so two blocks
+of best-of-n timed minutes apart can differ by more than the quantity measured.
+
 - ``scaling_ratio``: the closed loop's cost per vehicle-step at the largest N over the smallest (same threads;
   1 is linear in N);
 - ``thread_efficiency``: the closed loop's speed-up from 1 thread to all the process may use, over that number;
 - ``floor_ratio``: the closed loop's cost per vehicle-step over the bare batch's (same N and threads; the
   flight's own wall time, ``log.wall_time_s``, without the batch's set-up and the logs' assembly), and
   ``call_floor_ratio`` with them (the whole simulate_many call);
+- ``bare_scaling_ratio``, ``bare_thread_efficiency``: the same two figures of the bare ``Batch.step`` alone,
+  MuJoCo's engine on this machine with nothing of mjquad's in its step (what the closed loop's can be read
+  against);
 - ``vehicle_steps_per_s_per_core``: physics steps of one vehicle per second of wall time per thread, closed
-  loop and bare, at the floor's N; ``us_per_vehicle_step_<N>``: the closed loop's wall per vehicle-step, us.
+  loop and bare, at the floor's N (the best round); ``us_per_vehicle_step_<N>``: the closed loop's wall per
+  vehicle-step, us (the best round).
 """
 from __future__ import annotations
 
@@ -18,14 +26,17 @@ import time
 
 
 def batch_bench(*, sizes: tuple = (16, 256, 4096), floor_n: int = 256, duration: float = 2.0,
-                repeats: int = 3, model=None) -> dict:
-    """The figures of the module doc; ``sizes`` (N) for the scaling ratio (the smallest and the largest),
-    ``floor_n`` vehicles for the floor and the thread efficiency, flights of ``duration`` s; timings: the best of
-    ``repeats``, everything compiled and warmed up first."""
+                pairs: int = 5, model=None) -> dict:
+    """The figures of the module doc; ``sizes`` (N) for the scaling ratio (the smallest and the largest; the
+    others are timed once a round for ``us_per_vehicle_step_<N>``), ``floor_n`` vehicles for the floor and the
+    thread efficiency, flights of ``duration`` s; ``pairs`` rounds, everything compiled and warmed up first.
+    A flight or bare run of fewer vehicles than a sixteenth of the largest size is the best of as many
+    repeats as bring it to that work (at most 16), so that both sides of a ratio are timed over comparable
+    spans."""
     import mujoco.batch
     import numpy as np
 
-    from mjquad.bench.timing import _best
+    from mjquad.bench.timing import paired, ratio_figures
     from mjquad.controllers import BacksteppingController
     from mjquad.plant import MujocoPlant
     from mjquad.plant.batch import batch_model, initial_rows
@@ -36,44 +47,71 @@ def batch_bench(*, sizes: tuple = (16, 256, 4096), floor_n: int = 256, duration:
     threads = len(os.sched_getaffinity(0))
     sc = get_scenario("helix")
     steps = int(round(duration / plant.timestep))       # physics steps of one flight
+    lo_n, hi_n = min(sizes), max(sizes)
+
+    def repeats(n: int) -> int:
+        return int(min(16, max(1, round(hi_n / (16 * n)))))
 
     def flight(n: int, nthread: int) -> tuple[float, float]:
-        """(the flight's wall, the whole call's wall), s."""
-        t0 = time.perf_counter()
-        logs = simulate_many(plant, BacksteppingController(plant.params), sc, n=n, duration=duration,
-                             threads=nthread, log_every=10, path="batch")
-        return logs[0].wall_time_s, time.perf_counter() - t0
-
-    def best_flight(n: int, nthread: int) -> tuple[float, float]:
-        runs = [flight(n, nthread) for _ in range(repeats)]
-        return min(r[0] for r in runs), min(r[1] for r in runs)
+        """(the flight's wall, the whole call's wall), s: the best of repeats(n)."""
+        best = (np.inf, np.inf)
+        for _ in range(repeats(n)):
+            t0 = time.perf_counter()
+            logs = simulate_many(plant, BacksteppingController(plant.params), sc, n=n, duration=duration,
+                                 threads=nthread, log_every=10, path="batch")
+            best = min(best, (logs[0].wall_time_s, time.perf_counter() - t0))
+        return best
 
     bm = batch_model(plant)
     if isinstance(bm, str):
         raise RuntimeError(f"no batch for this vehicle: {bm}")
+    batches: dict = {}
 
     def bare(n: int, nthread: int) -> float:
-        b = mujoco.batch.Batch(bm, n, nthread=nthread)
-        initial_rows(b, plant, np.tile(sc.initial_state, (n, 1)))
-        start = b.state.copy()
-
-        def run():
+        """A bare Batch.step of the flight's steps from the helix's start, s: the best of repeats(n)."""
+        if (n, nthread) not in batches:
+            b = mujoco.batch.Batch(bm, n, nthread=nthread)
+            initial_rows(b, plant, np.tile(sc.initial_state, (n, 1)))
+            batches[n, nthread] = (b, b.state.copy())
+        b, start = batches[n, nthread]
+        best = np.inf
+        for _ in range(repeats(n)):
             b.state[:] = start
+            t0 = time.perf_counter()
             b.step(nstep=steps)
-        run()
-        return _best(run, repeats)
+            best = min(best, time.perf_counter() - t0)
+        return best
 
     flight(8, threads)                                    # compile and warm up
-    per = {n: best_flight(n, threads)[0] / (n * steps) for n in sorted(sizes)}
-    per_lo, per_hi = per[min(sizes)], per[max(sizes)]
-    one = best_flight(floor_n, 1)[0]
-    closed, call = best_flight(floor_n, threads)
-    floor = bare(floor_n, threads)
-    out = {"threads": threads, "sizes": list(sizes), "floor_n": floor_n, "duration_s": duration,
-           "scaling_ratio": per_hi / per_lo,
-           "thread_efficiency": (one / closed) / threads,
-           "floor_ratio": closed / floor, "call_floor_ratio": call / floor,
-           "vehicle_steps_per_s_per_core": floor_n * steps / closed / threads,
-           "bare_vehicle_steps_per_s_per_core": floor_n * steps / floor / threads,
-           **{f"us_per_vehicle_step_{n}": 1e6 * c for n, c in per.items()}}
-    return out
+    bare(8, threads)
+    per_vstep = {n: [] for n in sizes}
+
+    def closed_at(n: int) -> float:
+        w = flight(n, threads)[0] / (n * steps)
+        per_vstep[n].append(w)
+        return w
+    lo, hi = paired(lambda: closed_at(lo_n), lambda: closed_at(hi_n), pairs)
+    for n in sizes:
+        if n not in (lo_n, hi_n):
+            for _ in range(pairs):
+                closed_at(n)
+    one, every = paired(lambda: flight(floor_n, 1)[0], lambda: flight(floor_n, threads)[0], pairs)
+    calls: list[float] = []
+
+    def closed_floor() -> float:
+        w, c = flight(floor_n, threads)
+        calls.append(c)
+        return w
+    closed, floor = paired(closed_floor, lambda: bare(floor_n, threads), pairs)
+    call = np.array(calls)
+    bare_lo, bare_hi = paired(lambda: bare(lo_n, threads) / lo_n, lambda: bare(hi_n, threads) / hi_n, pairs)
+    bare_one, bare_all = paired(lambda: bare(floor_n, 1), lambda: bare(floor_n, threads), pairs)
+    return {"threads": threads, "sizes": list(sizes), "floor_n": floor_n, "duration_s": duration, "pairs": pairs,
+            **ratio_figures("scaling_ratio", hi / lo),
+            **ratio_figures("thread_efficiency", one / every / threads),
+            **ratio_figures("floor_ratio", closed / floor), **ratio_figures("call_floor_ratio", call / floor),
+            **ratio_figures("bare_scaling_ratio", bare_hi / bare_lo),
+            **ratio_figures("bare_thread_efficiency", bare_one / bare_all / threads),
+            "vehicle_steps_per_s_per_core": floor_n * steps / closed.min() / threads,
+            "bare_vehicle_steps_per_s_per_core": floor_n * steps / floor.min() / threads,
+            **{f"us_per_vehicle_step_{n}": 1e6 * min(c) for n, c in per_vstep.items()}}

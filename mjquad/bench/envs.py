@@ -4,7 +4,9 @@ mj_step loop on the same model, and for the vector environment bare ``Batch.step
 
 ``vector_floor_ratio`` (the issue's ``env.vector_floor_ratio``): at ``n_floor`` vehicles (1024 in the full
 run), the vector environment's wall time per vehicle-agent step / a bare ``Batch.step(nstep=n_sub)`` per agent
-step of the same batch from the same states (target <= 1.3). ``vector_batch_speedup``: the same 64-vehicle
+step of the same batch from the same states (target <= 1.3): the median over paired rounds, the env's steps
+and the bare ones timed one right after the other (``vector_floor_ratio_range``: the rounds' [min, max]; this
+machine's speed drifts by tens of per cent over a minute). ``vector_batch_speedup``: the same 64-vehicle
 hover on one composed model (``engine="composed"``, the "before") over the batch, in this run.
 
 Both fly ``hover`` with the ``rotors`` action held at the hover command from the nominal start (no episode
@@ -14,10 +16,12 @@ ends, so no reset is timed), agent at 100 Hz over the model's physics (1 kHz for
 """
 from __future__ import annotations
 
+import time
+
 import mujoco
 import numpy as np
 
-from mjquad.bench.timing import _best, reset_data
+from mjquad.bench.timing import _best, paired, ratio_figures, reset_data
 from mjquad.plant.batch_plant import BatchPlant
 
 
@@ -31,40 +35,50 @@ def _bare(model: mujoco.MjModel, n_steps: int, repeats: int) -> float:
     return _best(run, repeats)
 
 
-def _hover_vector(n: int, steps: int, repeats: int, model, engine: str):
-    """(wall s of ``steps`` agent steps of a hovering n-vehicle VectorEnv on ``engine``, the best of
-    ``repeats``, the env); no episode ends (no reset timed), tables for just those steps."""
+def _hover_vector(n: int, model, engine: str, steps: int):
+    """(a hovering n-vehicle VectorEnv on ``engine``, warmed up, its hover action): no episode ends within the
+    ``steps`` agent steps a bench times (no reset timed; the episode's tables just that long)."""
     from mjquad.envs import VectorEnv
 
-    venv = VectorEnv("hover", num_envs=n, model=model, start_scale=0.0, time_limit=(10 + repeats * steps) / 100.0,
-                     seed=0, engine=engine)
+    venv = VectorEnv("hover", num_envs=n, model=model, start_scale=0.0, time_limit=(10 + steps) / 100.0, seed=0,
+                     engine=engine)
     A = np.tile(venv.fleet.hover_action(), (n, 1))
     venv.reset(seed=0)
     for _ in range(5):
         venv.step(A)
-
-    def vector():
-        for _ in range(steps):
-            venv.step(A)
-    return _best(vector, repeats), venv
+    return venv, A
 
 
-def _vector(n: int, steps: int, repeats: int, model) -> tuple[float, float, BatchPlant]:
+def _timed_steps(venv, A, steps: int) -> float:
+    """Wall s of ``steps`` agent steps of venv with the action A."""
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        venv.step(A)
+    return time.perf_counter() - t0
+
+
+def _vector(n: int, steps: int, pairs: int, model) -> tuple[np.ndarray, np.ndarray, BatchPlant]:
     """(wall s of ``steps`` agent steps of a hovering n-vehicle VectorEnv on the batch engine, wall s of the
-    same physics as bare ``Batch.step(nstep=n_sub)`` calls of its batch from the same states, its plant),
-    each the best of ``repeats``."""
-    wall, venv = _hover_vector(n, steps, repeats, model, "batch")
+    same physics as bare ``Batch.step(nstep=n_sub)`` calls of its batch from the states it started from),
+    each (pairs,), timed alternately (module doc), and its plant."""
+    venv, A = _hover_vector(n, model, "batch", pairs * steps)
     plant = venv.fleet.plant
     if not isinstance(plant, BatchPlant):
         raise RuntimeError(f"the vector environment is not on the batch engine (engine {venv.fleet.engine!r})")
     batch, n_sub = plant.batch, venv.fleet.n_sub
     start = batch.state.copy()
 
-    def bare():
+    def bare() -> float:
+        keep = batch.state.copy()                  # the env's own states go on after the bare steps
         batch.state[:] = start
+        t0 = time.perf_counter()
         for _ in range(steps):
             batch.step(nstep=n_sub)
-    return wall, _best(bare, repeats), plant
+        wall = time.perf_counter() - t0
+        batch.state[:] = keep
+        return wall
+    wall, floor = paired(lambda: _timed_steps(venv, A, steps), bare, pairs)
+    return wall, floor, plant
 
 
 def env_bench(*, steps: int = 500, vector_steps: int = 100, n_vector: int = 64, repeats: int = 3,
@@ -104,12 +118,15 @@ def env_bench(*, steps: int = 500, vector_steps: int = 100, n_vector: int = 64, 
         att[label] = _best(attitude, repeats)
         att[f"{label}_loop"] = "c-side" if e.fleet.inner_loop is not None else "python"
 
-    vwall, vbare, vplant = _vector(n_vector, vector_steps, repeats, model)
-    cwall = _hover_vector(n_vector, vector_steps, repeats, model, "composed")[0]   # the batch's "before"
-    fwall, fbare, fplant = _vector(n_floor, floor_steps, repeats, model)
-    return {"vector_floor_ratio": fwall / fbare, "floor_n": n_floor, "floor_threads": fplant.batch.nthread,
-            "floor_us_per_vehicle_step": 1e6 * fwall / (floor_steps * n_floor),
-            "floor_bare_us_per_vehicle_step": 1e6 * fbare / (floor_steps * n_floor),
+    vwalls, vbares, vplant = _vector(n_vector, vector_steps, repeats, model)
+    vwall, vbare = vwalls.min(), vbares.min()
+    composed = _hover_vector(n_vector, model, "composed", repeats * vector_steps)                       # the batch's "before"
+    cwall = _best(lambda: _timed_steps(*composed, vector_steps), repeats)
+    fwall, fbare, fplant = _vector(n_floor, floor_steps, max(repeats, 5 if repeats > 1 else 1), model)
+    return {**ratio_figures("vector_floor_ratio", fwall / fbare), "floor_n": n_floor,
+            "floor_threads": fplant.batch.nthread, "floor_pairs": len(fwall),
+            "floor_us_per_vehicle_step": 1e6 * fwall.min() / (floor_steps * n_floor),
+            "floor_bare_us_per_vehicle_step": 1e6 * fbare.min() / (floor_steps * n_floor),
             "vector_threads": vplant.batch.nthread, "vector_composed_rtf": n_vector * vector_steps * dt / cwall,
             "vector_batch_speedup": cwall / vwall,
             "steps_per_s": steps / wall, "rtf": steps * dt / wall, "overhead_ratio": wall / bare,

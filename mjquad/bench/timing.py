@@ -23,3 +23,18 @@ def reset_data(m, d) -> None:
         mujoco.mj_resetDataKeyframe(m, d, 0)
     else:
         mujoco.mj_resetData(m, d)
+
+
+def paired(fa, fb, pairs: int) -> tuple[np.ndarray, np.ndarray]:
+    """(a, b), each (pairs,) seconds: ``fa()`` and ``fb()`` (each returns the seconds it measured) called
+    alternately ``pairs`` times, so that a ratio a[i] / b[i] compares two timings taken within seconds of each
+    other (this machine's speed drifts by tens of per cent over a minute)."""
+    a, b = np.empty(pairs), np.empty(pairs)
+    for i in range(pairs):
+        a[i], b[i] = fa(), fb()
+    return a, b
+
+
+def ratio_figures(name: str, ratios: np.ndarray) -> dict:
+    """``name``: the median of the paired ratios; ``name_range``: [min, max] of them."""
+    return {name: float(np.median(ratios)), f"{name}_range": [float(ratios.min()), float(ratios.max())]}
