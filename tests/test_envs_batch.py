@@ -1,6 +1,8 @@
 """The vector environment on MuJoCo's batch engine (mjquad.plant.batch_plant): each sub-environment flies, bit
 for bit, the episodes of one QuadEnv seeded as it (the one-vehicle composed model, one vehicle at a time),
-through episode ends, at 1 and 2 threads, under a random policy, the expert policy and domain randomisation."""
+through episode ends, at 1 and 2 threads, under a random policy, the expert policy and domain randomisation,
+every agent step on the batch's C-side inner loop (mjquad.envs.inner_batch; against the Python loop:
+tests/test_envs_batch_inner.py)."""
 from __future__ import annotations
 
 from typing import Any
@@ -11,6 +13,7 @@ import pytest
 from mjquad import envs
 from mjquad.envs.fleet import Fleet
 from mjquad.envs.gymnasium_env import MAX_VECTOR_ENVS
+from mjquad.envs.inner_batch import BatchInnerLoop
 from mjquad.envs.policies import ExpertPolicy
 from mjquad.errors import InputError
 from mjquad.plant.batch_plant import BatchPlant
@@ -53,7 +56,12 @@ def test_batched_vector_env_equals_its_vehicles_one_at_a_time(n, threads, policy
     v = envs.VectorEnv("recover", num_envs=n, seed=SEED, threads=threads, **opts)
     plant = v.fleet.plant
     assert v.fleet.engine == "batch" and isinstance(plant, BatchPlant) and plant.batch.nthread == threads
+    loop = v.fleet.inner_loop
+    assert isinstance(loop, BatchInnerLoop)       # every agent step in one Batch.step (mjquad.envs.inner_batch)
+    run, flown = loop.run, []
+    loop.run = lambda: flown.append(run()) or flown[-1]
     obs0, rows = _fly_vector(v, policy, 15)
+    assert flown == [True] * 15
     q = envs.QuadEnv("recover", **opts)
     assert q.fleet.engine == "composed"
     expert = ExpertPolicy(q) if policy == "expert" else None

@@ -12,8 +12,10 @@ episode's control delay, the episode's gust force is applied, and the plant hold
 (``MujocoPlant.step``). After the step the failure rules of the flight loop (:mod:`mjquad.sim.failure`)
 and the reward (:mod:`mjquad.envs.tasks`) are evaluated on the true state. On a MujocoPlant that inner loop
 runs inside MuJoCo's step (:mod:`mjquad.envs.inner`, the C-side loop's machinery), bit for bit the same;
-``Fleet.inner_loop`` is None where it cannot (the Python loop below flies every agent step): on the batch
-engine, whose hold calls ``Batch.step`` once per physics step.
+on the batch engine the same compiled inner loop runs per simulation inside one ``Batch.step`` an agent step
+(:mod:`mjquad.envs.inner_batch`). ``Fleet.inner_loop`` is None where neither can (the Python loop below flies
+every agent step, the batch's hold then calls ``Batch.step`` once per physics step with motor lag), and
+``Fleet.inner_why`` says why.
 """
 from __future__ import annotations
 
@@ -22,6 +24,7 @@ import numpy as np
 from dm_control.utils import rewards
 
 from mjquad.envs import inner as _inner
+from mjquad.envs import inner_batch as _inner_batch
 from mjquad.envs import sensing as _sensing
 from mjquad.envs.actions import RotorAction, make_action
 from mjquad.envs.randomize import check_randomize, draw
@@ -153,8 +156,16 @@ class Fleet:
         self._true: tuple | None = None
         #: observation "estimate" or "sensors": the sensors and estimators (mjquad.envs.sensing), else None
         self.sensing = None if observation == "state" else _sensing.FleetSensing(self, observation, estimator)
-        #: the C-side inner loop of the agent steps (mjquad.envs.inner), None where it cannot fly them
-        self.inner_loop = _inner.prepare(self) if self.sensing is None and self.engine == "composed" else None
+        #: the C-side inner loop of the agent steps (mjquad.envs.inner on the composed model,
+        #: mjquad.envs.inner_batch on the batch engine), None where it cannot fly them, and then why not
+        self.inner_loop: _inner.InnerLoop | None = None
+        self.inner_why: str | None = "the observation's sensing runs in Python between the inner periods"
+        if self.sensing is None:
+            self.inner_why = (_inner.unsupported(self) if self.engine == "composed"
+                              else _inner_batch.unsupported(self))
+            if self.inner_why is None:
+                self.inner_loop = (_inner.InnerLoop(self) if self.engine == "composed"
+                                   else _inner_batch.BatchInnerLoop(self))
 
     def _plant(self, model, n: int, observation: str, sensors: str, engine: str,
                threads: int | None) -> MujocoPlant | BatchPlant:

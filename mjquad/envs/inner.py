@@ -191,8 +191,14 @@ def _period(ci, qpos2, qvel2, ctrl, act, spin):
 
 def _inner_body(dptr, ctx):
     """One physics step of the agent step in ci = the context at address ctx (True: hinge speeds written)."""
-    ci = carray(_as_ptr(ctx), (SIZE,), np.int64)
-    if ci[ACTIVE] == 0 or _as_int(dptr) != ci[DATA]:
+    return inner_step(carray(_as_ptr(ctx), (SIZE,), np.int64), _as_int(dptr))
+
+
+@numba.njit(cache=True, inline="always")
+def inner_step(ci, data):
+    """:func:`_inner_body` on the context ci for the mjData at address data (the batch engine's hook,
+    :mod:`mjquad.envs.inner_batch`, calls it with each simulation's context)."""
+    if ci[ACTIVE] == 0 or data != ci[DATA]:
         return False
     ci[CALLS] += 1
     if ci[CALLS] > ci[TOTAL]:         # MuJoCo's reset of a bad state runs the forward dynamics again: replayed
@@ -240,18 +246,29 @@ class InnerLoop:
         """The hook and the arrays of an agent step; no hook (self.hook None) where this process cannot build
         one (a copy made in a process that could): then every agent step is the Python loop's."""
         fleet = self.fleet
-        hook = cloop.hook_for(_inner_body, SIZE)
+        hook = self._hook()
         if isinstance(hook, str):
             return
         self.hook = hook
         self.ci = hook.ci
         self.kind = _KINDS[type(fleet.action_map)]
-        N, plant = fleet.n, fleet.plant
+        N = fleet.n
         self.kbase = np.zeros(N, dtype=np.int64)
         self.X, self.meas = np.zeros((N, 12)), np.zeros((N, 12))
         self.om, self.appl, self.wbuf = np.zeros((N, 4)), np.zeros((N, 4)), np.zeros((N, 4))
         self.delays = np.zeros(N, dtype=np.int64)
-        self.rows = cloop._rotor_rows(plant)
+        self.rows = cloop._rotor_rows(self._layout())
+        self._checkpoint()
+
+    def _hook(self) -> cloop._Hook | str:
+        return cloop.hook_for(_inner_body, SIZE)
+
+    def _layout(self):
+        """The MujocoPlant whose mjData the hook's mjData arrays are laid out as (the fleet's composed plant)."""
+        return self.fleet.plant
+
+    def _checkpoint(self) -> None:
+        plant = self.fleet.plant
         self._spec = mujoco.mjtState.mjSTATE_INTEGRATION
         self._state = np.empty(mujoco.mj_stateSize(plant.model, self._spec))
         self._bad = [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
@@ -260,7 +277,8 @@ class InnerLoop:
         self._keep: list = []
 
     def _arrays(self) -> dict:
-        f, plant, amap = self.fleet, self.fleet.plant, self.fleet.action_map
+        """Every array of the context by name (the mjData ones of the layout's plant, :meth:`_layout`)."""
+        f, plant, amap = self.fleet, self._layout(), self.fleet.action_map
         d, N = plant.data, f.n
         mixer = f.mixer
         a = dict(qpos=d.qpos, qvel=d.qvel, act_raw=d.act, ctrl=d.ctrl, xfrc=d.xfrc_applied, cvel=d.cvel, cdof=d.cdof,

@@ -7,7 +7,12 @@ and options): each of its steps is the ``mj_step`` of that model on that vehicle
 flies bit for bit what the one-vehicle plant flies given the same commands (tests), at any number of threads,
 and the cost of a step is linear in N (a composed model of N vehicles costs ~N^2). A hold sets each
 simulation's controls and rotor hinge speeds as ``MujocoPlant.step`` sets its own, then one ``Batch.step``
-per physics step (one for the whole hold without motor lag). Per-vehicle physical parameters
+per physics step (one for the whole hold without motor lag): the Python path. An environment's fleet flies a
+whole agent step in one ``Batch.step`` instead, its inner loop compiled inside it (:mod:`mjquad.envs.inner_batch`):
+for that the batch runs :func:`mjquad.plant.batch.batch_model` (the plant's model with ``nuserdata`` = 1,
+equal to it field by field; each simulation's userdata[0] is its index + 1, written back after every hold
+since MuJoCo's reset of a bad state clears it), else the plant's own model (``no_userdata`` says why).
+Per-vehicle physical parameters
 (:class:`~mjquad.plant.perturbations.Perturbation`) are the batch's per-simulation model fields and
 ``Batch.set_const`` (:func:`mjquad.plant.batch.set_params`): nothing is recompiled.
 """
@@ -19,7 +24,7 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from mjquad.plant.batch import set_params
+from mjquad.plant.batch import batch_model, set_params
 from mjquad.plant.mujoco import MujocoPlant, _prepare
 from mjquad.plant.perturbations import Perturbation
 from mjquad.vehicle import state as S
@@ -57,12 +62,26 @@ class BatchPlant:
         self.sensors, self.ideal, self.gyro, self.rotor_bodies = None, base.ideal, base.gyro, base.rotor_bodies
         self._lagged = base._lagged
         nthread = len(os.sched_getaffinity(0)) if threads is None else int(threads)
-        self.batch = b = mujoco.batch.Batch(base.model, self.n_vehicles, nthread=nthread)
+        model = batch_model(base)
+        #: why the simulations carry no index in their userdata (None: they do, mjquad.envs.inner_batch's hook
+        #: can recognise them); the batch then runs the plant's own model
+        self.no_userdata: str | None = model if isinstance(model, str) else None
+        self.batch = b = mujoco.batch.Batch(base.model if isinstance(model, str) else model, self.n_vehicles,
+                                            nthread=nthread)
         self._row = np.empty(mujoco.mj_stateSize(base.model, _SPEC))
-        if self._row.size != b.nstate:
+        # the columns of a batch row that are the plant's row (all but the userdata, 0 or 1 numbers)
+        ud = int(mujoco.mjtState.mjSTATE_USERDATA)
+        at = mujoco.mj_stateSize(b.model, _SPEC & (ud - 1))
+        nud = mujoco.mj_stateSize(b.model, ud)
+        self._cols = np.r_[0:at, at + nud:b.nstate]
+        if self._cols.size != self._row.size:
             raise ValueError(f"the batch's state rows hold {b.nstate} numbers, mjSTATE_INTEGRATION {self._row.size}")
         mujoco.mj_getState(base.model, base.data, self._row, _SPEC)
-        b.state[:] = self._row              # every vehicle as the plant is after its construction
+        b.state[:, self._cols] = self._row  # every vehicle as the plant is after its construction
+        #: (N,) each simulation's userdata[0]: its index + 1 (a view; MuJoCo's reset of a bad state clears it)
+        self.userdata = b.bind("userdata")[:, 0] if nud else np.zeros(0)
+        self._index = np.arange(1, self.n_vehicles + 1, dtype=float) if nud else np.zeros(0)
+        self.userdata[...] = self._index
         d = base.data
         q0 = (base._qpos.ctypes.data - d.qpos.ctypes.data) // 8
         v0 = (base._qvel.ctypes.data - d.qvel.ctypes.data) // 8
@@ -102,11 +121,12 @@ class BatchPlant:
             b.step(nstep=n)
             if self._lagged:
                 act[:] = ctrl
-            return
-        b.step()
-        for _ in range(n - 1):
-            _prepare(None, ctrl, act, spin, signs, w_max, False, self.gyro)
+        else:
             b.step()
+            for _ in range(n - 1):
+                _prepare(None, ctrl, act, spin, signs, w_max, False, self.gyro)
+                b.step()
+        self.userdata[...] = self._index      # MuJoCo's reset of a bad state clears that simulation's userdata
 
     def apply_force(self, force: np.ndarray) -> None:
         """External force on each vehicle's centre of mass, world frame, N: (3,) or (N, 3); held until changed."""
@@ -120,11 +140,12 @@ class BatchPlant:
         idx = np.flatnonzero(np.asarray(mask, dtype=bool).reshape(self.n_vehicles))
         X = np.asarray(X, dtype=float).reshape(len(idx), S.SIZE)
         one = np.ones(1, dtype=bool)
+        cols = self._cols
         for j, i in enumerate(idx):
-            mujoco.mj_setState(base.model, base.data, st[i], _SPEC)
+            mujoco.mj_setState(base.model, base.data, st[i, cols], _SPEC)
             base.reset_vehicles(one, X[j:j + 1], None if omegas is None else np.asarray(omegas)[j:j + 1])
             mujoco.mj_getState(base.model, base.data, row, _SPEC)
-            st[i] = row
+            st[i, cols] = row
 
     def warnings(self, which: list[int]) -> tuple[np.ndarray, np.ndarray]:
         """(counts (N, W), lastinfo (N, W)) of MuJoCo's warnings ``which`` in each vehicle's simulation."""
@@ -143,7 +164,8 @@ class BatchPlant:
         """Vehicle i's state in an mjData of the one-vehicle model, its kinematics computed (to render it)."""
         if self._scratch_data is None:
             self._scratch_data = mujoco.MjData(self.model)
-        d = self.batch.get_data(i, self._scratch_data)
+        d = self._scratch_data
+        mujoco.mj_setState(self.model, d, self.batch.state[i, self._cols], _SPEC)
         mujoco.mj_forward(self.model, d)
         return d
 

@@ -62,22 +62,35 @@ def _word(address):
     return carray(_as_ptr(address), (1,), np.int64)[0]
 
 
-def _batch_body(dptr, ctx):
-    """One physics step of the simulation whose index is d->userdata[0] (see the module doc)."""
+@numba.njit(cache=True, inline="always")
+def locate(ctx, base, size):
+    """The address of the context (``size`` int64, a row of the table) of the simulation that the mjData at
+    address ``base`` is stepping, its mjData array slots and DATA set from that mjData; 0 when the hook is not
+    active or the mjData is none of the table's simulations. Any layout whose first slots are the C-side
+    loop's (:mod:`mjquad.sim.cloop_kernel`: the flights' and the environments', :mod:`mjquad.envs.inner`)."""
     bt = carray(_as_ptr(ctx), (B_SIZE,), np.int64)
     if bt[ACTIVE] == 0:
-        return False
-    base = _as_int(dptr)
+        return 0
     ud = carray(_as_ptr(_word(base + bt[B_OFF + 8])), (1,), np.float64)
     s = int(ud[0]) - 1            # 0: no simulation of ours (MuJoCo's reset of a bad state clears userdata)
     if s < 0 or s >= bt[B_NSIM]:
-        return False
-    ci = carray(_as_ptr(bt[B_TABLE] + s * (CI_SIZE * 8)), (CI_SIZE,), np.int64)
+        return 0
+    row = bt[B_TABLE] + s * (size * 8)
+    ci = carray(_as_ptr(row), (size,), np.int64)
     for q in range(8):
         off = bt[B_OFF + q]
         ci[A_BASE + 4 * _SLOTS[q]] = _word(base + off) if off >= 0 else 0
     ci[DATA] = base
-    return flight_step(ci, base)
+    return row
+
+
+def _batch_body(dptr, ctx):
+    """One physics step of the simulation whose index is d->userdata[0] (see the module doc)."""
+    base = _as_int(dptr)
+    row = locate(ctx, base, CI_SIZE)
+    if row == 0:
+        return False
+    return flight_step(carray(_as_ptr(row), (CI_SIZE,), np.int64), base)
 
 
 def batch_hook() -> cloop._Hook | str:
@@ -133,8 +146,28 @@ def struct_offsets(model: mujoco.MjModel) -> np.ndarray | str:
     return _OFFSETS[key]
 
 
+def contexts(n: int, size: int, names, per: dict, shared: dict) -> np.ndarray:
+    """(n, size) int64: one context a simulation, array slot ``names.index(name)`` of each array: those of
+    ``per`` ((n, 1, ...) each) at their row (row s: the address of ``a[s]``, the dims of ``a[0]``), those of
+    ``shared`` at one address in every row (:func:`mjquad.sim.cloop.set_array`). The caller keeps the arrays
+    alive."""
+    table = np.zeros((n, size), dtype=np.int64)
+    slot = {name: s for s, name in enumerate(names)}
+    for name, a in (per | shared).items():
+        s = slot[name]
+        b = A_BASE + 4 * s
+        if name in per:
+            cloop.set_array(table[0], s, a[0], name)
+            table[:, b] = a.ctypes.data + np.arange(n, dtype=np.int64) * a.strides[0]
+        else:
+            cloop.set_array(table[0], s, a, name)
+            table[:, b] = table[0, b]
+        table[:, b + 1:b + 4] = table[0, b + 1:b + 4]
+    return table
+
+
 def fill(hook: cloop._Hook, table: np.ndarray, offsets: np.ndarray) -> None:
-    """The batch hook's context for ``table`` ((nsim, CI_SIZE) int64, C-contiguous, kept alive by the caller);
+    """The batch hook's context for ``table`` ((nsim, size) int64, C-contiguous, kept alive by the caller);
     ACTIVE stays 0 (the caller sets it around each call of the batch)."""
     bt = hook.ci
     bt[:] = 0

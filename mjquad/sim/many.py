@@ -374,17 +374,7 @@ class _BatchFlight:
         else:
             per["spin"] = np.zeros((n, 1, 4))
         self.keep = (per, shared)
-        table = np.zeros((n, _ck.CI_SIZE), dtype=np.int64)
-        for s, name in enumerate(_ck._ARRAYS):
-            b = _ck.A_BASE + 4 * s
-            if name in per:
-                a = per[name]
-                _cloop.set_array(table[0], s, a[0], name)
-                table[:, b] = a.ctypes.data + np.arange(n, dtype=np.int64) * a.strides[0]
-            else:
-                _cloop.set_array(table[0], s, shared[name], name)
-                table[:, b] = table[0, b]
-            table[:, b + 1:b + 4] = table[0, b + 1:b + 4]
+        table = _cb.contexts(n, _ck.CI_SIZE, _ck._ARRAYS, per, shared)
         ints = {_ck.NSUB: self.n_sub, _ck.NV_: 1, _ck.ROWS: self.rows, _ck.EVERY: self.every,
                 _ck.SCRATCH: self.scratch, _ck.REFSEP: int(self.REF is not self.R), _ck.IDEAL: int(plant.ideal),
                 _ck.LAGGED: int(plant._lagged), _ck.GYRO: int(plant.gyro), _ck.ROTORS: int(plant.rotor_bodies),

@@ -1,0 +1,73 @@
+"""env.vector_floor_ratio with the batch's C-side inner loop (mjquad.envs.inner_batch) and with the Python loop
+forced (``fleet.inner_loop = None``), measured alternately in one process: pairs of (C-side, Python), each the
+ratio of mjquad.bench.envs (the vector env's best wall of ``--steps`` hover agent steps / bare
+``Batch.step(nstep=n_sub)`` of its own batch from the same states, both the best of ``--repeats``); prints every
+pair and the median ratios with their ranges.
+
+    .venv/bin/python scripts/env_inner_pairs.py --n 1024 --steps 20 --pairs 6
+"""
+from __future__ import annotations
+
+import argparse
+import json
+
+import numpy as np
+
+from mjquad.bench.timing import _best
+
+
+def _venv(n: int, steps: int):
+    """The bench's hovering n-vehicle VectorEnv on the batch (mjquad.bench.envs._hover_vector), with room for
+    ``steps`` agent steps (no episode ends), warmed up by 5."""
+    from mjquad.envs import VectorEnv
+
+    venv = VectorEnv("hover", num_envs=n, start_scale=0.0, time_limit=steps / 100.0, seed=0, engine="batch")
+    A = np.tile(venv.fleet.hover_action(), (n, 1))
+    venv.reset(seed=0)
+    for _ in range(5):
+        venv.step(A)
+    return venv
+
+
+def _ratio(venv, steps: int, repeats: int) -> tuple[float, float]:
+    """(wall / bare, wall s) for ``steps`` agent steps of venv, as mjquad.bench.envs._vector measures them."""
+    A = np.tile(venv.fleet.hover_action(), (venv.num_envs, 1))
+
+    def vector():
+        for _ in range(steps):
+            venv.step(A)
+    wall = _best(vector, repeats)
+    batch, n_sub = venv.fleet.plant.batch, venv.fleet.n_sub
+    start = batch.state.copy()
+
+    def bare():
+        batch.state[:] = start
+        for _ in range(steps):
+            batch.step(nstep=n_sub)
+    return wall / _best(bare, repeats), wall
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--n", type=int, default=1024)
+    p.add_argument("--steps", type=int, default=20)
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--pairs", type=int, default=6)
+    a = p.parse_args()
+    c, py = _venv(a.n, 10 + a.pairs * a.repeats * a.steps), _venv(a.n, 10 + a.pairs * a.repeats * a.steps)
+    assert c.fleet.inner_loop is not None, c.fleet.inner_why
+    py.fleet.inner_loop = None
+    rows = []
+    for k in range(a.pairs):
+        rc, wc = _ratio(c, a.steps, a.repeats)
+        rp, wp = _ratio(py, a.steps, a.repeats)
+        rows.append((rc, rp, wp / wc))
+        print(json.dumps({"pair": k, "c_side": round(rc, 4), "python": round(rp, 4), "python_over_c_wall": round(wp / wc, 4)}),
+              flush=True)
+    r = np.array(rows)
+    for j, name in enumerate(("c_side_ratio", "python_ratio", "python_over_c_wall")):
+        print(f"{name}: median {np.median(r[:, j]):.3f} range {r[:, j].min():.3f} .. {r[:, j].max():.3f}")
+
+
+if __name__ == "__main__":
+    main()
