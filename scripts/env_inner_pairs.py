@@ -1,15 +1,16 @@
 """env.vector_floor_ratio with the batch's C-side inner loop (mjquad.envs.inner_batch) and with the Python loop
 forced (``fleet.inner_loop = None``), measured alternately in one process: pairs of (C-side, Python), each the
-ratio of mjquad.bench.envs (the vector env's best wall of ``--steps`` hover agent steps / bare
-``Batch.step(nstep=n_sub)`` of its own batch from the same states, both the best of ``--repeats``); prints every
-pair and the median ratios with their ranges.
+ratio of mjquad.bench.envs (the vector env's best time of ``--steps`` hover agent steps / bare
+``Batch.step(nstep=n_sub)`` of its own batch from the same states, both the best of ``--repeats``, on the wall
+clock or the process's CPU time); prints every pair and the median ratios with their ranges.
 
-    .venv/bin/python scripts/env_inner_pairs.py --n 1024 --steps 20 --pairs 6
+    .venv/bin/python scripts/env_inner_pairs.py --n 1024 --steps 20 --pairs 8 --repeats 5 --clock cpu
 """
 from __future__ import annotations
 
 import argparse
 import json
+import time
 
 import numpy as np
 
@@ -29,14 +30,14 @@ def _venv(n: int, steps: int):
     return venv
 
 
-def _ratio(venv, steps: int, repeats: int) -> tuple[float, float]:
+def _ratio(venv, steps: int, repeats: int, clock) -> tuple[float, float]:
     """(wall / bare, wall s) for ``steps`` agent steps of venv, as mjquad.bench.envs._vector measures them."""
     A = np.tile(venv.fleet.hover_action(), (venv.num_envs, 1))
 
     def vector():
         for _ in range(steps):
             venv.step(A)
-    wall = _best(vector, repeats)
+    wall = _best(vector, repeats, clock)
     batch, n_sub = venv.fleet.plant.batch, venv.fleet.n_sub
     start = batch.state.copy()
 
@@ -44,23 +45,27 @@ def _ratio(venv, steps: int, repeats: int) -> tuple[float, float]:
         batch.state[:] = start
         for _ in range(steps):
             batch.step(nstep=n_sub)
-    return wall / _best(bare, repeats), wall
+    return wall / _best(bare, repeats, clock), wall
 
 
 def main() -> None:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = argparse.ArgumentParser(description=(__doc__ or "").splitlines()[0])
     p.add_argument("--n", type=int, default=1024)
     p.add_argument("--steps", type=int, default=20)
     p.add_argument("--repeats", type=int, default=3)
     p.add_argument("--pairs", type=int, default=6)
+    p.add_argument("--clock", choices=("wall", "cpu"), default="wall",
+                   help="wall: perf_counter (the bench's); cpu: this process's CPU time, all threads (less "
+                        "sensitive to other processes on the machine)")
     a = p.parse_args()
+    clock = time.perf_counter if a.clock == "wall" else time.process_time
     c, py = _venv(a.n, 10 + a.pairs * a.repeats * a.steps), _venv(a.n, 10 + a.pairs * a.repeats * a.steps)
     assert c.fleet.inner_loop is not None, c.fleet.inner_why
     py.fleet.inner_loop = None
     rows = []
     for k in range(a.pairs):
-        rc, wc = _ratio(c, a.steps, a.repeats)
-        rp, wp = _ratio(py, a.steps, a.repeats)
+        rc, wc = _ratio(c, a.steps, a.repeats, clock)
+        rp, wp = _ratio(py, a.steps, a.repeats, clock)
         rows.append((rc, rp, wp / wc))
         print(json.dumps({"pair": k, "c_side": round(rc, 4), "python": round(rp, 4), "python_over_c_wall": round(wp / wc, 4)}),
               flush=True)

@@ -4,7 +4,10 @@ mj_step loop on the same model, and for the vector environment bare ``Batch.step
 
 ``vector_floor_ratio`` (the issue's ``env.vector_floor_ratio``): at ``n_floor`` vehicles (1024 in the full
 run), the vector environment's wall time per vehicle-agent step / a bare ``Batch.step(nstep=n_sub)`` per agent
-step of the same batch from the same states (target <= 1.3). ``vector_batch_speedup``: the same 64-vehicle
+step of the same batch from the same states (target <= 1.3). The vector environment flies its agent steps on
+the batch's C-side inner loop (:mod:`mjquad.envs.inner_batch`: one ``Batch.step(nstep=n_sub)`` an agent step)
+where the fleet has one (``fleet.inner_why`` None), else on the Python loop (one ``Batch.step`` a physics step
+with motor lag); ``scripts/env_inner_pairs.py`` times the two alternately in one process. ``vector_batch_speedup``: the same 64-vehicle
 hover on one composed model (``engine="composed"``, the "before") over the batch, in this run.
 
 Both fly ``hover`` with the ``rotors`` action held at the hover command from the nominal start (no episode

@@ -6,12 +6,13 @@ import time
 import numpy as np
 
 
-def _best(fn, repeats: int) -> float:
+def _best(fn, repeats: int, clock=time.perf_counter) -> float:
+    """The least of ``repeats`` timings of fn() in seconds of ``clock`` (the wall clock unless told)."""
     best = np.inf
     for _ in range(repeats):
-        t0 = time.perf_counter()
+        t0 = clock()
         fn()
-        best = min(best, time.perf_counter() - t0)
+        best = min(best, clock() - t0)
     return best
 
 
