@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from mjquad import envs
+from mjquad.envs import inner_batch
 from mjquad.envs.fleet import Fleet
 from mjquad.envs.inner_batch import BatchInnerLoop
 from mjquad.plant import MujocoPlant
@@ -188,7 +189,6 @@ def test_the_batch_step_is_given_up_where_the_hook_cannot_hold():
         pass
     g = Fleet("hover", n=2, engine="batch")
     g.action_map = Mine(g.mixer, 2, g.inner_dt)
-    from mjquad.envs import inner_batch
     assert "Mine" in (inner_batch.unsupported(g) or "")
     v = envs.VectorEnv("hover", num_envs=2, seed=0, observation="estimate")
     assert v.fleet.inner_loop is None and "sensing" in (v.fleet.inner_why or "")

@@ -51,6 +51,8 @@ PER_VEHICLE = frozenset({"spin", "noise", "wind", "meas", "cmd", "action", "xtru
 _NAMES = tuple(_inner._SLOTS)          # slot order (inner's _SLOTS enumerates the layout)
 
 
+# (numba's cache of this file's compiled hook inlines inner.inner_step and cloop_batch.locate and does not see a
+# change of those files: after one, change this file too, or clear its __pycache__; a fresh install compiles afresh)
 def _batch_inner_body(dptr, ctx):
     """One physics step of the simulation whose index is d->userdata[0] on its row of the table."""
     base = _as_int(dptr)
