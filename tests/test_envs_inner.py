@@ -93,8 +93,8 @@ def test_an_airframe_without_rotor_bodies_and_ideal_motors_bit_for_bit(model, id
 
 @pytest.mark.parametrize("action", envs.ACTIONS)
 def test_the_public_envs_step_the_same_on_both_loops(action):
-    """QuadEnv and the composed VectorEnv (8 sub-environments; the batch's has no C-side inner loop), seeded, random
-    actions through episode ends: observations,
+    """QuadEnv and the composed VectorEnv (8 sub-environments; the batch's: tests/test_envs_batch_inner.py), seeded,
+    random actions through episode ends: observations,
     rewards, terminations and truncations equal with and without the C-side inner loop."""
     for make in (lambda: envs.QuadEnv("recover", time_limit=0.3, randomize="all", action=action),
                  lambda: envs.VectorEnv("recover", num_envs=8, time_limit=0.3, randomize="all", action=action,

@@ -11,7 +11,8 @@ step it sets the rotor hinges to the actual speeds. The same compiled functions 
 the same order, on the same arrays: the observations, rewards and the physics are the same bit for bit
 (tests). The hook is installed for the agent step only (:func:`mjquad.sim.cloop.holding`: restored also on
 exceptions; an agent step in which another C-side loop of the process holds it, or a passive callback is
-installed, is flown by the Python loop), and it acts on the fleet's mjData only.
+installed, is flown by the Python loop), and it acts on the fleet's mjData only. On the batch engine the same
+inner step (:func:`inner_step`) runs per simulation inside one ``Batch.step`` (:mod:`mjquad.envs.inner_batch`).
 
 An agent step in which MuJoCo reported a bad state (it resets the data inside mj_step and runs the forward
 dynamics again, which the hook cannot follow) is flown again by the Python loop from a checkpoint taken
