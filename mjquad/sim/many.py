@@ -185,8 +185,9 @@ def fly_batch(plant, controller, reference, *, n, params=None, threads: int | No
         if path == "batch":
             raise InputError(f"path='batch' is not possible for this flight: {why}")
         return [alone(i, why) for i in range(n)]
-    flight = _BatchFlight(batch, plant, controller, mixer, fns, t, dt_c, n_sub, every, states, flags, limits,
-                          noise, wind, delay, params, fast)
+    rows = reference_rows if _reuse is None else _reuse.reference_rows
+    flight = _BatchFlight(batch, plant, controller, mixer, rows(fns, t, 1 if len(fns) == 1 else n), t, dt_c, n_sub,
+                          every, states, flags, limits, noise, wind, delay, params, fast)
     if not fast:
         return fly_contract(flight, alone)
     return flight.run(alone, arrays=arrays)
@@ -233,6 +234,21 @@ class BatchReuse:
         self.plant: MujocoPlant | None = None
         self.model: mujoco.MjModel | str | None = None
         self.batches: dict = {}
+        self._rows: tuple[list, np.ndarray, np.ndarray] | None = None   # (references, times, their rows)
+
+    def reference_rows(self, fns: list, tc: np.ndarray, N: int) -> np.ndarray:
+        """:func:`mjquad.sim.loop.reference_rows` (N, len(tc), 6, 3) of ``fns`` at the times tc (s): the rows of the
+        last call when it had the same reference objects (``is``: mjquad's references are frozen) on the same
+        times, else computed and kept. The batch only reads them (the hook and the per-step path write the log's
+        REF, a separate array, when it is one). A tuning cost flies the same runs every generation."""
+        kept = self._rows
+        if (kept is not None and len(kept[0]) == len(fns) and all(a is b for a, b in zip(kept[0], fns))
+                and np.array_equal(kept[1], tc) and len(kept[2]) == N):
+            return kept[2]
+        rows = reference_rows(fns, tc, N)
+        rows.flags.writeable = False
+        self._rows = (list(fns), tc.copy(), rows)
+        return rows
 
     def model_for(self, plant: MujocoPlant) -> mujoco.MjModel | str:
         """The plant's batch model (compiled on the first call for this plant)."""
@@ -306,7 +322,7 @@ class ManyArrays:
 class _BatchFlight:
     """The n flights' arrays (one vehicle's layout of the C-side loop each, stacked) and their contexts."""
 
-    def __init__(self, batch, plant: MujocoPlant, controller, mixer: Mixer, fns: list, t: np.ndarray,
+    def __init__(self, batch, plant: MujocoPlant, controller, mixer: Mixer, ref_rows: np.ndarray, t: np.ndarray,
                  dt_c: float, n_sub: int, every: int, states: np.ndarray, flags: np.ndarray, limits: Limits,
                  noise, wind, delay: int, params, fast: bool):
         n, T = batch.nsim, len(t)
@@ -319,8 +335,7 @@ class _BatchFlight:
         self.X = np.full((n, 1, rows, 12), np.nan)
         self.OUT = np.full((n, 1, rows, K.OUT_SIZE), np.nan)
         self.OMA = np.full((n, 1, rows, 4), np.nan)
-        one_ref = len(fns) == 1
-        self.R = reference_rows(fns, t, 1 if one_ref else n).reshape(1 if one_ref else n, 1, T, 6, 3)
+        self.R = ref_rows.reshape(len(ref_rows), 1, T, 6, 3)     # (1 or n, T, 6, 3): the references at t
         self.REF = self.R if every == 1 else np.full((n, 1, rows, 6, 3), np.nan)
         self.time_log = np.append(t[::every], np.nan)
         self.own_time: dict = {}      # a vehicle whose failure row moved: its own time column

@@ -300,11 +300,15 @@ class BatchEvaluator:
             from mjquad.sim.many import BatchReuse
             self._reuse = BatchReuse()
         self._batch_holds = None          # every run's hold in one batch (mjquad.tuning.holds), where it can
-        if self._lin is not None and self._batched:
-            from mjquad.tuning import holds
-            if holds.batchable(self._lin) is None:
-                self._batch_holds = holds.BatchHolds(self._lin, hold=_HOLD, eps=_EPS, controller=_controller,
-                                                     threads=threads)
+        self._tails = None                # every run's tail in one stacked call (mjquad.tuning.tails)
+        if self._lin is not None:
+            from mjquad.tuning.tails import StackedTails
+            self._tails = StackedTails(self._lin, self._holds)
+            if self._batched:
+                from mjquad.tuning import holds
+                if holds.batchable(self._lin) is None:
+                    self._batch_holds = holds.BatchHolds(self._lin, hold=_HOLD, eps=_EPS, controller=_controller,
+                                                         threads=threads)
 
     def __call__(self, k: np.ndarray) -> CostBreakdown:
         """k: (n, 8) gains with 1 <= n <= chunk -> CostBreakdown of the n candidates."""
@@ -320,16 +324,19 @@ class BatchEvaluator:
         N = m * R
         t_fail = f.t_fail
         tail, growth = np.zeros((N, 4)), np.full(N, np.nan)
-        if self._lin is not None:
+        if self._lin is not None and self._tails is not None:
             sat_end = f.sat_end
             ok = np.isnan(t_fail) & (np.arange(N) < n * R)     # flown to the end; padding skipped
             tail[ok & sat_end], growth[ok & sat_end] = np.nan, np.inf   # still clipping at T: not linear there
             todo = np.flatnonzero(ok & ~sat_end)
-            As = (self._batch_holds.matrices(gains[todo], [self._holds[v % R] for v in todo])
-                  if self._batch_holds is not None and len(todo) else [None] * len(todo))
-            for v, A in zip(todo, As):
-                tail[v], growth[v] = self._lin.tail(gains[v], self._holds[v % R], f.state_end[v], f.omegas_end[v],
-                                                    f.history_end[v], A=A)
+            if len(todo):
+                hold = todo % R
+                A = (self._batch_holds.matrices(gains[todo], [self._holds[r] for r in hold])
+                     if self._batch_holds is not None
+                     else np.array([self._lin.matrix(gains[v], self._holds[v % R]) for v in todo]))
+                # HoldLinearisation.tail of each run, bit for bit (mjquad.tuning.tails)
+                tail[todo], growth[todo] = self._tails(hold, f.state_end[todo], f.omegas_end[todo], A,
+                                                       f.history_end[todo])
             t_fail[growth >= 0.0] = f.time[-1]     # unstable or unsettled hold: a failure at the end
         J, ise, t_sat = run_costs(f.time, f.errors, f.saturated, t_fail, horizon=self.problem.horizon,
                                   weights=self.problem.cost_weights, rho_sat=self.problem.rho_sat,

@@ -50,6 +50,7 @@ class BatchHolds:
         self.model = model
         self._batch = None
         self._template = None
+        self._s0: dict[bytes, np.ndarray] = {}    # a hold's (X[hold], its trim command) (n,), by the hold's bytes
 
     def _rows(self, M: int):
         """A batch of at least M pairs' simulations (built again only to grow)."""
@@ -61,13 +62,22 @@ class BatchHolds:
             self._batch = mujoco.batch.Batch(self.model, N, nthread=nthread)
         return self._batch
 
-    def matrices(self, ks: np.ndarray, X_holds: list) -> list[np.ndarray]:
-        """[A (n, n)] of the pairs (ks[j] (8,), X_holds[j] (12,)): HoldLinearisation.matrix of each."""
+    def _point(self, X: np.ndarray) -> np.ndarray:
+        """(X[hold], the trim command) (n,) of the hold X (12,): computed once per hold (a tuning cost's
+        runs end at the same few holds every call)."""
+        key = np.asarray(X, dtype=float).tobytes()
+        s0 = self._s0.get(key)
+        if s0 is None:
+            s0 = self._s0[key] = np.concatenate([X[self.hold], self.lin.params.to_commands(self.lin.trim(X))])
+        return s0
+
+    def matrices(self, ks: np.ndarray, X_holds: list) -> np.ndarray:
+        """A (M, n, n) of the M pairs (ks[j] (8,), X_holds[j] (12,)): A[j] is HoldLinearisation.matrix of pair j."""
         _HOLD, _EPS, _controller = self.hold, self.eps, self.controller
         lin, one = self.lin, self.one
         n, h0, M = lin.n, len(_HOLD), len(ks)
         w = lin.params.to_commands
-        s0s = np.array([np.concatenate([X[_HOLD], w(lin.trim(X))]) for X in X_holds])          # (M, n)
+        s0s = np.array([self._point(X) for X in X_holds])                                      # (M, n)
         hs = _EPS * np.maximum(1.0, np.abs(s0s))
         D = np.concatenate([np.einsum("mi,ij->mij", hs, np.eye(n)), -np.einsum("mi,ij->mij", hs, np.eye(n))],
                            axis=1)                                                               # (M, 2n, n)
@@ -117,4 +127,4 @@ class BatchHolds:
         S._from_mujoco(qpos[:, :7], qvel[:, :6], Xn)
         W = lin.params.channel(act)
         s1 = np.concatenate([Xn[:, _HOLD], w(W)], axis=1).reshape(M, 2 * n, -1)
-        return [((s1[j, :n] - s1[j, n:]) / (2.0 * hs[j][:, None])).T for j in range(M)]
+        return ((s1[:, :n] - s1[:, n:]) / (2.0 * hs[:, :, None])).transpose(0, 2, 1)
