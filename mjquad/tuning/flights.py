@@ -136,15 +136,22 @@ def _from_arrays(b, n_hist: int) -> Flights:
     a = _empty(n, T, n_hist)
     v = np.array([i for i in np.flatnonzero(ok) if i not in b.alone], dtype=int)   # flown to the end in the batch
     if len(v):
-        X, OUT, OMA = b.X[v, 0, :T], b.OUT[v, 0, :T], b.OMA[v, 0, :T]
-        ref = b.REF[v if b.REF.shape[0] > 1 else np.zeros(len(v), dtype=int), 0, :T, :4, 0]
-        ref[..., 0], ref[..., 1] = OUT[..., K.OUT_REF], OUT[..., K.OUT_REF + 3]   # the log's reference used
-        e = ref - X[..., CHANNEL_INDEX[:4]]
+        every = len(v) == n              # then views of the batch's rows, not copies (OUT is 31 columns wide)
+        rows = slice(None) if every else v
+        X, OUT, OMA = b.X[:, 0], b.OUT[:, 0], b.OMA[:, 0]
+        R = b.REF[:, 0]
+        r_rows = rows if len(R) > 1 else slice(None)     # one reference for every vehicle: broadcast
+        e = a["errors"] if every else np.empty((len(v), T, 4))
+        # reference - actual per channel; phi and theta against the log's reference used (OUT_REF)
+        refs = (OUT[rows, :T, K.OUT_REF], OUT[rows, :T, K.OUT_REF + 3], R[r_rows, :T, 2, 0], R[r_rows, :T, 3, 0])
+        for c, ref in enumerate(refs):
+            np.subtract(ref, X[rows, :T, CHANNEL_INDEX[c]], out=e[..., c])
         e[..., 2] = wrap_angle(e[..., 2])
-        a["errors"][v] = e
-        a["saturated"][v] = OUT[..., K.OUT_SAT] > 0.5
-        a["state_end"][v], a["omegas_end"][v] = X[:, -1], OMA[:, -1]
-        a["command_prev"][v] = OUT[:, -2 if T > 1 else -1, K.OUT_OMEGA:K.OUT_OMEGA + 4]
+        if not every:
+            a["errors"][v] = e
+        a["saturated"][v] = OUT[rows, :T, K.OUT_SAT] > 0.5
+        a["state_end"][v], a["omegas_end"][v] = X[rows, T - 1], OMA[rows, T - 1]
+        a["command_prev"][v] = OUT[rows, T - 2 if T > 1 else T - 1, K.OUT_OMEGA:K.OUT_OMEGA + 4]
         for i in v if n_hist else ():
             a["history_end"][i] = b.command_history[int(i)]
     for i, g in b.alone.items():
