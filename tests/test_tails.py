@@ -6,7 +6,7 @@ import pytest
 from mjquad.references import state_at
 from mjquad.sim.loop import reference_rows, references
 from mjquad.sim.many import BatchReuse
-from mjquad.tuning.cost import HoldLinearisation, TuningProblem, _gramian
+from mjquad.tuning.cost import _HOLD, _HOLD_CHANNELS, HoldLinearisation, TuningProblem, _gramian
 from mjquad.tuning.tails import StackedTails, gramians
 
 DEFAULTS = np.array([6.0, 6.0, 6.0, 6.0, 3.0, 3.0, 2.0, 2.0])
@@ -63,7 +63,7 @@ def test_the_stacked_tails_are_the_one_at_a_time_tails_bit_for_bit(model):
     lin = HoldLinearisation(problem, problem.rate(0.001))
     holds = [state_at(sc.reference, problem.horizon) for sc in problem.runs()]
     hold, A, X_end, w_end, hist = _runs(lin, holds, seed=1 if model is None else 2)
-    stacked = StackedTails(lin, holds)
+    stacked = StackedTails(lin, holds, hold=_HOLD, channels=_HOLD_CHANNELS)
     counts = {_doublings(a) for a in A}
     assert len(counts) >= 5 and max(counts) >= 12, counts          # the runs stop at many different iterations
     for order in (np.arange(len(A)), np.random.default_rng(0).permutation(len(A))[:9]):

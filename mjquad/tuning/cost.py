@@ -303,7 +303,7 @@ class BatchEvaluator:
         self._tails = None                # every run's tail in one stacked call (mjquad.tuning.tails)
         if self._lin is not None:
             from mjquad.tuning.tails import StackedTails
-            self._tails = StackedTails(self._lin, self._holds)
+            self._tails = StackedTails(self._lin, self._holds, hold=_HOLD, channels=_HOLD_CHANNELS)
             if self._batched:
                 from mjquad.tuning import holds
                 if holds.batchable(self._lin) is None:

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from mjquad.tuning.cost import _HOLD, _HOLD_CHANNELS, HoldLinearisation
 from mjquad.vehicle import state as S
 
 
@@ -33,12 +32,14 @@ def gramians(A: np.ndarray, S0: np.ndarray, max_doublings: int = 64) -> np.ndarr
 
 
 class StackedTails:
-    """The tails of many runs of one HoldLinearisation ``lin`` about the holds ``X_holds`` (H of (12,)): the
-    holds' trim commands computed once (a tuning cost flies the same H runs every call)."""
+    """The tails of many runs of one :class:`~mjquad.tuning.cost.HoldLinearisation` ``lin`` about the holds
+    ``X_holds`` (H of (12,)): the holds' trim commands computed once (a tuning cost flies the same H runs every
+    call).  hold: the state indices of the linearised map (mjquad.tuning.cost's _HOLD, (8,));  channels: the
+    cost's channels within them (its _HOLD_CHANNELS, 4 of them)."""
 
-    def __init__(self, lin: HoldLinearisation, X_holds: list[np.ndarray]):
-        self.lin = lin
-        self.X_hold = np.array([np.asarray(X, dtype=float)[_HOLD] for X in X_holds])          # (H, 8)
+    def __init__(self, lin, X_holds: list[np.ndarray], *, hold: np.ndarray, channels: tuple[int, ...]):
+        self.lin, self.hold, self.channels = lin, np.asarray(hold), list(channels)
+        self.X_hold = np.array([np.asarray(X, dtype=float)[self.hold] for X in X_holds])      # (H, 8)
         w = lin.params.to_commands
         self.trim = np.array([w(lin.trim(np.asarray(X, dtype=float))) for X in X_holds])      # (H, 4)
 
@@ -67,13 +68,13 @@ class StackedTails:
         if not len(s):
             return tail, growth
         trim = self.trim[hold[s]]
-        parts = [X_end[s][:, _HOLD] - self.X_hold[hold[s]], lin.params.to_commands(w_end[s]) - trim]
+        parts = [X_end[s][:, self.hold] - self.X_hold[hold[s]], lin.params.to_commands(w_end[s]) - trim]
         if lin.n_hist:
             assert history_end is not None
             parts.append((np.asarray(history_end, dtype=float)[s] - trim[:, :, None]).reshape(len(s), -1))
         ds = np.concatenate(parts, axis=1)                                                  # (S, n)
         ds[:, 4] = S.wrap_angle(ds[:, 4])
         G = gramians(A[s], ds[:, :, None] * ds[:, None, :])
-        idx = list(_HOLD_CHANNELS)
+        idx = self.channels
         tail[s] = (G[:, idx, idx] - 0.5 * ds[:, idx] ** 2) * lin.dt
         return tail, growth
