@@ -32,6 +32,12 @@ public ``compute`` path: the wrench only; simulate mixes and calls :func:`observ
 :func:`control_step` (the fast path: the law, the same mixer function, Omega_r in one compiled call). Both
 give the same numbers bit for bit. A body-wrench vehicle's fast path is :func:`control_step_box` (the same
 law, the mixer's per-actuator variant; wlim is then (2, 4), each actuator's ctrlrange).
+
+:func:`control_step`, :func:`control_law`, :func:`_channel` and :func:`observe_speeds` are inlined into their
+compiled callers (numba's IR inlining: the same operations in the same order, so the same numbers): a call of
+one of them passes each array argument as a struct on the stack with its reference count, which in the batch's
+hook (mjquad.sim.cloop_batch) cost about as much as the law itself (thread CPU of one vehicle's control step
+~1030 -> ~570 ns, measured).
     Phi (2, 2), Gam (2,) command filter;  table, grid: fuzzy lookup table;  sched (8,) [E0..E3, D0..D3]
     cs (N, CS_SIZE) controller state (see CS_*);  out (N, OUT_SIZE) results (see OUT_*)
 """
@@ -110,7 +116,7 @@ def _schedule(cs, col, first, table, e, ed, E, D, error_mode, dt, tau):
     return mu, smooth_rate(mu, raw, tau)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def observe_speeds(cs, om, pv):
     """Omega_r (E29) for the next sample from the rotor speeds om (N, 4) rad/s that were applied."""
     for n in range(om.shape[0]):
@@ -124,7 +130,7 @@ def observe_saturation(cs, sat):
         cs[n, CS_SAT] = 1.0 if sat[n] else 0.0
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def control_step(X, ref, gains, pv, Ainv, A, wlim, priority, cfg, Phi, Gam, table, sched, cs, out):
     """The fast path: control_law, then mixing (the mixer's mix_row with the given allocation, reading and
     writing the columns of out) and Omega_r."""
@@ -152,7 +158,7 @@ def control_step_box(X, ref, gains, pv, Ainv, A, lim, priority, cfg, Phi, Gam, t
     observe_speeds(cs, om, pv)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def _channel(cs_n, col, first, fuzzy, compensate, table, e, ed, rdd, g_a, g_b, E, D, error_mode, dt, tau, form,
              c, ki, limit, band):
     """(v, ka, kb, V) of one channel: its multiplier (fuzzy) or 1, the gains it scales, the law, and the
@@ -167,7 +173,7 @@ def _channel(cs_n, col, first, fuzzy, compensate, table, e, ed, rdd, g_a, g_b, E
     return v, ka, kb, V
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, inline="always")
 def control_law(X, ref, gains, pv, cfg, Phi, Gam, table, sched, cs, out):
     """The laws for N vehicles: writes OUT_U (the body wrench), OUT_GAINS, OUT_V and OUT_REF of out."""
     form = int(cfg[0])
