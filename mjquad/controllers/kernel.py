@@ -48,7 +48,8 @@ import numpy as np
 
 from mjquad.controllers.position import attitude_command
 from mjquad.controllers.schedule import channel_inputs, lut_eval, smooth, smooth_rate, y_to_mu
-from mjquad.vehicle.mixer import mix_row, mix_row_box
+from mjquad.vehicle.mixer import mix_row as _mix_row_call
+from mjquad.vehicle.mixer import mix_row_box
 
 # controller state columns
 CS_PHI_F, CS_DPHI_F, CS_TH_F, CS_DTH_F, CS_OMEGA_R = 0, 1, 2, 3, 4
@@ -69,6 +70,16 @@ OUT_REF = 25         # 25..30 the attitude reference used for phi and theta (val
 OUT_SIZE = 31
 
 _TWO_PI = 2.0 * np.pi
+
+
+def inlined(fn):
+    """The compiled function ``fn`` (a numba dispatcher of another module) compiled again from its own Python
+    source to be inlined into its compiled callers (see the module doc: the same operations in the same order,
+    no call boundary); only compiled callers use it."""
+    return numba.njit(inline="always")(fn.py_func)
+
+
+mix_row = inlined(_mix_row_call)
 
 
 @numba.njit(cache=True)

@@ -15,9 +15,13 @@ from numba.extending import intrinsic
 from numba.np.numpy_support import carray
 
 from mjquad.controllers import kernel as K
-from mjquad.plant.mujoco import _prepare
-from mjquad.sim.failure import _check, _check_command
-from mjquad.vehicle.state import _from_mujoco
+from mjquad.plant import mujoco as _plant
+from mjquad.sim import failure as _failure
+from mjquad.vehicle import state as _state
+
+# the per-step path's functions, inlined into the hook's body (mjquad.controllers.kernel.inlined)
+_prepare, _from_mujoco = K.inlined(_plant._prepare), K.inlined(_state._from_mujoco)
+_check, _check_command = K.inlined(_failure._check), K.inlined(_failure._check_command)
 
 # --- the context: one int64 array; slots below, then (address, 3 dims) per array --------------------------
 ACTIVE, DATA, STATUS, KSTEP, SUB, NSUB, ABORT_K, NV_, ROWS, EVERY, SCRATCH, C0 = range(12)
