@@ -9,6 +9,9 @@ simulation). At each physics step the hook writes the addresses of the arrays of
 qvel, act, ctrl, qacc_warmstart, xfrc_applied, cvel, cdof) into that simulation's context and runs the one
 flight step of the single C-side loop (:func:`mjquad.sim.cloop_kernel.flight_step`) on it: the same compiled
 code on the same numbers, so a simulation flies the flight ``simulate`` flies on a one-vehicle MujocoPlant.
+That step is one compiled function: the control step and the per-step path's functions it calls are inlined
+into it (:func:`mjquad.controllers.kernel.inlined`). numba's cache of this body is invalidated only by a change
+of this file, not of the functions inlined into it: after changing those, clear the caches (``make clean``).
 
 The array pointers are read from the mjData struct at byte offsets found once per process and model layout
 (:func:`struct_offsets`): the struct memory of two probe mjData of the model is scanned for the known array
