@@ -30,9 +30,9 @@ def batch_bench(*, sizes: tuple = (16, 256, 4096), floor_n: int = 256, duration:
     """The figures of the module doc; ``sizes`` (N) for the scaling ratio (the smallest and the largest; the
     others are timed once a round for ``us_per_vehicle_step_<N>``), ``floor_n`` vehicles for the floor and the
     thread efficiency, flights of ``duration`` s; ``pairs`` rounds, everything compiled and warmed up first.
-    A flight or bare run of fewer vehicles than a sixteenth of the largest size is the best of as many
+    A flight or bare run of fewer vehicles than a sixteenth of the largest size is timed as the sum of as many
     repeats as bring it to that work (at most 16), so that both sides of a ratio are timed over comparable
-    spans."""
+    spans (a best of many short runs would pick quiet moments a long run cannot)."""
     import mujoco.batch
     import numpy as np
 
@@ -53,14 +53,15 @@ def batch_bench(*, sizes: tuple = (16, 256, 4096), floor_n: int = 256, duration:
         return int(min(16, max(1, round(hi_n / (16 * n)))))
 
     def flight(n: int, nthread: int) -> tuple[float, float]:
-        """(the flight's wall, the whole call's wall), s: the best of repeats(n)."""
-        best = (np.inf, np.inf)
+        """(the flight's wall, the whole call's wall), s, per flight: the mean of repeats(n) flights."""
+        wall = call = 0.0
         for _ in range(repeats(n)):
             t0 = time.perf_counter()
             logs = simulate_many(plant, BacksteppingController(plant.params), sc, n=n, duration=duration,
                                  threads=nthread, log_every=10, path="batch")
-            best = min(best, (logs[0].wall_time_s, time.perf_counter() - t0))
-        return best
+            call += time.perf_counter() - t0
+            wall += logs[0].wall_time_s
+        return wall / repeats(n), call / repeats(n)
 
     bm = batch_model(plant)
     if isinstance(bm, str):
@@ -68,19 +69,19 @@ def batch_bench(*, sizes: tuple = (16, 256, 4096), floor_n: int = 256, duration:
     batches: dict = {}
 
     def bare(n: int, nthread: int) -> float:
-        """A bare Batch.step of the flight's steps from the helix's start, s: the best of repeats(n)."""
+        """A bare Batch.step of the flight's steps from the helix's start, s: the mean of repeats(n)."""
         if (n, nthread) not in batches:
             b = mujoco.batch.Batch(bm, n, nthread=nthread)
             initial_rows(b, plant, np.tile(sc.initial_state, (n, 1)))
             batches[n, nthread] = (b, b.state.copy())
         b, start = batches[n, nthread]
-        best = np.inf
+        total = 0.0
         for _ in range(repeats(n)):
             b.state[:] = start
             t0 = time.perf_counter()
             b.step(nstep=steps)
-            best = min(best, time.perf_counter() - t0)
-        return best
+            total += time.perf_counter() - t0
+        return total / repeats(n)
 
     flight(8, threads)                                    # compile and warm up
     bare(8, threads)
