@@ -21,6 +21,8 @@ def test_the_batch_guides_figures_are_the_stored_run():
     rows = _rows()
     pairs = {"batch.scaling_ratio": (stored["scaling_ratio"], 3), "batch.thread_efficiency": (stored["thread_efficiency"], 3),
              "batch.floor_ratio": (stored["floor_ratio"], 3), "batch.call_floor_ratio": (stored["call_floor_ratio"], 3),
+             "batch.bare_scaling_ratio": (stored["bare_scaling_ratio"], 3),
+             "batch.bare_thread_efficiency": (stored["bare_thread_efficiency"], 3),
              "closed-loop vehicle-steps": (stored["vehicle_steps_per_s_per_core"], 0),
              "bare `Batch.step` vehicle-steps": (stored["bare_vehicle_steps_per_s_per_core"], 0)}
     assert set(pairs) <= set(rows), f"the guide's table lacks {set(pairs) - set(rows)}"
@@ -80,3 +82,33 @@ def test_the_later_quiet_runs_are_quoted_as_stored():
     for key in ("bare_vehicle_steps_per_s_per_core", "vehicle_steps_per_s_per_core"):
         assert f"{round(b[key]):,}".replace(",", " ") in text, key
     assert b["scaling_ratio"] > 1.1 and b["thread_efficiency"] < 0.85 and b["floor_ratio"] > 1.25  # "not met"
+
+
+def test_the_fe18e6a_quiet_runs_env_and_ga_figures_are_quoted_as_stored():
+    """The environments and performance guides quote the quiet run at fe18e6a (quiet_fe18e6a.json) as stored,
+    and say "met" where its medians meet the issue's targets."""
+    d = json.loads((ROOT / "docs/results/bench/quiet_fe18e6a.json").read_text())
+    e, g = d["env"], d["ga"]
+    env_text = " ".join((ROOT / "docs/guide/environments.md").read_text().split())
+    lo, hi = e["vector_floor_ratio_range"]
+    for quote in (f"**{e['vector_floor_ratio']:.3f}** at 1024 vehicles", f"({lo:.3f} to {hi:.3f}), **met**",
+                  f"{e['floor_us_per_vehicle_step']:.2f} µs", f"{e['floor_bare_us_per_vehicle_step']:.2f} µs",
+                  f"{e['vector_rtf']:.1f}× real", f"{e['vector_composed_rtf']:.1f}× on the composed",
+                  f"`env.vector_batch_speedup` {e['vector_batch_speedup']:.3f}"):
+        assert quote in env_text, quote
+    assert e["vector_floor_ratio"] <= 1.3 and e["floor_n"] == 1024 and e["floor_pairs"] == 5
+    perf = " ".join((ROOT / "docs/guide/performance.md").read_text().split())
+    for quote in (f"**{g['floor_ratio']:.3f}** on the quiet machine at fe18e6a",
+                  f"its flights alone {g['flights_floor_ratio']:.3f}", f"default GA run {g['default_run_s']:.2f} s",
+                  f"`ga.floor_ratio` {g['floor_ratio']:.3f} in that run", f"**{e['vector_floor_ratio']:.3f}** quiet at fe18e6a"):
+        assert quote in perf, quote
+    assert g["floor_ratio"] <= 1.2 and g["path"] == "batch"
+
+
+def test_the_tuners_quiet_wall_times_are_quoted_as_stored():
+    """The robustness guide's quiet-machine wall times are tune_walls_ac27ef2.json's (each output's meta)."""
+    d = json.loads((ROOT / "docs/results/bench/tune_walls_ac27ef2.json").read_text())
+    text = " ".join((ROOT / "docs/guide/robustness.md").read_text().split())
+    assert f"{d['robust_ga_wall_s']} s on the batch at commit ac27ef2" in text
+    assert f"the default GA took {d['default_ga_wall_s']} s" in text
+    assert all(d["reproduces"].values())
