@@ -112,3 +112,10 @@ def test_the_tuners_quiet_wall_times_are_quoted_as_stored():
     assert f"{d['robust_ga_wall_s']} s on the batch at commit ac27ef2" in text
     assert f"the default GA took {d['default_ga_wall_s']} s" in text
     assert all(d["reproduces"].values())
+
+
+def test_the_monte_carlos_quiet_run_is_quoted_as_stored():
+    d = json.loads((ROOT / "docs/results/bench/mc4096_db59fd7.json").read_text())
+    text = " ".join((ROOT / "docs/guide/batch.md").read_text().split())
+    assert (f"{d['ok']} of {d['n']} ok, `simulate_many` {d['simulate_many_s']} s, the whole script "
+            f"{d['script_s']} s and {d['max_rss_mb']} MB") in text
