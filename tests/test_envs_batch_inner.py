@@ -65,10 +65,12 @@ def _fly(n: int, threads: int, action: str, randomize: str | None, c_side: bool,
     return out, seen
 
 
-def _rows(f: Fleet) -> np.ndarray:
-    """A copy of every simulation's state row."""
+def _rows(f: Fleet) -> tuple[np.ndarray, np.ndarray]:
+    """A copy of every simulation's state row but its userdata, and the userdata less the batch's own tag (each
+    batch has its own: mjquad.plant.batch.tag_rows), which is each simulation's index + 1."""
     assert isinstance(f.plant, BatchPlant)
-    return f.plant.batch.state.copy()
+    p = f.plant
+    return p.batch.state[:, p._cols].copy(), p.userdata - p.tag
 
 
 def _equal(a: Any, b: Any) -> bool:
@@ -182,7 +184,7 @@ def test_the_batch_step_is_given_up_where_the_hook_cannot_hold():
     ref.advance()
     fl.advance()
     ref.advance()
-    assert np.array_equal(_rows(fl), _rows(ref))
+    assert all(np.array_equal(x, y) for x, y in zip(_rows(fl), _rows(ref)))
     assert np.array_equal(fl.action_map.psi_d, ref.action_map.psi_d)
 
     class Mine(type(fl.action_map)):
@@ -192,3 +194,70 @@ def test_the_batch_step_is_given_up_where_the_hook_cannot_hold():
     assert "Mine" in (inner_batch.unsupported(g) or "")
     v = envs.VectorEnv("hover", num_envs=2, seed=0, observation="estimate")
     assert v.fleet.inner_loop is None and "sensing" in (v.fleet.inner_why or "")
+
+
+def test_the_hook_takes_no_mjdata_but_its_own_batchs():
+    """While a fleet's batch hook is active, an mjData of the same model whose userdata names one of its
+    simulations' indices (a user's own, or another batch's: each batch carries its own tag) is left alone: its
+    ctrl stays 0 and the hook's table keeps no trace of it."""
+    import mujoco
+
+    from mjquad.sim import cloop
+    from mjquad.sim.cloop_kernel import ACTIVE, DATA
+    v = envs.VectorEnv("hover", num_envs=3, seed=0, threads=2)
+    f = v.fleet
+    loop = f.inner_loop
+    v.reset(seed=0)
+    v.step(np.tile(f.hover_action(), (3, 1)))
+    other = envs.VectorEnv("hover", num_envs=3, seed=0, threads=1).fleet.plant     # another batch, its own tag
+    assert isinstance(loop, BatchInnerLoop) and loop.hook is not None
+    assert isinstance(f.plant, BatchPlant) and isinstance(other, BatchPlant) and other.tag != f.plant.tag
+    model = f.plant.batch.model
+    for ud in (1.0, 2.0, 3.0, other.tag + 2.0, f.plant.tag - 1.0):
+        d = mujoco.MjData(model)
+        d.userdata[0] = ud
+        with cloop.holding(loop.hook, loop._fill) as held:
+            assert held
+            loop.hook.ci[ACTIVE] = 1
+            mujoco.mj_forward(model, d)
+            loop.hook.ci[ACTIVE] = 0
+        assert np.all(d.ctrl == 0.0), ud
+        table = loop._table
+        assert table is not None and d._address not in table[:, DATA], ud
+
+
+def test_a_python_loop_fleet_beside_a_c_side_one_in_another_thread_flies_as_alone():
+    """Two fleets of the same vehicle in two threads, one on the batch's C-side inner loop and one on the Python
+    loop: the Python-loop fleet's state rows are those it flies alone, bit for bit (its simulations' userdata
+    name indices the other's hook would otherwise take)."""
+    import threading
+
+    def make(c_side: bool):
+        v = envs.VectorEnv("hover", num_envs=16, seed=0, threads=1)
+        if not c_side:
+            v.fleet.inner_loop = None
+        v.reset(seed=0)
+        return v
+
+    def fly(v, steps: int, out: list):
+        A = np.tile(v.fleet.hover_action(), (v.num_envs, 1))
+        rng = np.random.default_rng(1)
+        for _ in range(steps):
+            out.append(v.fleet.plant.batch.state.copy())
+            v.step(A + 0.1 * rng.standard_normal(A.shape))
+    alone: list = []
+    fly(make(False), 40, alone)
+    a, b = make(True), make(False)
+    out_a: list = []
+    out_b: list = []
+    threads = [threading.Thread(target=fly, args=(a, 400, out_a)), threading.Thread(target=fly, args=(b, 40, out_b))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    plant = b.fleet.plant
+    assert isinstance(plant, BatchPlant)
+    cols = plant._cols                               # the userdata (each batch's own tag) aside
+    assert len(out_b) == len(alone) == 40
+    for k, (x, y) in enumerate(zip(alone, out_b)):
+        np.testing.assert_array_equal(x[:, cols], y[:, cols], err_msg=f"agent step {k}")

@@ -119,3 +119,19 @@ def test_the_monte_carlos_quiet_run_is_quoted_as_stored():
     text = " ".join((ROOT / "docs/guide/batch.md").read_text().split())
     assert (f"{d['ok']} of {d['n']} ok, `simulate_many` {d['simulate_many_s']} s, the whole script "
             f"{d['script_s']} s and {d['max_rss_mb']} MB") in text
+
+
+def test_the_helpers_measurements_are_quoted_as_stored():
+    """The guides' figures from this round's helper measurements are helper_measurements_s15.json's."""
+    d = json.loads((ROOT / "docs/results/bench/helper_measurements_s15.json").read_text())
+    h, g, e = d["hookfloor"], d["gapython"], d["envinner"]
+    batch = " ".join((ROOT / "docs/guide/batch.md").read_text().split())
+    assert (f"from about {h['our_compiled_code_us_per_vehicle_step']['before']:.2f} to about "
+            f"{h['our_compiled_code_us_per_vehicle_step']['after']:.2f} µs per vehicle-step") in batch
+    assert f"is about {round(100 * h['mujoco_timer_share_of_bare_floor'])} % in both" in batch
+    perf = " ".join((ROOT / "docs/guide/performance.md").read_text().split())
+    assert f"about {g['python_outside_step_ms_median']['before']} ms before, {g['python_outside_step_ms_median']['after']} ms after" in perf
+    env = " ".join((ROOT / "docs/guide/environments.md").read_text().split())
+    w, c = e["vector_floor_ratio_wall_median"], e["vector_floor_ratio_cpu_median"]
+    assert f"median **{w['c_side']:.2f}**" in env and f"against **{w['python_loop']:.2f}**" in env
+    assert f"in the process's CPU time (best of 5) {c['c_side']:.2f}" in env and f"against {c['python_loop']:.2f}" in env

@@ -138,7 +138,7 @@ class BatchInnerLoop(_inner.InnerLoop):
         t[:, SUB] = 0
         t[:, _inner.J] = 0
         t[:, CALLS] = 0
-        _cb.fill(hook, t, self._offsets)
+        _cb.fill(hook, t, self._offsets, self.fleet.plant.tag)
 
     def run(self) -> bool:
         """Fly the fleet's agent step (False: it was not flown, the caller flies it with the Python loop)."""
@@ -173,8 +173,4 @@ class BatchInnerLoop(_inner.InnerLoop):
             return False
         return True
 
-
-def prepare(fleet) -> BatchInnerLoop | None:
-    """The batch fleet's C-side inner loop, or None when it cannot have one (:func:`unsupported`)."""
-    return None if unsupported(fleet) is not None else BatchInnerLoop(fleet)
 

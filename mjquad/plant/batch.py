@@ -1,7 +1,7 @@
 """Many one-vehicle simulations of a MujocoPlant's model on MuJoCo's batch engine (``mujoco.batch.Batch``).
 
 The batch's model is the plant's model compiled again with ``nuserdata`` = 1 (each simulation's index travels
-in its state row, :mod:`mjquad.sim.cloop_batch`), checked field by field against the plant's: every array of
+in its state row, tagged with its batch's tag, :func:`tag_rows`, :mod:`mjquad.sim.cloop_batch`), checked field by field against the plant's: every array of
 the two models and every option are equal, so a simulation steps exactly as the plant's own mjData would.
 Per-simulation physical parameters (a :class:`~mjquad.plant.perturbations.Perturbation` each: mass, inertia,
 rotor thrust and drag, motor lag) are MuJoCo's per-simulation model fields: the fields the perturbation scales,
@@ -12,6 +12,7 @@ simulation is the plant's state after ``plant.reset(X)``.
 from __future__ import annotations
 
 import copy
+import itertools
 
 import mujoco
 import mujoco.batch
@@ -21,6 +22,25 @@ from mjquad.plant.mujoco import MujocoPlant
 from mjquad.plant.perturbations import Perturbation
 from mjquad.sensors.mjcf import strip
 from mjquad.vehicle.params import find_vehicle
+
+#: A simulation's userdata[0] is its batch's tag + its index + 1: tags are multiples of TAG_SPAN, each batch's
+#: its own in this process (a counter), so the hook of one batch never takes a simulation of another batch, of
+#: another tag, or an mjData whose userdata is anything else for one of its own (tested). At most TAG_SPAN - 1
+#: simulations a batch.
+TAG_SPAN = 1 << 21
+_TAGS = itertools.count(1)        # < 2**32 tags: tag + index stays an exact integer in a float64
+
+
+def tag_rows(batch: mujoco.batch.Batch) -> int:
+    """A new tag for ``batch`` (a multiple of TAG_SPAN, unique in this process) with each simulation i's
+    userdata[0] set to tag + i + 1; returns the tag (the hook's context holds it,
+    :func:`mjquad.sim.cloop_batch.fill`)."""
+    if batch.nsim >= TAG_SPAN:
+        raise ValueError(f"a batch holds at most {TAG_SPAN - 1} simulations, got {batch.nsim}")
+    tag = next(_TAGS) * TAG_SPAN
+    batch.bind("userdata")[:, 0] = tag + np.arange(1, batch.nsim + 1)
+    return tag
+
 
 #: The state fields of a row the plant's reset writes (the batch's userdata is the simulation's index).
 _STATE = ("time", "qpos", "qvel", "act", "qacc_warmstart", "ctrl", "qfrc_applied", "xfrc_applied", "mocap_pos",
@@ -89,9 +109,10 @@ def set_params(batch: mujoco.batch.Batch, plant: MujocoPlant, params: list[Pertu
         batch.set_const(const)
 
 
-def initial_rows(batch: mujoco.batch.Batch, plant: MujocoPlant, states: np.ndarray) -> None:
+def initial_rows(batch: mujoco.batch.Batch, plant: MujocoPlant, states: np.ndarray) -> int:
     """Each simulation i's state row: the plant's state after ``plant.reset(states[i])`` (states (n, 12));
-    its userdata[0] = i + 1 (0 marks an mjData MuJoCo reset: :mod:`mjquad.sim.cloop_batch`). The plant is left reset to the last state."""
+    its userdata[0] = a new tag + i + 1 (:func:`tag_rows`; 0 marks an mjData MuJoCo reset:
+    :mod:`mjquad.sim.cloop_batch`); returns the tag. The plant is left reset to the last state."""
     d = plant.data
     fields = [f for f in _STATE + ("history",) if hasattr(d, f)]
     bound = {f: batch.bind(f) for f in fields if f == "time" or getattr(d, f).size}
@@ -103,4 +124,4 @@ def initial_rows(batch: mujoco.batch.Batch, plant: MujocoPlant, states: np.ndarr
             done[key] = {f: np.array(getattr(d, f), dtype=float) for f in bound}
         for f, rows in bound.items():
             rows[i] = done[key][f]
-    batch.bind("userdata")[:, 0] = np.arange(1, batch.nsim + 1)
+    return tag_rows(batch)

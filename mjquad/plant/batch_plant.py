@@ -10,7 +10,7 @@ simulation's controls and rotor hinge speeds as ``MujocoPlant.step`` sets its ow
 per physics step (one for the whole hold without motor lag): the Python path. An environment's fleet flies a
 whole agent step in one ``Batch.step`` instead, its inner loop compiled inside it (:mod:`mjquad.envs.inner_batch`):
 for that the batch runs :func:`mjquad.plant.batch.batch_model` (the plant's model with ``nuserdata`` = 1,
-equal to it field by field; each simulation's userdata[0] is its index + 1, written back after every hold
+equal to it field by field; each simulation's userdata[0] is the batch's tag + its index + 1, written back after every hold
 since MuJoCo's reset of a bad state clears it), else the plant's own model (``no_userdata`` says why).
 Per-vehicle physical parameters
 (:class:`~mjquad.plant.perturbations.Perturbation`) are the batch's per-simulation model fields and
@@ -24,7 +24,7 @@ import mujoco
 import mujoco.batch
 import numpy as np
 
-from mjquad.plant.batch import batch_model, set_params
+from mjquad.plant.batch import batch_model, set_params, tag_rows
 from mjquad.plant.mujoco import MujocoPlant, _prepare
 from mjquad.plant.perturbations import Perturbation
 from mjquad.vehicle import state as S
@@ -78,10 +78,11 @@ class BatchPlant:
             raise ValueError(f"the batch's state rows hold {b.nstate} numbers, mjSTATE_INTEGRATION {self._row.size}")
         mujoco.mj_getState(base.model, base.data, self._row, _SPEC)
         b.state[:, self._cols] = self._row  # every vehicle as the plant is after its construction
-        #: (N,) each simulation's userdata[0]: its index + 1 (a view; MuJoCo's reset of a bad state clears it)
+        #: (N,) each simulation's userdata[0]: the batch's tag + its index + 1 (a view; MuJoCo's reset of a bad
+        #: state clears it); tag: this batch's (mjquad.plant.batch.tag_rows, 0 without userdata)
         self.userdata = b.bind("userdata")[:, 0] if nud else np.zeros(0)
-        self._index = np.arange(1, self.n_vehicles + 1, dtype=float) if nud else np.zeros(0)
-        self.userdata[...] = self._index
+        self.tag = tag_rows(b) if nud else 0
+        self._index = self.userdata.copy()
         d = base.data
         q0 = (base._qpos.ctypes.data - d.qpos.ctypes.data) // 8
         v0 = (base._qvel.ctypes.data - d.qvel.ctypes.data) // 8

@@ -3,7 +3,8 @@
 ``mujoco.batch.Batch`` steps many simulations of one model on a thread pool; by default one mjData per thread
 serves many simulations (each simulation is its state row, loaded into that mjData for a call and saved back),
 so the hook can recognise a simulation neither by its mjData's address nor by its arrays'. It recognises it by
-``d->userdata[0]``, part of the state row (the batch's model is compiled with ``nuserdata`` = 1): one more than
+``d->userdata[0]``, part of the state row (the batch's model is compiled with ``nuserdata`` = 1): the batch's
+tag (:func:`mjquad.plant.batch.tag_rows`, unique in the process, in the context's header) plus one more than
 the simulation's index into a table of one-vehicle contexts of :mod:`mjquad.sim.cloop` (one row of CI_SIZE int64 per
 simulation). At each physics step the hook writes the addresses of the arrays of the mjData it was given (qpos,
 qvel, act, ctrl, qacc_warmstart, xfrc_applied, cvel, cdof) into that simulation's context and runs the one
@@ -50,8 +51,8 @@ FIELDS = ("qpos", "qvel", "act", "ctrl", "qacc_warmstart", "xfrc_applied", "cvel
 _SLOTS = (A_QPOS, A_QVEL, A_ACT, A_CTRL, A_WARM, A_XFRC, A_CVEL, A_CDOF)
 
 # --- the batch hook's own context: a header, then the byte offsets of FIELDS in the mjData struct -------
-B_TABLE, B_NSIM = 1, 2            # slot 0 is ACTIVE (cloop's rule for every layout)
-B_OFF = 3
+B_TABLE, B_NSIM, B_TAG = 1, 2, 3  # slot 0 is ACTIVE (cloop's rule for every layout); B_TAG: the batch's tag
+B_OFF = 4
 B_SIZE = B_OFF + len(FIELDS)
 
 #: How far into an mjData struct the offsets are looked for, bytes (MuJoCo 4.0.1: the pointers lie at
@@ -75,7 +76,9 @@ def locate(ctx, base, size):
     if bt[ACTIVE] == 0:
         return 0
     ud = carray(_as_ptr(_word(base + bt[B_OFF + 8])), (1,), np.float64)
-    s = int(ud[0]) - 1            # 0: no simulation of ours (MuJoCo's reset of a bad state clears userdata)
+    # userdata[0] = the batch's tag + index + 1 (mjquad.plant.batch.tag_rows): another batch's simulation, an
+    # mjData of anyone else's, or one MuJoCo reset (userdata cleared) falls outside [0, nsim)
+    s = int(ud[0]) - bt[B_TAG] - 1
     if s < 0 or s >= bt[B_NSIM]:
         return 0
     row = bt[B_TABLE] + s * (size * 8)
@@ -169,11 +172,13 @@ def contexts(n: int, size: int, names, per: dict, shared: dict) -> np.ndarray:
     return table
 
 
-def fill(hook: cloop._Hook, table: np.ndarray, offsets: np.ndarray) -> None:
-    """The batch hook's context for ``table`` ((nsim, size) int64, C-contiguous, kept alive by the caller);
-    ACTIVE stays 0 (the caller sets it around each call of the batch)."""
+def fill(hook: cloop._Hook, table: np.ndarray, offsets: np.ndarray, tag: int) -> None:
+    """The batch hook's context for ``table`` ((nsim, size) int64, C-contiguous, kept alive by the caller) of the
+    batch whose simulations carry ``tag`` (:func:`mjquad.plant.batch.tag_rows`); ACTIVE stays 0 (the caller sets
+    it around each call of the batch)."""
     bt = hook.ci
     bt[:] = 0
     bt[B_TABLE] = table.ctypes.data
     bt[B_NSIM] = table.shape[0]
+    bt[B_TAG] = tag
     bt[B_OFF:B_OFF + len(FIELDS)] = offsets

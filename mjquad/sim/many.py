@@ -328,7 +328,7 @@ class _BatchFlight:
         n, T = batch.nsim, len(t)
         self.batch, self.plant, self.controller, self.mixer, self.limits = batch, plant, controller, mixer, limits
         self.t, self.dt_c, self.n_sub, self.every, self.n, self.T = t, dt_c, n_sub, every, n, T
-        initial_rows(batch, plant, states)        # params: set by _batch_for
+        self.tag = initial_rows(batch, plant, states)        # params: set by _batch_for
         T_log = -(-T // every)
         self.rows, self.scratch = T_log + 1, T_log
         rows = self.rows
@@ -414,7 +414,7 @@ class _BatchFlight:
         t0 = _time.perf_counter()
         k, chunk = 0, _cloop.CHUNK_FIRST_SINGLE
         with contextlib.ExitStack() as stack:
-            if not stack.enter_context(_cloop.holding(hook, lambda: _cb.fill(hook, ci, offsets))):
+            if not stack.enter_context(_cloop.holding(hook, lambda: _cb.fill(hook, ci, offsets, self.tag))):
                 return [alone(i, _cloop.BUSY) for i in range(self.n)]   # taken since _batch_for looked
             while k < T - 1 and alive.any():
                 k1 = min(T - 1, k + chunk)
