@@ -135,3 +135,17 @@ def test_the_helpers_measurements_are_quoted_as_stored():
     w, c = e["vector_floor_ratio_wall_median"], e["vector_floor_ratio_cpu_median"]
     assert f"median **{w['c_side']:.2f}**" in env and f"against **{w['python_loop']:.2f}**" in env
     assert f"in the process's CPU time (best of 5) {c['c_side']:.2f}" in env and f"against {c['python_loop']:.2f}" in env
+
+
+def test_the_bdb10b4_quiet_run_is_quoted_as_stored():
+    """The batch guide's third quiet run (quiet_bdb10b4.json), misses included, as stored."""
+    d = json.loads((ROOT / "docs/results/bench/quiet_bdb10b4.json").read_text())
+    b, e, g = d["batch"], d["env"], d["ga"]
+    text = " ".join((ROOT / "docs/guide/batch.md").read_text().split())
+    for quote in (f"scaling ratio {b['scaling_ratio']:.3f}", f"floor ratio {b['floor_ratio']:.3f}",
+                  f"`env.vector_floor_ratio` {e['vector_floor_ratio']:.3f} met",
+                  f"thread efficiency {b['thread_efficiency']:.3f}", f"the bare engine's own {b['bare_thread_efficiency']:.3f}",
+                  f"`ga.floor_ratio` {g['floor_ratio']:.3f}", f"{g['population_eval_s'] / g['physics_floor_s']:.2f}) not met"):
+        assert quote in text, quote
+    assert b["thread_efficiency"] < 0.85 and g["floor_ratio"] > 1.2            # "not met"
+    assert b["scaling_ratio"] <= 1.1 and b["floor_ratio"] <= 1.25 and e["vector_floor_ratio"] <= 1.3
