@@ -55,6 +55,45 @@ def goals(summary: dict) -> dict:
     return out
 
 
+def rotation_lines(pooled: dict) -> list[str]:
+    """The report's section on where the rotation's error comes from (:mod:`mjquad.validation.rotation`)."""
+    rot = pooled.get("rotation")
+    if not rot:
+        return []
+    att = rot["attitude_rmse_rad"]
+    hz = pooled["horizons"]
+    lines = ["", "## Where the rotation's error comes from", "",
+             "The attitude error of the replay, linearised about Vicon's body rates (the first-order error of "
+             "integrating the model's motor moment open loop; `mjquad.validation.rotation`), beside what one "
+             "extra moment of each kind would have bought on the same windows. Hindsight columns use the whole "
+             "flight (or all the flights scored); the preceding-second column only the flight before each "
+             "window's start.", "",
+             "| horizon (s) | replay (MuJoCo) | linearised | constant rate | + the flight's constant moment "
+             "(hindsight) | + the moment of the preceding "
+             f"{rot['past_s']:g} s | + a constant and a moment linear in the body velocity (hindsight) |",
+             "|---|---|---|---|---|---|---|"]
+    for h in ("0.1", "0.25", "0.5"):
+        if h not in att:
+            continue
+        a = att[h]
+        lines.append(f"| {h} | {_f(hz[h]['attitude_rmse_rad'])} | {_f(a['model'])} | {_f(a['constant_rate'])} | "
+                     f"{_f(a['flight_moment'])} | {_f(a['past_moment'])} | {_f(a['velocity_moment'])} |")
+    sl, fm, D = rot["slow_moment_slope"], rot["flight_moment_rms_radps2"], rot["velocity_moment_radps2_per_mps"]
+    where = "above" if D[0][1] > 0 > D[1][0] else "below" if D[0][1] < 0 < D[1][0] else None
+    signs = f" (the signs of a drag force acting {where} the centre of mass)" if where else ""
+    lines += ["", f"Averaged over {rot['smooth_s']:g} s, the angular acceleration the flights show rises with the "
+              f"one the model's motors make by a slope of {sl[0]:.3f} about body x, {sl[1]:.3f} about y and "
+              f"{sl[2]:.3f} about z (the model says 1): the motors' slow moment is mostly cancelled by one the "
+              "model lacks, which the onboard controller balances in flight and the open-loop replay "
+              "integrates twice. Its constant part differs from flight to flight (RMS over the flights "
+              f"{fm[0]:.2f}, {fm[1]:.2f}, {fm[2]:.2f} rad/s² about x, y, z); its part linear in the body-frame "
+              f"velocity is {D[0][1]:.2f} rad/s² about x per m/s along y and {D[1][0]:.2f} about y per m/s "
+              f"along x{signs}. The MJCF mjquad flies "
+              "(four thrust actuators, MuJoCo's fluid forces) has no element for a moment linear in the "
+              "velocity, so the shipped model carries neither part."]
+    return lines
+
+
 def _held_out(summary: dict) -> str:
     """Whether the flights scored are held out: none of them one the model was identified from."""
     fitted = [f["name"] for f in summary["flights"] if f.get("training_flight")]
@@ -126,6 +165,7 @@ def markdown(summary: dict, meta: dict) -> str:
             lines.append(f"| better than the literature model at every horizon | "
                          f"{'all' if x['met'] else 'not at ' + ', '.join(x['not_better'])} | all | "
                          f"{'yes' if x['met'] else 'no'} |")
+    lines += rotation_lines(p)
     lines += ["", "## Against NanoBench's task 1", "", NANOBENCH_TEXT.format(
         z=acc["model_z"], z0=acc["baseline_zero_acceleration_z"], a=acc["model"])]
     lines += ["", "## Per flight", "", "| flight | controller | windows | position 0.5 s: model / c.v. (m) | "

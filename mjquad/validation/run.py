@@ -16,7 +16,8 @@ import numpy as np
 from mjquad.flightdata import Flight
 from mjquad.identification.problem import window_starts
 from mjquad.identification.replay import Replayer, interp, interp_quat
-from mjquad.validation import metrics
+from mjquad.validation import metrics, rotation
+from mjquad.validation.rotation import FlightRotation
 
 HORIZONS = (0.1, 0.25, 0.5, 1.0)
 QUANTITIES = (("position", "position_rmse_m"), ("velocity", "velocity_rmse_mps"),
@@ -44,6 +45,7 @@ class FlightResult:
     acc_vicon: np.ndarray | None = None
     skipped: str | None = None
     overlay: dict = field(default_factory=dict)
+    rotation: FlightRotation | None = None
 
 
 #: windows rolled out at a time (memory: about CHUNK x horizon / timestep x the physics state, per model)
@@ -97,6 +99,7 @@ def validate_flight(flight: Flight, models: dict[str, Replayer], *, every: float
             res.overlay[name] = np.concatenate(over)
         if translational:
             res.translational[name] = _joined(tparts)
+    res.rotation = rotation.flight_rotation(flight, next(iter(models.values())), t0, horizons)
     res.overlay["vicon"] = interp(t0 + overlay_horizon, flight.t, flight.pos)
     res.overlay["t"] = t0 + overlay_horizon
     rows = np.flatnonzero(flight.flying_mask)
@@ -154,7 +157,8 @@ def summarise(results: list[FlightResult], *, model: str = "model", baseline_mod
     trajectory, windows, ``horizons["0.25"]`` blocks, ``specific_force_r2``, ``acceleration_rmse_mps2``; a
     skipped flight says why) and ``pooled`` (the same blocks over all windows and rows)."""
     flights = []
-    for r in results:
+    rot_pooled, rot_per = rotation.summarise([None if r.skipped else r.rotation for r in results], horizons)
+    for r, rot in zip(results, rot_per):
         entry = {"file": r.file, "name": r.name, "controller": r.controller, "trajectory": r.trajectory,
                  "windows": int(len(r.t0))}
         if r.skipped:
@@ -164,6 +168,8 @@ def summarise(results: list[FlightResult], *, model: str = "model", baseline_mod
                                  for h in horizons}
             entry["specific_force_r2"], entry["acceleration_rmse_mps2"] = _sf_block(
                 r.sf_pred, r.sf_imu, r.sf_vicon, r.acc_pred, r.acc_vicon, model, baseline_model)
+            if rot is not None:
+                entry["rotation"] = rot
         flights.append(entry)
     used = [r for r in results if not r.skipped]
     pooled: dict = {"flights": len(used), "windows": int(sum(len(r.t0) for r in used))}
@@ -182,4 +188,6 @@ def summarise(results: list[FlightResult], *, model: str = "model", baseline_mod
         pooled["specific_force_r2"], pooled["acceleration_rmse_mps2"] = _sf_block(
             pred, cat(lambda r: r.sf_imu), cat(lambda r: r.sf_vicon), accp,
             cat(lambda r: r.acc_vicon), model, baseline_model)
+        if rot_pooled:
+            pooled["rotation"] = rot_pooled
     return {"flights": flights, "pooled": pooled}
