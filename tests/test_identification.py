@@ -126,6 +126,10 @@ def test_r2_rmse_and_the_specific_force_of_vicon():
     assert metrics.r2(y, y) == 1.0 and metrics.r2(np.full_like(y, y.mean()), y) == pytest.approx(0.0)
     assert metrics.r2(y + 0.1, y) == pytest.approx(1 - 0.01 / np.var(y))
     assert metrics.rmse(np.array([3.0, 4.0])) == pytest.approx(np.sqrt(12.5))
+    # the least-squares scale: exact for a scaled copy; sum(x y) / sum(x^2) by hand for [1, 2] against [2, 3]
+    assert metrics.scale(9.8 + y, 1.04 * (9.8 + y)) == pytest.approx(1.04, rel=1e-12)
+    assert metrics.scale(np.array([1.0, 2.0]), np.array([2.0, 3.0])) == pytest.approx(8.0 / 5.0)
+    assert metrics.spread([3.0, 1.0, 2.0]) == {"min": 1.0, "median": 2.0, "max": 3.0}
     f = _kinematic_flight()
     acc = metrics.vicon_acceleration(f.t, f.vel)
     np.testing.assert_allclose(acc[10:-10], np.tile([0.4, -0.3, 0.2], (len(acc) - 20, 1)), atol=1e-9)

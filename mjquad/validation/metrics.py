@@ -49,6 +49,20 @@ def r2(pred: np.ndarray, truth: np.ndarray) -> float:
     return float(1.0 - np.sum((truth - pred) ** 2) / ss_tot) if ss_tot > 0 else float("nan")
 
 
+def scale(pred, truth) -> float:
+    """The least-squares factor k of ``k pred`` against ``truth`` (n,): sum(pred truth) / sum(pred^2); NaN
+    for no prediction."""
+    pred, truth = np.asarray(pred, float), np.asarray(truth, float)
+    den = float(np.sum(pred * pred))
+    return float(np.sum(pred * truth) / den) if den > 0 else float("nan")
+
+
+def spread(values) -> dict:
+    """min, median and max of ``values`` (floats)."""
+    v = np.asarray(values, dtype=float)
+    return {"min": float(v.min()), "median": float(np.median(v)), "max": float(v.max())}
+
+
 def quat_exp(rotvec: np.ndarray) -> np.ndarray:
     """Unit quaternions [w, x, y, z] (..., 4) of rotation vectors (..., 3) rad."""
     angle = np.linalg.norm(rotvec, axis=-1, keepdims=True)

@@ -55,6 +55,15 @@ def goals(summary: dict) -> dict:
     return out
 
 
+def _scale_text(sf: dict) -> str:
+    k = sf.get("thrust_scale")
+    if not k:
+        return ""
+    return (f" Each flight's own least-squares scale of the predicted force against the IMU's (hindsight) is "
+            f"{k['min']:.3f} to {k['max']:.3f} (median {k['median']:.3f}); scaled by it, R² "
+            f"{sf['imu_flight_scaled']:.3f} against the IMU.")
+
+
 def rotation_lines(pooled: dict) -> list[str]:
     """The report's section on where the rotation's error comes from (:mod:`mjquad.validation.rotation`)."""
     rot = pooled.get("rotation")
@@ -142,7 +151,8 @@ def markdown(summary: dict, meta: dict) -> str:
     lit = sf.get("baseline_literature_model", {})
     lines += ["", f"Body-z specific force from PWM and voltage over {sf['rows']} flying rows: R² "
               f"{sf['imu']:.3f} against the IMU, {sf['vicon']:.3f} against Vicon (the IMU against Vicon: "
-              f"{sf['imu_vs_vicon']:.3f}); literature model {_f(lit.get('imu'), 3)} / {_f(lit.get('vicon'), 3)}.",
+              f"{sf['imu_vs_vicon']:.3f}); literature model {_f(lit.get('imu'), 3)} / {_f(lit.get('vicon'), 3)}."
+              + _scale_text(sf),
               "", f"One-step acceleration RMSE (m/s², 3-D, at the logged states, against Vicon's Savitzky-Golay "
               f"acceleration): model {acc['model']:.3f} (vertical {acc['model_z']:.3f}); zero acceleration "
               f"{acc['baseline_zero_acceleration']:.3f} (vertical {acc['baseline_zero_acceleration_z']:.3f}); "

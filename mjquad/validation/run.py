@@ -136,9 +136,13 @@ def _horizon_block(per: dict, trans: dict, h: float, model: str, baseline_model:
     return out
 
 
-def _sf_block(pred: dict, imu, vicon, acc_pred: dict, acc_vicon, model: str, baseline_model) -> tuple:
+def _sf_block(pred: dict, imu, vicon, acc_pred: dict, acc_vicon, model: str, baseline_model, scales=None,
+              scaled=None) -> tuple:
     sf = {"imu": metrics.r2(pred[model], imu), "vicon": metrics.r2(pred[model], vicon),
           "imu_vs_vicon": metrics.r2(imu, vicon), "rows": int(len(imu))}
+    if scales is not None and scaled is not None:      # each flight's own least-squares scale of the predicted force (hindsight)
+        sf["thrust_scale"] = scales
+        sf["imu_flight_scaled"] = metrics.r2(scaled, imu)
     acc = {"model": metrics.rmse(np.linalg.norm(acc_pred[model] - acc_vicon, axis=1)),
            "model_z": metrics.rmse(acc_pred[model][:, 2] - acc_vicon[:, 2]),
            "baseline_zero_acceleration": metrics.rmse(np.linalg.norm(acc_vicon, axis=1)),
@@ -166,8 +170,10 @@ def summarise(results: list[FlightResult], *, model: str = "model", baseline_mod
         else:
             entry["horizons"] = {f"{h:g}": _horizon_block(r.errors, r.translational, h, model, baseline_model)
                                  for h in horizons}
+            k = metrics.scale(r.sf_pred[model], r.sf_imu)
             entry["specific_force_r2"], entry["acceleration_rmse_mps2"] = _sf_block(
-                r.sf_pred, r.sf_imu, r.sf_vicon, r.acc_pred, r.acc_vicon, model, baseline_model)
+                r.sf_pred, r.sf_imu, r.sf_vicon, r.acc_pred, r.acc_vicon, model, baseline_model, k,
+                k * r.sf_pred[model])
             if rot is not None:
                 entry["rotation"] = rot
         flights.append(entry)
@@ -185,9 +191,11 @@ def summarise(results: list[FlightResult], *, model: str = "model", baseline_mod
         pooled["horizons"] = {f"{h:g}": _horizon_block(per, trans, h, model, baseline_model) for h in horizons}
         pred = {k: cat(lambda r: r.sf_pred[k]) for k in used[0].sf_pred}
         accp = {k: np.concatenate([r.acc_pred[k] for r in used]) for k in used[0].acc_pred}
+        ks = [metrics.scale(r.sf_pred[model], r.sf_imu) for r in used]
         pooled["specific_force_r2"], pooled["acceleration_rmse_mps2"] = _sf_block(
             pred, cat(lambda r: r.sf_imu), cat(lambda r: r.sf_vicon), accp,
-            cat(lambda r: r.acc_vicon), model, baseline_model)
+            cat(lambda r: r.acc_vicon), model, baseline_model, metrics.spread(ks),
+            np.concatenate([k * r.sf_pred[model] for k, r in zip(ks, used)]))
         if rot_pooled:
             pooled["rotation"] = rot_pooled
     return {"flights": flights, "pooled": pooled}
