@@ -51,7 +51,8 @@ def r2(pred: np.ndarray, truth: np.ndarray) -> float:
 
 def scale(pred, truth) -> float:
     """The least-squares factor k of ``k pred`` against ``truth`` (n,): sum(pred truth) / sum(pred^2); NaN
-    for no prediction."""
+    for no prediction. No intercept: a constant offset between the two (an accelerometer's bias the
+    prediction lacks) reads as part of k."""
     pred, truth = np.asarray(pred, float), np.asarray(truth, float)
     den = float(np.sum(pred * pred))
     return float(np.sum(pred * truth) / den) if den > 0 else float("nan")

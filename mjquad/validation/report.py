@@ -56,12 +56,17 @@ def goals(summary: dict) -> dict:
 
 
 def _scale_text(sf: dict) -> str:
-    k = sf.get("thrust_scale")
+    k = sf.get("thrust_scales")
     if not k:
         return ""
     return (f" Each flight's own least-squares scale of the predicted force against the IMU's (hindsight) is "
             f"{k['min']:.3f} to {k['max']:.3f} (median {k['median']:.3f}); scaled by it, R² "
             f"{sf['imu_flight_scaled']:.3f} against the IMU.")
+
+
+#: below this slow-moment slope (roll and pitch) the report says the motors' slow moment is mostly balanced
+#: by one the model lacks
+CANCELLED_SLOPE = 0.5
 
 
 def rotation_lines(pooled: dict) -> list[str]:
@@ -71,15 +76,17 @@ def rotation_lines(pooled: dict) -> list[str]:
         return []
     att = rot["attitude_rmse_rad"]
     hz = pooled["horizons"]
+    past = rot["past_s"]
     lines = ["", "## Where the rotation's error comes from", "",
              "The attitude error of the replay, linearised about Vicon's body rates (the first-order error of "
              "integrating the model's motor moment open loop; `mjquad.validation.rotation`), beside what one "
-             "extra moment of each kind would have bought on the same windows. Hindsight columns use the whole "
-             "flight (or all the flights scored); the preceding-second column only the flight before each "
-             "window's start.", "",
+             "extra constant angular acceleration of each kind would have bought on the same windows. The "
+             "hindsight columns use the whole flight (or all the flights scored); the causal column only the "
+             f"{past:g} s of the segment before each window's start (less at a segment's start, none with under "
+             "0.2 s behind it).", "",
              "| horizon (s) | replay (MuJoCo) | linearised | constant rate | + the flight's constant moment "
-             "(hindsight) | + the moment of the preceding "
-             f"{rot['past_s']:g} s | + a constant and a moment linear in the body velocity (hindsight) |",
+             f"(hindsight) | + the moment of the preceding {past:g} s (causal) | + a constant and a moment "
+             "linear in the body velocity (hindsight) |",
              "|---|---|---|---|---|---|---|"]
     for h in ("0.1", "0.25", "0.5"):
         if h not in att:
@@ -87,19 +94,27 @@ def rotation_lines(pooled: dict) -> list[str]:
         a = att[h]
         lines.append(f"| {h} | {_f(hz[h]['attitude_rmse_rad'])} | {_f(a['model'])} | {_f(a['constant_rate'])} | "
                      f"{_f(a['flight_moment'])} | {_f(a['past_moment'])} | {_f(a['velocity_moment'])} |")
-    sl, fm, D = rot["slow_moment_slope"], rot["flight_moment_rms_radps2"], rot["velocity_moment_radps2_per_mps"]
+    lines += ["", "First order holds while the error is small: where the linearised column leaves the "
+              "replay's, the replay's is the error."]
+    sl, D = rot["slow_moment_slope"], rot["velocity_moment_radps2_per_mps"]
+    mean, std = rot["flight_moment_mean_radps2"], rot["flight_moment_std_radps2"]
     where = "above" if D[0][1] > 0 > D[1][0] else "below" if D[0][1] < 0 < D[1][0] else None
     signs = f" (the signs of a drag force acting {where} the centre of mass)" if where else ""
-    lines += ["", f"Averaged over {rot['smooth_s']:g} s, the angular acceleration the flights show rises with the "
-              f"one the model's motors make by a slope of {sl[0]:.3f} about body x, {sl[1]:.3f} about y and "
-              f"{sl[2]:.3f} about z (the model says 1): the motors' slow moment is mostly cancelled by one the "
-              "model lacks, which the onboard controller balances in flight and the open-loop replay "
-              "integrates twice. Its constant part differs from flight to flight (RMS over the flights "
-              f"{fm[0]:.2f}, {fm[1]:.2f}, {fm[2]:.2f} rad/s² about x, y, z); its part linear in the body-frame "
-              f"velocity is {D[0][1]:.2f} rad/s² about x per m/s along y and {D[1][0]:.2f} about y per m/s "
-              f"along x{signs}. The MJCF mjquad flies "
-              "(four thrust actuators, MuJoCo's fluid forces) has no element for a moment linear in the "
-              "velocity, so the shipped model carries neither part."]
+    slope = (f"Averaged over {rot['smooth_s']:g} s, the angular acceleration the flights show rises with the "
+             f"one the model's motors make by a slope of {sl[0]:.3f} about body x, {sl[1]:.3f} about y and "
+             f"{sl[2]:.3f} about z (the model says 1)")
+    if max(abs(sl[0]), abs(sl[1])) < CANCELLED_SLOPE:
+        slope += (": the motors' slow roll and pitch moments are mostly balanced by one the model lacks, which "
+                  "the onboard controller holds in flight and the open-loop replay integrates twice.")
+    else:
+        slope += "."
+    lines += ["", slope + " The flights' constant moments have a mean of "
+              f"{mean[0]:.2f}, {mean[1]:.2f}, {mean[2]:.2f} rad/s² about x, y, z and a standard deviation over "
+              f"the flights of {std[0]:.2f}, {std[1]:.2f}, {std[2]:.2f} rad/s². The moment linear in the "
+              f"body-frame velocity is {D[0][1]:.2f} rad/s² about x per m/s along y and {D[1][0]:.2f} about y "
+              f"per m/s along x{signs}; the MJCF mjquad flies (four thrust actuators; MuJoCo's fluid forces, "
+              "quadratic in the velocity or viscous with the medium's viscosity) has no element for a moment "
+              "linear in the velocity."]
     return lines
 
 

@@ -14,10 +14,11 @@ angular acceleration (rad/s^2) of one of these kinds:
 
 - ``model``: none (b = 0): the replay's rotation, linearised about Vicon's rates;
 - ``constant_rate``: the motors left out too (alpha_m = 0): the constant-body-rate baseline;
-- ``flight_moment``: the one constant per flight that best fits its flying segments (hindsight: it uses
-  the whole flight);
-- ``past_moment``: the constant that fits the ``past`` s of the same segment before each window's start
-  (causal: what an estimator running on the vehicle could have known; none before 0.2 s of history);
+- ``flight_moment``: one constant per flight, the mean over its flying segments (weighted by their
+  durations) of the rate change the motors do not explain (hindsight: it uses the whole flight);
+- ``past_moment``: the same constant over the ``past`` s of the same segment before each window's start
+  (causal: what an estimator running on the vehicle could have known; a window with less history uses
+  what there is, one with under ``MIN_PAST_S`` s none);
 - ``velocity_moment``: a per-flight constant plus a moment linear in the body-frame velocity, D v_b,
   with D (3, 3) fitted by least squares on all the flights scored (hindsight: a rotor-drag moment of the
   kind a drag force acting above or below the centre of mass makes).
@@ -26,7 +27,9 @@ angular acceleration (rad/s^2) of one of these kinds:
 the motors' (both averaged over ``SMOOTH_S`` s, per-flight means removed): 1 when the motors' slow moment
 shows in the motion as the model says, near 0 when something the model lacks cancels it.
 
-Error norms |e| (the rotation angle to first order); RMSE over windows as everywhere in the validation.
+Error norms |e| (the rotation angle to first order, so only while it is small: it leaves the replay's
+once the error grows to a large angle); RMSE over windows as everywhere in the validation. The measured
+attitudes' own noise is not in e.
 """
 from __future__ import annotations
 
@@ -124,7 +127,7 @@ def series(flight: Flight, replayer: Replayer) -> list[Series]:
     alpha_f = mot.alpha(dt)
     out = []
     for seg in flight.segments:
-        n = int(np.floor((seg.t1 - seg.t0) / dt + 1e-9)) + 1
+        n = int(np.ceil((seg.t1 - seg.t0) / dt - 1e-9)) + 1       # the grid reaches t1 (a window may end there)
         if n < 2:
             continue
         t = seg.t0 + dt * np.arange(n)
@@ -165,11 +168,13 @@ def residual_constant(s: Series, a: float, b: float) -> np.ndarray:
 class FlightRotation:
     """One flight's linearised rotation errors on the validation's windows: ``errors[kind][h]`` (nwin, 3)
     error vectors for every kind but velocity_moment; ``vterm[h]`` (nwin, 3) the velocity's double integral
-    (m s) the velocity moment multiplies; ``flight_moment`` (3,) rad/s^2; ``samples``: the averaged angular
-    accelerations (k, 3) ``measured`` and ``motors`` and the averaged body velocity ``vel`` (k, 3)."""
+    (m s) the velocity moment multiplies; ``flight_moment`` (3,) rad/s^2; ``past_moment`` (nwin, 3) rad/s^2
+    each window's causal constant; ``samples``: the averaged angular accelerations (k, 3) ``measured`` and
+    ``motors`` and the averaged body velocity ``vel`` (k, 3)."""
     errors: dict
     vterm: dict
     flight_moment: np.ndarray
+    past_moment: np.ndarray
     samples: dict
 
 
@@ -206,7 +211,7 @@ def flight_rotation(flight: Flight, replayer: Replayer, t0: np.ndarray, horizons
         errors["flight_moment"][h] = e_model + 0.5 * h * h * fm
         errors["past_moment"][h] = e_model + 0.5 * h * h * past_b
         vterm[h] = vt
-    return FlightRotation(errors=errors, vterm=vterm, flight_moment=fm, samples=_samples(segs))
+    return FlightRotation(errors=errors, vterm=vterm, flight_moment=fm, past_moment=past_b, samples=_samples(segs))
 
 
 def _samples(segs: list[Series]) -> dict:
@@ -228,7 +233,8 @@ def _samples(segs: list[Series]) -> dict:
 def fit_velocity_moment(rots: list[FlightRotation]) -> tuple[np.ndarray, list[np.ndarray]]:
     """D (3, 3) rad/s^2 per m/s (row: moment axis, column: body-velocity component) by least squares on the
     averaged residual (measured less the motors') against the averaged body velocity, each flight's means
-    removed; and each flight's constant: its flight moment less D times its mean velocity."""
+    removed; and each flight's constant: its samples' mean residual less D times their mean velocity (its
+    flight moment when it has too few samples)."""
     X, Y, means = [], [], []
     for r in rots:
         res, v = r.samples["measured"] - r.samples["motors"], r.samples["vel"]
@@ -237,12 +243,12 @@ def fit_velocity_moment(rots: list[FlightRotation]) -> tuple[np.ndarray, list[np
             continue
         X.append(v - v.mean(0))
         Y.append(res - res.mean(0))
-        means.append(v.mean(0))
+        means.append((res.mean(0), v.mean(0)))
     if not X:
         return np.zeros((3, 3)), [r.flight_moment for r in rots]
     coef, *_ = np.linalg.lstsq(np.concatenate(X), np.concatenate(Y), rcond=None)
     D = coef.T
-    consts = [r.flight_moment - (D @ mv if mv is not None else 0.0) for r, mv in zip(rots, means)]
+    consts = [r.flight_moment if m is None else m[0] - D @ m[1] for r, m in zip(rots, means)]
     return D, consts
 
 
@@ -260,7 +266,8 @@ def slow_slope(rots: list[FlightRotation]) -> list[float]:
 
 def summarise(rots: list[FlightRotation | None], horizons) -> tuple[dict, list[dict | None]]:
     """(pooled block, per-flight blocks) of ``validation.json``'s ``rotation``: attitude RMSE per kind and
-    horizon, the velocity moment's D, the flights' moments and the slow-moment slope."""
+    horizon, the velocity moment's D, the flights' moments (their mean and standard deviation over the
+    flights) and the slow-moment slope."""
     used = [r for r in rots if r is not None]
     if not used:
         return {}, [None] * len(rots)
@@ -284,7 +291,8 @@ def summarise(rots: list[FlightRotation | None], horizons) -> tuple[dict, list[d
         per.append({"attitude_rmse_rad": block([r]), "flight_moment_radps2": [float(v) for v in r.flight_moment]})
     fms = np.array([r.flight_moment for r in used])
     pooled = {"attitude_rmse_rad": block(used),
-              "flight_moment_rms_radps2": [float(v) for v in np.sqrt(np.mean(fms ** 2, axis=0))],
+              "flight_moment_mean_radps2": [float(v) for v in fms.mean(axis=0)],
+              "flight_moment_std_radps2": [float(v) for v in fms.std(axis=0)],
               "velocity_moment_radps2_per_mps": [[float(v) for v in row] for row in D],
               "slow_moment_slope": slow_slope(used), "past_s": PAST_S, "smooth_s": SMOOTH_S}
     return pooled, per

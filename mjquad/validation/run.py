@@ -63,9 +63,11 @@ def _truth(flight: Flight, t: np.ndarray) -> dict:
 
 
 def validate_flight(flight: Flight, models: dict[str, Replayer], *, every: float = 0.1,
-                    horizons=HORIZONS, translational: bool = True, overlay_horizon: float = 0.5) -> FlightResult:
-    """Validate each model (name -> Replayer) on one flight (module docstring). A flight without a flying
-    segment long enough for the longest horizon gives a result with ``skipped`` saying so."""
+                    horizons=HORIZONS, translational: bool = True, overlay_horizon: float = 0.5,
+                    diagnosed: str | None = None) -> FlightResult:
+    """Validate each model (name -> Replayer) on one flight (module docstring), with the rotation diagnosis
+    (:mod:`mjquad.validation.rotation`) of model ``diagnosed`` (default: the first). A flight without a
+    flying segment long enough for the longest horizon gives a result with ``skipped`` saying so."""
     hmax = max(horizons)
     t0 = window_starts(flight, length=hmax, stride=every)
     res = FlightResult(file=flight.source, name=flight.name, controller=flight.controller,
@@ -99,7 +101,8 @@ def validate_flight(flight: Flight, models: dict[str, Replayer], *, every: float
             res.overlay[name] = np.concatenate(over)
         if translational:
             res.translational[name] = _joined(tparts)
-    res.rotation = rotation.flight_rotation(flight, next(iter(models.values())), t0, horizons)
+    res.rotation = rotation.flight_rotation(flight, models[diagnosed] if diagnosed else next(iter(models.values())),
+                                            t0, horizons)
     res.overlay["vicon"] = interp(t0 + overlay_horizon, flight.t, flight.pos)
     res.overlay["t"] = t0 + overlay_horizon
     rows = np.flatnonzero(flight.flying_mask)
@@ -136,13 +139,9 @@ def _horizon_block(per: dict, trans: dict, h: float, model: str, baseline_model:
     return out
 
 
-def _sf_block(pred: dict, imu, vicon, acc_pred: dict, acc_vicon, model: str, baseline_model, scales=None,
-              scaled=None) -> tuple:
+def _sf_block(pred: dict, imu, vicon, acc_pred: dict, acc_vicon, model: str, baseline_model) -> tuple:
     sf = {"imu": metrics.r2(pred[model], imu), "vicon": metrics.r2(pred[model], vicon),
           "imu_vs_vicon": metrics.r2(imu, vicon), "rows": int(len(imu))}
-    if scales is not None and scaled is not None:      # each flight's own least-squares scale of the predicted force (hindsight)
-        sf["thrust_scale"] = scales
-        sf["imu_flight_scaled"] = metrics.r2(scaled, imu)
     acc = {"model": metrics.rmse(np.linalg.norm(acc_pred[model] - acc_vicon, axis=1)),
            "model_z": metrics.rmse(acc_pred[model][:, 2] - acc_vicon[:, 2]),
            "baseline_zero_acceleration": metrics.rmse(np.linalg.norm(acc_vicon, axis=1)),
@@ -170,10 +169,13 @@ def summarise(results: list[FlightResult], *, model: str = "model", baseline_mod
         else:
             entry["horizons"] = {f"{h:g}": _horizon_block(r.errors, r.translational, h, model, baseline_model)
                                  for h in horizons}
-            k = metrics.scale(r.sf_pred[model], r.sf_imu)
             entry["specific_force_r2"], entry["acceleration_rmse_mps2"] = _sf_block(
-                r.sf_pred, r.sf_imu, r.sf_vicon, r.acc_pred, r.acc_vicon, model, baseline_model, k,
-                k * r.sf_pred[model])
+                r.sf_pred, r.sf_imu, r.sf_vicon, r.acc_pred, r.acc_vicon, model, baseline_model)
+            # the flight's own least-squares scale of the predicted force against the IMU's (hindsight)
+            imu = np.asarray(r.sf_imu, dtype=float)
+            k = metrics.scale(r.sf_pred[model], imu)
+            entry["specific_force_r2"] |= {"thrust_scale": k,
+                                           "imu_flight_scaled": metrics.r2(k * r.sf_pred[model], imu)}
             if rot is not None:
                 entry["rotation"] = rot
         flights.append(entry)
@@ -191,11 +193,13 @@ def summarise(results: list[FlightResult], *, model: str = "model", baseline_mod
         pooled["horizons"] = {f"{h:g}": _horizon_block(per, trans, h, model, baseline_model) for h in horizons}
         pred = {k: cat(lambda r: r.sf_pred[k]) for k in used[0].sf_pred}
         accp = {k: np.concatenate([r.acc_pred[k] for r in used]) for k in used[0].acc_pred}
-        ks = [metrics.scale(r.sf_pred[model], r.sf_imu) for r in used]
         pooled["specific_force_r2"], pooled["acceleration_rmse_mps2"] = _sf_block(
             pred, cat(lambda r: r.sf_imu), cat(lambda r: r.sf_vicon), accp,
-            cat(lambda r: r.acc_vicon), model, baseline_model, metrics.spread(ks),
-            np.concatenate([k * r.sf_pred[model] for k, r in zip(ks, used)]))
+            cat(lambda r: r.acc_vicon), model, baseline_model)
+        ks = [metrics.scale(r.sf_pred[model], r.sf_imu) for r in used]
+        scaled = np.concatenate([k * r.sf_pred[model] for k, r in zip(ks, used)])
+        pooled["specific_force_r2"] |= {"thrust_scales": metrics.spread(ks),
+                                        "imu_flight_scaled": metrics.r2(scaled, cat(lambda r: r.sf_imu))}
         if rot_pooled:
             pooled["rotation"] = rot_pooled
     return {"flights": flights, "pooled": pooled}
