@@ -23,6 +23,7 @@ BLOCKS = [(page, i, block) for page in PAGES
 RESULTS = json.loads((ROOT / "docs" / "results" / "compare" / "results.json").read_text())
 ESTIMATION = json.loads((ROOT / "docs" / "results" / "estimation" / "validation.json").read_text())
 SENSING = json.loads((ROOT / "docs" / "results" / "sensing" / "results.json").read_text())["standings"]["sensing"]
+VALIDATION = json.loads((ROOT / "docs" / "results" / "validation" / "validation.json").read_text())["pooled"]
 
 
 def prose(text: str) -> str:
@@ -67,7 +68,17 @@ def _results_numbers() -> dict[str, str]:
     helix = [r["ratio"] for r in SENSING["helix"].values()]
     steps = [r["ratio"] for r in SENSING["steps"].values()]
     assert all(r["sensing_lost"] == 0 for r in SENSING["helix"].values())
+    hz, rot = VALIDATION["horizons"], VALIDATION["rotation"]
     return {
+        "real flights": (f"on {VALIDATION['flights']} held-out NanoBench flights) | "
+                         f"the translational model beats constant velocity, the rotation does not; none of the four goals is met | "
+                         f"with the attitude held to Vicon's, position RMSE at 0.5 s "
+                         f"{hz['0.5']['translational_only']['position_rmse_m']:.4f} m against "
+                         f"{hz['0.5']['baseline_constant_velocity']['position_rmse_m']:.4f} m for constant velocity; "
+                         f"open loop, attitude RMSE at 0.25 s {hz['0.25']['attitude_rmse_rad']:.4f} rad against "
+                         f"{hz['0.25']['baseline_constant_velocity']['attitude_rmse_rad']:.4f} rad for a constant rate: "
+                         f"the motors' slow roll and pitch moments show in the motion with a slope of "
+                         f"{rot['slow_moment_slope'][0]:.3f} and {rot['slow_moment_slope'][1]:.3f}, where the model says 1"),
         "what sensing costs": (f"helix position ISE ×{min(helix):.3g} to ×{max(helix):.2g}, unit steps within "
                                f"{max(abs(1 - r) for r in steps) * 100:.1f} %"),
         "estimators on real flights": (f"on {sum(g <= 0 for g in gap.values())} of {len(bt)} flight types | worse by "
