@@ -55,6 +55,69 @@ def goals(summary: dict) -> dict:
     return out
 
 
+def _scale_text(sf: dict) -> str:
+    k = sf.get("thrust_scales")
+    if not k:
+        return ""
+    return (f" Each flight's own least-squares scale of the predicted force against the IMU's (hindsight) is "
+            f"{k['min']:.3f} to {k['max']:.3f} (median {k['median']:.3f}); scaled by it, R² "
+            f"{sf['imu_flight_scaled']:.3f} against the IMU.")
+
+
+#: below this slow-moment slope (roll and pitch) the report says the motors' slow moment is mostly balanced
+#: by one the model lacks
+CANCELLED_SLOPE = 0.5
+
+
+def rotation_lines(pooled: dict) -> list[str]:
+    """The report's section on where the rotation's error comes from (:mod:`mjquad.validation.rotation`)."""
+    rot = pooled.get("rotation")
+    if not rot:
+        return []
+    att = rot["attitude_rmse_rad"]
+    hz = pooled["horizons"]
+    past = rot["past_s"]
+    lines = ["", "## Where the rotation's error comes from", "",
+             "The attitude error of the replay, linearised about Vicon's body rates (the first-order error of "
+             "integrating the model's motor moment open loop; `mjquad.validation.rotation`), beside what one "
+             "extra constant angular acceleration of each kind would have bought on the same windows. The "
+             "hindsight columns use the whole flight (or all the flights scored); the causal column only the "
+             f"{past:g} s of the segment before each window's start (less at a segment's start, none with under "
+             "0.2 s behind it).", "",
+             "| horizon (s) | replay (MuJoCo) | linearised | constant rate | + the flight's constant moment "
+             f"(hindsight) | + the moment of the preceding {past:g} s (causal) | + a constant and a moment "
+             "linear in the body velocity (hindsight) |",
+             "|---|---|---|---|---|---|---|"]
+    for h in ("0.1", "0.25", "0.5"):
+        if h not in att:
+            continue
+        a = att[h]
+        lines.append(f"| {h} | {_f(hz[h]['attitude_rmse_rad'])} | {_f(a['model'])} | {_f(a['constant_rate'])} | "
+                     f"{_f(a['flight_moment'])} | {_f(a['past_moment'])} | {_f(a['velocity_moment'])} |")
+    lines += ["", "First order holds while the error is small: where the linearised column leaves the "
+              "replay's, the replay's is the error."]
+    sl, D = rot["slow_moment_slope"], rot["velocity_moment_radps2_per_mps"]
+    mean, std = rot["flight_moment_mean_radps2"], rot["flight_moment_std_radps2"]
+    where = "above" if D[0][1] > 0 > D[1][0] else "below" if D[0][1] < 0 < D[1][0] else None
+    signs = f" (the signs of a drag force acting {where} the centre of mass)" if where else ""
+    slope = (f"Averaged over {rot['smooth_s']:g} s, the angular acceleration the flights show rises with the "
+             f"one the model's motors make by a slope of {sl[0]:.3f} about body x, {sl[1]:.3f} about y and "
+             f"{sl[2]:.3f} about z (the model says 1)")
+    if max(abs(sl[0]), abs(sl[1])) < CANCELLED_SLOPE:
+        slope += (": the motors' slow roll and pitch moments are mostly balanced by one the model lacks, which "
+                  "the onboard controller holds in flight and the open-loop replay integrates twice.")
+    else:
+        slope += "."
+    lines += ["", slope + " The flights' constant moments have a mean of "
+              f"{mean[0]:.2f}, {mean[1]:.2f}, {mean[2]:.2f} rad/s² about x, y, z and a standard deviation over "
+              f"the flights of {std[0]:.2f}, {std[1]:.2f}, {std[2]:.2f} rad/s². The moment linear in the "
+              f"body-frame velocity is {D[0][1]:.2f} rad/s² about x per m/s along y and {D[1][0]:.2f} about y "
+              f"per m/s along x{signs}; the MJCF mjquad flies (four thrust actuators; MuJoCo's fluid forces, "
+              "quadratic in the velocity or viscous with the medium's viscosity) has no element for a moment "
+              "linear in the velocity."]
+    return lines
+
+
 def _held_out(summary: dict) -> str:
     """Whether the flights scored are held out: none of them one the model was identified from."""
     fitted = [f["name"] for f in summary["flights"] if f.get("training_flight")]
@@ -103,7 +166,8 @@ def markdown(summary: dict, meta: dict) -> str:
     lit = sf.get("baseline_literature_model", {})
     lines += ["", f"Body-z specific force from PWM and voltage over {sf['rows']} flying rows: R² "
               f"{sf['imu']:.3f} against the IMU, {sf['vicon']:.3f} against Vicon (the IMU against Vicon: "
-              f"{sf['imu_vs_vicon']:.3f}); literature model {_f(lit.get('imu'), 3)} / {_f(lit.get('vicon'), 3)}.",
+              f"{sf['imu_vs_vicon']:.3f}); literature model {_f(lit.get('imu'), 3)} / {_f(lit.get('vicon'), 3)}."
+              + _scale_text(sf),
               "", f"One-step acceleration RMSE (m/s², 3-D, at the logged states, against Vicon's Savitzky-Golay "
               f"acceleration): model {acc['model']:.3f} (vertical {acc['model_z']:.3f}); zero acceleration "
               f"{acc['baseline_zero_acceleration']:.3f} (vertical {acc['baseline_zero_acceleration_z']:.3f}); "
@@ -126,6 +190,7 @@ def markdown(summary: dict, meta: dict) -> str:
             lines.append(f"| better than the literature model at every horizon | "
                          f"{'all' if x['met'] else 'not at ' + ', '.join(x['not_better'])} | all | "
                          f"{'yes' if x['met'] else 'no'} |")
+    lines += rotation_lines(p)
     lines += ["", "## Against NanoBench's task 1", "", NANOBENCH_TEXT.format(
         z=acc["model_z"], z0=acc["baseline_zero_acceleration_z"], a=acc["model"])]
     lines += ["", "## Per flight", "", "| flight | controller | windows | position 0.5 s: model / c.v. (m) | "

@@ -16,7 +16,8 @@ import numpy as np
 from mjquad.flightdata import Flight
 from mjquad.identification.problem import window_starts
 from mjquad.identification.replay import Replayer, interp, interp_quat
-from mjquad.validation import metrics
+from mjquad.validation import metrics, rotation
+from mjquad.validation.rotation import FlightRotation
 
 HORIZONS = (0.1, 0.25, 0.5, 1.0)
 QUANTITIES = (("position", "position_rmse_m"), ("velocity", "velocity_rmse_mps"),
@@ -44,6 +45,7 @@ class FlightResult:
     acc_vicon: np.ndarray | None = None
     skipped: str | None = None
     overlay: dict = field(default_factory=dict)
+    rotation: FlightRotation | None = None
 
 
 #: windows rolled out at a time (memory: about CHUNK x horizon / timestep x the physics state, per model)
@@ -61,9 +63,11 @@ def _truth(flight: Flight, t: np.ndarray) -> dict:
 
 
 def validate_flight(flight: Flight, models: dict[str, Replayer], *, every: float = 0.1,
-                    horizons=HORIZONS, translational: bool = True, overlay_horizon: float = 0.5) -> FlightResult:
-    """Validate each model (name -> Replayer) on one flight (module docstring). A flight without a flying
-    segment long enough for the longest horizon gives a result with ``skipped`` saying so."""
+                    horizons=HORIZONS, translational: bool = True, overlay_horizon: float = 0.5,
+                    diagnosed: str | None = None) -> FlightResult:
+    """Validate each model (name -> Replayer) on one flight (module docstring), with the rotation diagnosis
+    (:mod:`mjquad.validation.rotation`) of model ``diagnosed`` (default: the first). A flight without a
+    flying segment long enough for the longest horizon gives a result with ``skipped`` saying so."""
     hmax = max(horizons)
     t0 = window_starts(flight, length=hmax, stride=every)
     res = FlightResult(file=flight.source, name=flight.name, controller=flight.controller,
@@ -97,6 +101,8 @@ def validate_flight(flight: Flight, models: dict[str, Replayer], *, every: float
             res.overlay[name] = np.concatenate(over)
         if translational:
             res.translational[name] = _joined(tparts)
+    res.rotation = rotation.flight_rotation(flight, models[diagnosed] if diagnosed else next(iter(models.values())),
+                                            t0, horizons)
     res.overlay["vicon"] = interp(t0 + overlay_horizon, flight.t, flight.pos)
     res.overlay["t"] = t0 + overlay_horizon
     rows = np.flatnonzero(flight.flying_mask)
@@ -154,7 +160,8 @@ def summarise(results: list[FlightResult], *, model: str = "model", baseline_mod
     trajectory, windows, ``horizons["0.25"]`` blocks, ``specific_force_r2``, ``acceleration_rmse_mps2``; a
     skipped flight says why) and ``pooled`` (the same blocks over all windows and rows)."""
     flights = []
-    for r in results:
+    rot_pooled, rot_per = rotation.summarise([None if r.skipped else r.rotation for r in results], horizons)
+    for r, rot in zip(results, rot_per):
         entry = {"file": r.file, "name": r.name, "controller": r.controller, "trajectory": r.trajectory,
                  "windows": int(len(r.t0))}
         if r.skipped:
@@ -164,6 +171,13 @@ def summarise(results: list[FlightResult], *, model: str = "model", baseline_mod
                                  for h in horizons}
             entry["specific_force_r2"], entry["acceleration_rmse_mps2"] = _sf_block(
                 r.sf_pred, r.sf_imu, r.sf_vicon, r.acc_pred, r.acc_vicon, model, baseline_model)
+            # the flight's own least-squares scale of the predicted force against the IMU's (hindsight)
+            imu = np.asarray(r.sf_imu, dtype=float)
+            k = metrics.scale(r.sf_pred[model], imu)
+            entry["specific_force_r2"] |= {"thrust_scale": k,
+                                           "imu_flight_scaled": metrics.r2(k * r.sf_pred[model], imu)}
+            if rot is not None:
+                entry["rotation"] = rot
         flights.append(entry)
     used = [r for r in results if not r.skipped]
     pooled: dict = {"flights": len(used), "windows": int(sum(len(r.t0) for r in used))}
@@ -182,4 +196,10 @@ def summarise(results: list[FlightResult], *, model: str = "model", baseline_mod
         pooled["specific_force_r2"], pooled["acceleration_rmse_mps2"] = _sf_block(
             pred, cat(lambda r: r.sf_imu), cat(lambda r: r.sf_vicon), accp,
             cat(lambda r: r.acc_vicon), model, baseline_model)
+        ks = [metrics.scale(r.sf_pred[model], r.sf_imu) for r in used]
+        scaled = np.concatenate([k * r.sf_pred[model] for k, r in zip(ks, used)])
+        pooled["specific_force_r2"] |= {"thrust_scales": metrics.spread(ks),
+                                        "imu_flight_scaled": metrics.r2(scaled, cat(lambda r: r.sf_imu))}
+        if rot_pooled:
+            pooled["rotation"] = rot_pooled
     return {"flights": flights, "pooled": pooled}
