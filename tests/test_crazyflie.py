@@ -357,3 +357,45 @@ def test_flights_sharing_a_name_get_distinct_keys():
     assert g.name == f.name
     assert keys([f, g]) == [f"{f.name} (nanobench)", f"{f.name} (flights_mellinger)"]
     assert keys([f]) == [f.name]
+
+
+def _trailing(t, pos, setpoint, lags):
+    """The lag (s, one of ``lags``) by which ``pos`` (K, 3) best follows ``setpoint`` (K, 3) in x and y."""
+    dt = float(np.median(np.diff(t)))
+    def err(lag):
+        k = int(round(lag / dt))
+        return np.mean((pos[k:, :2] - setpoint[:len(pos) - k, :2]) ** 2)
+    return min(lags, key=err)
+
+
+def test_the_mellinger_flight_trails_its_setpoints_as_positions_alone_make_it():
+    """The shipped Mellinger flight trails its logged setpoints by about kd_xy / kp_xy of the firmware's
+    Mellinger gains (0.2 / 0.4 = 0.5 s: a position law given no velocity set-point lags a steady motion by
+    kd / kp), so the firmware controllers are given the logged positions alone: flown so, the simulation
+    trails them as the real vehicle does and its tracking error is the real one's within the goal's band;
+    given the stream's velocity and acceleration (feedforward=True) it trails less and tracks better than
+    the real vehicle (on this 2.3 s stretch of the shipped flight; on the whole flights about twice as
+    well: the guide)."""
+    from mjquad.controllers.crazyflie.params import MellingerParams
+    from mjquad.flightdata import load_nanobench
+    from mjquad.sim2real import closed_loop
+    flight = load_nanobench(SHIPPED / "B9_trefoil_medium_rep1.csv.gz")
+    plain, fed = (closed_loop(flight, CF_MODEL, pre_roll=2.0, feedforward=ff)[0] for ff in (None, True))
+    assert plain.controller == fed.controller == "cf-mellinger" and plain.status == fed.status == "ok"
+    p = MellingerParams()
+    lags = [0.01 * k for k in range(0, 101)]
+    real = _trailing(plain.t, plain.real_pos, plain.setpoint, lags)
+    assert real == pytest.approx(p.kd_xy / p.kp_xy, abs=0.1), real
+    assert _trailing(plain.t, plain.sim_pos, plain.setpoint, lags) == pytest.approx(real, abs=0.1)
+    assert _trailing(fed.t, fed.sim_pos, fed.setpoint, lags) < 0.6 * real
+    assert 0.75 <= plain.ratio <= 1.33 and fed.ratio < 0.85 * plain.ratio, (plain.ratio, fed.ratio)
+
+
+def test_the_pid_takes_no_feedforward(closed):
+    """cf-pid in absolute position mode takes no velocity or acceleration set-point: flown with the
+    stream's feed-forward the shipped PID flight is the same, bit for bit."""
+    from mjquad.sim2real import closed_loop
+    flight, r = closed
+    fed = closed_loop(flight, CF_MODEL, pre_roll=2.0, feedforward=True)[0]
+    np.testing.assert_array_equal(fed.sim_pos, r.sim_pos)
+    np.testing.assert_array_equal(fed.pwm_sim, r.pwm_sim)

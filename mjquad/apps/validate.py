@@ -55,6 +55,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--closed-loop", action="store_true",
                    help="also fly each flight's setpoints closed loop with its firmware controller on --model and "
                         "the baseline model (closed_loop)")
+    p.add_argument("--setpoint-feedforward", action="store_true",
+                   help="with --closed-loop: give the firmware controllers the setpoint stream's velocity and "
+                        "acceleration (central differences); default none, as the log carries positions only")
     p.add_argument("--power-constants", choices=("from-log", "release"), default="from-log",
                    help="the firmware controllers' THRUST_MAX / THRUST_MIN in --controller-replay and --closed-loop: "
                         "from-log (default): per flight, the known build its logged PWM and thrust command imply "
@@ -192,7 +195,8 @@ def _controller_checks(a, flights, model_path, base_path, summary, stdout):
                 file=stdout)
     if a.closed_loop:
         from mjquad.sim2real.blocks import closed_loop_block
-        block, closed = closed_loop_block(flights, model_path, baseline=base_path, power=a.power_constants)
+        block, closed = closed_loop_block(flights, model_path, baseline=base_path, power=a.power_constants,
+                                          feedforward=a.setpoint_feedforward)
         summary["closed_loop"] = block
         for key, row in block["types"].items():
             print(f"  closed loop {key}: ratio median {row['model']['ratio_median']}", file=stdout)

@@ -88,11 +88,12 @@ def controller_replay_block(flights, *, power: str = "from-log", reseed_every: f
 
 
 def closed_loop_block(flights, model, *, baseline=None, pre_roll: float = 3.0,
-                      power: str = "from-log") -> tuple[dict, list]:
+                      power: str = "from-log", feedforward: bool = False) -> tuple[dict, list]:
     """Each flight (with a flying segment) flown closed loop on ``model`` and, when given, on the
     ``baseline`` model (the literature model) side by side, with the power constants ``power`` chooses
     ("from-log" or "release", :func:`~mjquad.sim2real.power_path.power_constants`; each flight's under
-    ``power_constants``); per flight the numbers of
+    ``power_constants``) and the setpoint stream's velocity and acceleration given to the firmware
+    controllers with ``feedforward`` (:func:`~mjquad.sim2real.closed_loop.closed_loop`); per flight the numbers of
     :meth:`~mjquad.sim2real.closed_loop.ClosedLoopResult.summary` (the baseline's under ``baseline``), per
     (controller, trajectory type) the ratios' median, minimum, maximum (a failed simulation compared up to
     its failure; ``failed``: how many failed) and whether all lie in :data:`RATIO_BAND`.
@@ -102,13 +103,15 @@ def closed_loop_block(flights, model, *, baseline=None, pre_roll: float = 3.0,
     flyable = [f for f in flights if f.segments]
     block = {"model": str(model), "baseline_model": None if baseline is None else str(baseline),
              "pre_roll_s": pre_roll, "ratio_band": list(RATIO_BAND), "power_constants": power,
+             "setpoint_feedforward": feedforward,
              "no_flying_segment": [f.name for f in flights if not f.segments], "flights": {}, "types": {}}
     if not flyable:
         return block, []
     choices = power_constants(flyable, choice=power)
     pw = [c.params for c in choices]
-    results = closed_loop(flyable, model, pre_roll=pre_roll, power=pw)
-    base = (closed_loop(flyable, baseline, pre_roll=pre_roll, power=pw) if baseline is not None
+    results = closed_loop(flyable, model, pre_roll=pre_roll, power=pw, feedforward=feedforward)
+    base = (closed_loop(flyable, baseline, pre_roll=pre_roll, power=pw, feedforward=feedforward)
+            if baseline is not None
             else [None] * len(results))
     groups: dict = {}
     for key, f, r, b, c in zip(keys(flyable), flyable, results, base, choices):
@@ -180,7 +183,11 @@ def markdown(replay: dict | None, closed: dict | None) -> str:
                 f"Model: `{closed['model']}`; baseline: `{closed['baseline_model']}`. Ratio = simulated / real "
                 f"tracking-error RMS; goal: within [{closed['ratio_band'][0]}, {closed['ratio_band'][1]}].", "",
                 f"Power constants: {closed.get('power_constants', 'release')}; flown with another THRUST_MAX than "
-                f"the release's: {', '.join(_other_builds(closed)) or 'none'}.", "",
+                f"the release's: {', '.join(_other_builds(closed)) or 'none'}. "
+                + ("The firmware controllers were given the setpoint stream's velocity and acceleration "
+                   "(central differences)." if closed.get("setpoint_feedforward") else
+                   "The firmware controllers were given the logged positions alone (no velocity or "
+                   "acceleration: the log carries none)."), "",
                 "| controller:trajectory | flights | ratio median (min-max) | in band | baseline median (min-max) |"
                 " baseline in band |", "|---|---|---|---|---|---|"]
         for key, row in closed["types"].items():

@@ -10,10 +10,14 @@ from the end of its take-off (t0: the segment's first motion-capture sample at w
 speed below 0.1 m/s and body rate below 0.3 rad/s; the segment's start if it never is):
 
 - the reference: the logged position setpoint (``Flight.setpoint``) and the yaw setpoint reconstructed from
-  the logged yaw rate (``Flight.yaw_setpoint``), held from each fresh sample
-  (the commander's setpoints are steps), with velocity and acceleration from central differences over
-  +-5 samples (about +-50 ms; only cf-mellinger and mjquad's own controllers use them: the PID takes none
-  in absolute position mode);
+  the logged yaw rate (``Flight.yaw_setpoint``), held from each fresh sample (the commander's setpoints
+  are steps). The log carries positions only, and so, by default, does the setpoint the firmware
+  controllers get (velocity, acceleration and yaw rate 0: what a position setpoint streamed to the vehicle
+  is); with ``feedforward`` (default for mjquad's own controllers, which need them) velocity and
+  acceleration come from central differences over +-5 samples (about +-50 ms). Only cf-mellinger and
+  mjquad's own controllers use them: the PID takes none in absolute position mode. The real Mellinger
+  flights trail their setpoints by about kd / kp = 0.5 s of the firmware's position gains, as a
+  Mellinger law given positions alone does; given the feed-forward it would not;
 - the initial state: the motion capture's 12-state at t0 (``Flight.X``);
 - the battery: the logged voltage (``Flight.vbat``) at each control time;
 - a pre-roll of ``pre_roll`` s (default 3 s) before t0 in which the setpoint and the voltage are held at
@@ -164,9 +168,10 @@ def _flown_segment(flight):
 
 
 class _Reference:
-    """ref(t) (T, 6, 3) of one flight: its setpoint stream from t0, held for pre_roll s first."""
+    """ref(t) (T, 6, 3) of one flight: its setpoint stream from t0, held for pre_roll s first; with
+    ``feedforward`` the stream's velocity and acceleration (central differences), else none."""
 
-    def __init__(self, flight, t0: float, t1: float, pre_roll: float):
+    def __init__(self, flight, t0: float, t1: float, pre_roll: float, feedforward: bool = True):
         fresh = np.asarray(flight.fresh["setpoint"], dtype=bool)
         ts = flight.t[fresh]
         keep = (ts >= t0 - 1.0) & (ts <= t1 + 1.0)
@@ -180,8 +185,8 @@ class _Reference:
         self.ts = np.append(ts[keep], max(t1, ts[keep][-1]) + 1.0)
         sp = np.vstack([sp, sp[-1:]])
         self.sp = sp
-        self.vel = _slope(sp, self.ts)
-        self.acc = _slope(self.vel, self.ts)
+        self.vel = _slope(sp, self.ts) if feedforward else np.zeros_like(sp)
+        self.acc = _slope(self.vel, self.ts) if feedforward else np.zeros_like(sp)
         self.t0, self.t1, self.pre = t0, t1, pre_roll
 
     def __call__(self, t) -> np.ndarray:
@@ -223,7 +228,8 @@ class _Recorder:
 
 def closed_loop(flights, model, *, pre_roll: float = 3.0, control_rate: float = 500.0,
                 controller: str | None = None, gains: GainsSource = None,
-                power: Sequence[PowerParams] | None = None) -> list[ClosedLoopResult]:
+                power: Sequence[PowerParams] | None = None,
+                feedforward: bool | None = None) -> list[ClosedLoopResult]:
     """Fly each flight's setpoint stream closed loop on ``model`` (an MJCF path) and compare it with the
     real flight (module docstring). controller: a controller name for every flight ("cf-pid",
     "cf-mellinger" -- given the logged voltage -- any of ``mjquad.CONTROLLERS``, e.g. "backstepping", "lqr",
@@ -235,7 +241,9 @@ def closed_loop(flights, model, *, pre_roll: float = 3.0, control_rate: float = 
     of another controller or given to one that brings its own. power: the firmware controllers' power
     constants per flight (one :class:`PowerParams` each, e.g. from
     :func:`mjquad.sim2real.power_path.power_constants`; None: the release's for every flight); flights with
-    other constants are flown as separate batches. Returns one result per flight, in order."""
+    other constants are flown as separate batches. feedforward: give the controllers the setpoint stream's
+    velocity and acceleration (module docstring); None: not to the firmware's (the log carries positions
+    only), to mjquad's own. Returns one result per flight, in order."""
     from mjquad.factory import controller_with_gains
     from mjquad.plant.mujoco import MujocoPlant
     from mjquad.sim.loop import simulate
@@ -260,7 +268,8 @@ def closed_loop(flights, model, *, pre_roll: float = 3.0, control_rate: float = 
         idx = [i for i, b in enumerate(batches) if b == (name, pp)]
         group = [flights[i] for i in idx]
         segs = [_flown_segment(f) for f in group]
-        refs = [_Reference(f, s.t0, s.t1, pre_roll) for f, s in zip(group, segs)]
+        ff = feedforward if feedforward is not None else name not in FIRMWARE
+        refs = [_Reference(f, s.t0, s.t1, pre_roll, feedforward=ff) for f, s in zip(group, segs)]
         duration = pre_roll + max(s.duration for s in segs) + 2.0 / control_rate     # the last sample too
         X0 = np.array([f.X[s.start] for f, s in zip(group, segs)])
         vb = [(np.asarray(f.fresh["power"], bool), f) for f in group]
