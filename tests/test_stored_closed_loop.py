@@ -49,3 +49,42 @@ def test_the_stored_report_names_its_command_and_is_the_shipped_model():
     import hashlib
     sha = hashlib.sha256((ROOT / "assets" / "crazyflie21.xml").read_bytes()).hexdigest()
     assert prov["model_sha256"] == sha
+
+
+MELLINGER = json.loads((ROOT / "docs" / "results" / "closed_loop" / "mellinger_setpoints.json").read_text())
+
+
+def test_the_guides_mellinger_numbers_are_the_stored_ones():
+    """The guide's account of the Mellinger flights' setpoints (positions alone, against the stream's
+    feed-forward) quotes mellinger_setpoints.json, and that file agrees with the closed-loop report: the
+    identified model's positions-alone ratios are the report's cf-mellinger ratios."""
+    m = {k: MELLINGER[f"identified:{k}"] for k in ("positions", "feedforward")}
+    t = {k: MELLINGER[f"test_airframe:{k}"] for k in ("positions", "feedforward")}
+    def rng(s, a, b, fmt):
+        return f"{s[a]:{fmt}}-{s[b]:{fmt}}"
+    quotes = [
+        f"by a median of {m['positions']['lag_real_median_s']:.2f} s",
+        f"the simulation trails by {m['positions']['lag_sim_median_s']:.2f} s and tracks to "
+        f"{rng(m['positions'], 'sim_min_m', 'sim_max_m', '.3f')} m against the real\n"
+        f"{rng(m['positions'], 'real_min_m', 'real_max_m', '.3f')} m (ratios "
+        f"{rng(m['positions'], 'ratio_min', 'ratio_max', '.2f')}: all {m['positions']['ok']} flights in the band",
+        f"it trails by {m['feedforward']['lag_sim_median_s']:.2f} s and tracks to "
+        f"{rng(m['feedforward'], 'sim_min_m', 'sim_max_m', '.3f')} m (ratios "
+        f"{rng(m['feedforward'], 'ratio_min', 'ratio_max', '.2f')})",
+        f"tracking error is {rng(t['positions'], 'sim_min_m', 'sim_max_m', '.3f')} m against the real "
+        f"{rng(t['positions'], 'real_min_m', 'real_max_m', '.3f')} m (ratio "
+        f"{rng(t['positions'], 'ratio_min', 'ratio_max', '.2f')})",
+        f"({rng(t['feedforward'], 'sim_min_m', 'sim_max_m', '.3f')} m; ratio "
+        f"{rng(t['feedforward'], 'ratio_min', 'ratio_max', '.2f')})",
+        f"| cf-mellinger: figure eight | 1 | {m['positions']['types']['figure_eight']['real_median_m']:.3f} | "
+        f"{m['positions']['types']['figure_eight']['sim_median_m']:.3f} |",
+        f"| cf-mellinger: trefoil | 10 | {m['positions']['types']['trefoil']['real_median_m']:.3f} | "
+        f"{m['positions']['types']['trefoil']['sim_median_m']:.3f} |",
+    ]
+    for q in quotes:
+        assert q in GUIDE, q
+    report = [f["ratio"] for f in m["positions"]["flights"]]     # names repeat across the two folders
+    stored = [v for v in STORED["closed_loop"]["flights"].values() if v["controller"] == "cf-mellinger"]
+    assert len(stored) == len(report) == 11
+    assert sorted(round(v["ratio"], 12) for v in stored) == sorted(round(r, 12) for r in report)
+    assert not STORED["closed_loop"]["setpoint_feedforward"]
