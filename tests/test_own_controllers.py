@@ -254,3 +254,39 @@ def test_validate_refuses_bad_controllers_before_work(tmp_path, capsys, args, wo
     err = capsys.readouterr().err
     assert "Traceback" not in err and len(err.strip().splitlines()) == 1 and words in err, err
     assert not (tmp_path / "o").exists()
+
+
+def test_validate_passes_the_feedforward_choice_through(tmp_path, capsys):
+    """--setpoint-feedforward reaches the firmware's closed loop and the own-controllers block (both say so,
+    and the firmware's simulated Mellinger flight tracks better with it); mjquad's own controllers get the
+    feed-forward either way (the same numbers); without --closed-loop the flag is bad input (exit 2)."""
+    flight = SHIPPED / "B9_trefoil_medium_rep1.csv.gz"
+    runs = {}
+    for ff in (False, True):
+        out = tmp_path / f"v{int(ff)}"
+        args = ["--flights", str(flight), "--closed-loop", "--controllers", "se3", "--no-translational",
+                "--no-figures", "--baseline-model", "none", "--every", "1.0", "--out", str(out)]
+        assert _validate(args + (["--setpoint-feedforward"] if ff else [])) == 0
+        runs[ff] = json.loads((out / "validation.json").read_text())
+        assert runs[ff]["closed_loop"]["setpoint_feedforward"] is ff
+        assert runs[ff]["own_controllers"]["firmware_setpoint_feedforward"] is ff
+    sim = {ff: runs[ff]["closed_loop"]["flights"]["B9_trefoil_medium_rep1"]["tracking_rms_sim_m"] for ff in runs}
+    assert sim[True] < sim[False]
+    own = {ff: runs[ff]["own_controllers"]["types"]["cf-mellinger:trefoil"]["own"]["se3"] for ff in runs}
+    assert own[True] == own[False]
+    capsys.readouterr()
+    assert _validate(["--flights", str(flight), "--setpoint-feedforward", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "--setpoint-feedforward" in err and "--closed-loop" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "x").exists()
+
+
+def test_mjquads_own_controllers_get_the_feedforward_by_default():
+    """closed_loop's default gives mjquad's own controllers the setpoint stream's velocity and acceleration
+    (the same flight as feedforward=True, bit for bit; not the one of feedforward=False)."""
+    from mjquad.sim2real import closed_loop
+    flight = load_nanobench(SHIPPED / "B9_trefoil_medium_rep1.csv.gz")
+    default, fed, plain = (closed_loop(flight, IDENTIFIED, pre_roll=0.5, controller="se3", feedforward=ff)[0]
+                           for ff in (None, True, False))
+    np.testing.assert_array_equal(default.sim_pos, fed.sim_pos)
+    assert not np.allclose(default.sim_pos, plain.sim_pos, equal_nan=True)

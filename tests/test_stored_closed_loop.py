@@ -88,3 +88,6 @@ def test_the_guides_mellinger_numbers_are_the_stored_ones():
     assert len(stored) == len(report) == 11
     assert sorted(round(v["ratio"], 12) for v in stored) == sorted(round(r, 12) for r in report)
     assert not STORED["closed_loop"]["setpoint_feedforward"]
+    lo, hi = STORED["closed_loop"]["ratio_band"]
+    assert lo <= m["positions"]["ratio_min"] and m["positions"]["ratio_max"] <= hi      # "all 11 in the band"
+    assert m["positions"]["ok"] == 11

@@ -88,6 +88,8 @@ def run(argv=None, *, stdout=None) -> int:
         raise InputError(f"--every must be a positive number of seconds, got {a.every}")
     if a.workers < 1:
         raise InputError(f"--workers must be >= 1, got {a.workers}")
+    if a.setpoint_feedforward and not a.closed_loop:
+        raise InputError("--setpoint-feedforward is for the firmware controllers' closed loop: add --closed-loop")
     own = _own_controllers(a)
     out = check_writable_folder(a.out, "--out")
     a.model = a.model or str(DEFAULT_MODEL)
@@ -143,7 +145,8 @@ def run(argv=None, *, stdout=None) -> int:
     summary["provenance"] = meta["provenance"]
     replay_results, closed_results = _controller_checks(a, flights, model_path, base_path, summary, stdout)
     if own is not None:
-        summary["own_controllers"] = _own_block(own, flights, model_path, closed_results, stdout)
+        summary["own_controllers"] = _own_block(own, flights, model_path, closed_results, stdout,
+                                                feedforward=a.setpoint_feedforward)
     text = report.markdown(summary, meta)
     if a.controller_replay or a.closed_loop:
         from mjquad.sim2real.blocks import markdown
@@ -241,11 +244,12 @@ def _own_controllers(a) -> tuple[list[str], dict] | None:
     return names, gains
 
 
-def _own_block(own, flights, model_path, closed_results, stdout) -> dict:
+def _own_block(own, flights, model_path, closed_results, stdout, feedforward: bool = False) -> dict:
     """The own_controllers block, flown beside the closed loop's firmware results on --model."""
     from mjquad.sim2real.comparison import own_controllers_block
     names, gains = own
-    block = own_controllers_block(flights, model_path, names, gains=gains, firmware=closed_results or None)
+    block = own_controllers_block(flights, model_path, names, gains=gains, firmware=closed_results or None,
+                                  feedforward=feedforward)
     block["gains_sha256"] = {n: sha256(p) for n, p in gains.items()}
     for key, row in block["types"].items():
         cells = ", ".join(f"{n} {_m(row['own'][n])}" for n in names)

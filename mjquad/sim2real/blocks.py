@@ -88,7 +88,7 @@ def controller_replay_block(flights, *, power: str = "from-log", reseed_every: f
 
 
 def closed_loop_block(flights, model, *, baseline=None, pre_roll: float = 3.0,
-                      power: str = "from-log", feedforward: bool = False) -> tuple[dict, list]:
+                      power: str = "from-log", feedforward: bool | None = None) -> tuple[dict, list]:
     """Each flight (with a flying segment) flown closed loop on ``model`` and, when given, on the
     ``baseline`` model (the literature model) side by side, with the power constants ``power`` chooses
     ("from-log" or "release", :func:`~mjquad.sim2real.power_path.power_constants`; each flight's under
@@ -103,7 +103,7 @@ def closed_loop_block(flights, model, *, baseline=None, pre_roll: float = 3.0,
     flyable = [f for f in flights if f.segments]
     block = {"model": str(model), "baseline_model": None if baseline is None else str(baseline),
              "pre_roll_s": pre_roll, "ratio_band": list(RATIO_BAND), "power_constants": power,
-             "setpoint_feedforward": feedforward,
+             "setpoint_feedforward": bool(feedforward),
              "no_flying_segment": [f.name for f in flights if not f.segments], "flights": {}, "types": {}}
     if not flyable:
         return block, []
@@ -185,7 +185,7 @@ def markdown(replay: dict | None, closed: dict | None) -> str:
                 f"Power constants: {closed.get('power_constants', 'release')}; flown with another THRUST_MAX than "
                 f"the release's: {', '.join(_other_builds(closed)) or 'none'}. "
                 + ("The firmware controllers were given the setpoint stream's velocity and acceleration "
-                   "(central differences)." if closed.get("setpoint_feedforward") else
+                   "(central differences)." if closed.get("setpoint_feedforward", True) else
                    "The firmware controllers were given the logged positions alone (no velocity or "
                    "acceleration: the log carries none)."), "",
                 "| controller:trajectory | flights | ratio median (min-max) | in band | baseline median (min-max) |"

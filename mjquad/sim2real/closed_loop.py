@@ -11,12 +11,12 @@ speed below 0.1 m/s and body rate below 0.3 rad/s; the segment's start if it nev
 
 - the reference: the logged position setpoint (``Flight.setpoint``) and the yaw setpoint reconstructed from
   the logged yaw rate (``Flight.yaw_setpoint``), held from each fresh sample (the commander's setpoints
-  are steps). The log carries positions only, and so, by default, does the setpoint the firmware
-  controllers get (velocity, acceleration and yaw rate 0: what a position setpoint streamed to the vehicle
-  is); with ``feedforward`` (default for mjquad's own controllers, which need them) velocity and
-  acceleration come from central differences over +-5 samples (about +-50 ms). Only cf-mellinger and
-  mjquad's own controllers use them: the PID takes none in absolute position mode. The real Mellinger
-  flights trail their setpoints by about kd / kp = 0.5 s of the firmware's position gains, as a
+  are steps). The log carries positions (and a yaw rate) only, and so, by default, does the setpoint the
+  firmware controllers get (velocity and acceleration 0; the yaw rate the stream's, below); with
+  ``feedforward`` (default for mjquad's own controllers, which need them) the velocity and acceleration
+  come from central differences over +-5 samples (about +-50 ms), as the yaw rate always does. Only
+  cf-mellinger and mjquad's own controllers use them: the PID takes none in absolute position mode. The real
+  Mellinger flights trail their setpoints by about kd / kp = 0.5 s of the firmware's position gains, as a
   Mellinger law given positions alone does; given the feed-forward it would not;
 - the initial state: the motion capture's 12-state at t0 (``Flight.X``);
 - the battery: the logged voltage (``Flight.vbat``) at each control time;
@@ -169,7 +169,8 @@ def _flown_segment(flight):
 
 class _Reference:
     """ref(t) (T, 6, 3) of one flight: its setpoint stream from t0, held for pre_roll s first; with
-    ``feedforward`` the stream's velocity and acceleration (central differences), else none."""
+    ``feedforward`` the stream's velocity and acceleration (central differences), else none (the yaw's
+    rate either way)."""
 
     def __init__(self, flight, t0: float, t1: float, pre_roll: float, feedforward: bool = True):
         fresh = np.asarray(flight.fresh["setpoint"], dtype=bool)
@@ -185,8 +186,11 @@ class _Reference:
         self.ts = np.append(ts[keep], max(t1, ts[keep][-1]) + 1.0)
         sp = np.vstack([sp, sp[-1:]])
         self.sp = sp
-        self.vel = _slope(sp, self.ts) if feedforward else np.zeros_like(sp)
-        self.acc = _slope(self.vel, self.ts) if feedforward else np.zeros_like(sp)
+        self.vel = _slope(sp, self.ts)
+        self.acc = _slope(self.vel, self.ts)
+        if not feedforward:             # positions alone; the yaw keeps its rate (the log's own yaw-rate set-point)
+            self.vel[:, :3] = 0.0
+            self.acc[:, :3] = 0.0
         self.t0, self.t1, self.pre = t0, t1, pre_roll
 
     def __call__(self, t) -> np.ndarray:
