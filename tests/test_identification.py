@@ -130,6 +130,24 @@ def test_r2_rmse_and_the_specific_force_of_vicon():
     assert metrics.scale(9.8 + y, 1.04 * (9.8 + y)) == pytest.approx(1.04, rel=1e-12)
     assert metrics.scale(np.array([1.0, 2.0]), np.array([2.0, 3.0])) == pytest.approx(8.0 / 5.0)
     assert metrics.spread([3.0, 1.0, 2.0]) == {"min": 1.0, "median": 2.0, "max": 3.0}
+    # the causal running scale: a truth that is the prediction times a constant per block comes back exactly
+    # once a block has the window behind it (NaN before), each block on its own, and a sample's value does not
+    # see its own truth or any later one
+    t = np.arange(0.0, 6.0, 0.01)
+    blocks = (t >= 3.0).astype(int)
+    pred = 9.8 + np.sin(3 * t)
+    truth = np.where(blocks == 0, 1.04, 0.97) * pred
+    out = metrics.running_scale(pred, truth, t, 1.0, blocks)
+    for b, k in ((0, 1.04), (1, 0.97)):
+        tb = t[blocks == b]
+        have = tb - tb[0] >= 1.0
+        assert np.all(np.isnan(out[blocks == b][~have]))
+        np.testing.assert_allclose(out[blocks == b][have], k * pred[blocks == b][have], rtol=1e-12)
+    later = truth.copy()
+    later[250:] *= 1.5
+    again = metrics.running_scale(pred, later, t, 1.0, blocks)
+    np.testing.assert_array_equal(again[:251], out[:251])
+    assert not np.allclose(again[252:300], out[252:300])
     f = _kinematic_flight()
     acc = metrics.vicon_acceleration(f.t, f.vel)
     np.testing.assert_allclose(acc[10:-10], np.tile([0.4, -0.3, 0.2], (len(acc) - 20, 1)), atol=1e-9)

@@ -58,6 +58,27 @@ def scale(pred, truth) -> float:
     return float(np.sum(pred * truth) / den) if den > 0 else float("nan")
 
 
+def running_scale(pred, truth, t, window: float, blocks=None) -> np.ndarray:
+    """(n,) the prediction times a causal least-squares scale: at each sample i, k_i pred_i with k_i =
+    sum(pred_j truth_j) / sum(pred_j^2) over the samples j of the same block with t_i - window <= t_j < t_i
+    (before i only); NaN until a block has ``window`` s behind the sample. pred, truth, t (n,); blocks (n,)
+    ints, one per contiguous stretch (default one)."""
+    pred, truth, t = (np.asarray(a, dtype=float) for a in (pred, truth, t))
+    blocks = np.zeros(len(t), int) if blocks is None else np.asarray(blocks)
+    out = np.full(len(t), np.nan)
+    for b in np.unique(blocks):
+        idx = np.flatnonzero(blocks == b)
+        p, y, tb = pred[idx], truth[idx], t[idx]
+        cpp = np.concatenate([[0.0], np.cumsum(p * p)])
+        cpy = np.concatenate([[0.0], np.cumsum(p * y)])
+        i = np.arange(len(tb))
+        lo = np.searchsorted(tb, tb - window, side="left")
+        den = cpp[i] - cpp[lo]
+        ok = (tb - tb[0] >= window) & (den > 0)
+        out[idx[ok]] = (cpy[i] - cpy[lo])[ok] / den[ok] * p[ok]
+    return out
+
+
 def spread(values) -> dict:
     """min, median and max of ``values`` (floats)."""
     v = np.asarray(values, dtype=float)

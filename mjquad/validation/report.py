@@ -59,9 +59,15 @@ def _scale_text(sf: dict) -> str:
     k = sf.get("thrust_scales")
     if not k:
         return ""
-    return (f" Each flight's own least-squares scale of the predicted force against the IMU's (hindsight) is "
+    text = (f" Each flight's own least-squares scale of the predicted force against the IMU's (hindsight) is "
             f"{k['min']:.3f} to {k['max']:.3f} (median {k['median']:.3f}); scaled by it, R² "
             f"{sf['imu_flight_scaled']:.3f} against the IMU.")
+    if sf.get("imu_running_scale") is not None:
+        text += (f" With a causal running scale instead (the least-squares scale over the preceding "
+                 f"{sf['running_scale_s']:g} s of the same segment, the IMU's past only): R² "
+                 f"{sf['imu_running_scale']:.3f} on the {sf['running_scale_rows']} of {sf['rows']} rows that have "
+                 f"one (the model alone on those rows: {sf['imu_model_on_running_rows']:.3f}).")
+    return text
 
 
 #: below this slow-moment slope (roll and pitch) the report says the motors' slow moment is mostly balanced

@@ -41,6 +41,7 @@ class FlightResult:
     sf_pred: dict = field(default_factory=dict)
     sf_imu: np.ndarray | None = None
     sf_vicon: np.ndarray | None = None
+    sf_running: np.ndarray | None = None
     acc_pred: dict = field(default_factory=dict)
     acc_vicon: np.ndarray | None = None
     skipped: str | None = None
@@ -48,6 +49,8 @@ class FlightResult:
     rotation: FlightRotation | None = None
 
 
+#: s of the preceding flight over which the causal running thrust scale of the specific force is fitted
+RUNNING_SCALE_S = 2.0
 #: windows rolled out at a time (memory: about CHUNK x horizon / timestep x the physics state, per model)
 CHUNK = 256
 
@@ -112,9 +115,12 @@ def validate_flight(flight: Flight, models: dict[str, Replayer], *, every: float
     res.sf_imu = flight.imu_acc[rows, 2]
     res.acc_vicon = acc[rows]
     g = np.array([0.0, 0.0, -metrics.GRAVITY])
+    seg_of_row = np.searchsorted([sg.start for sg in flight.segments], rows, side="right") - 1
     for name, rep in models.items():
         sf = rep.specific_force(flight, rows)
         res.sf_pred[name] = sf[:, 2]
+        if res.sf_running is None:          # the validated model's, with a causal running thrust scale
+            res.sf_running = metrics.running_scale(sf[:, 2], res.sf_imu, res.sf_t, RUNNING_SCALE_S, seg_of_row)
         res.acc_pred[name] = metrics.body_to_world(flight.quat[rows], sf) + g
     return res
 
@@ -137,6 +143,18 @@ def _horizon_block(per: dict, trans: dict, h: float, model: str, baseline_model:
                                        if k != "windows"}
         out["baseline_literature_model"] = b
     return out
+
+
+def _running_block(running, pred, imu) -> dict:
+    """The specific force with the causal running thrust scale (metrics.running_scale over RUNNING_SCALE_S
+    s): its R^2 against the IMU on the rows that have one, the model's alone on the same rows, how many."""
+    ok = np.isfinite(running)
+    if not ok.any():
+        return {"imu_running_scale": None, "imu_model_on_running_rows": None, "running_scale_rows": 0,
+                "running_scale_s": RUNNING_SCALE_S}
+    return {"imu_running_scale": metrics.r2(running[ok], imu[ok]),
+            "imu_model_on_running_rows": metrics.r2(pred[ok], imu[ok]), "running_scale_rows": int(ok.sum()),
+            "running_scale_s": RUNNING_SCALE_S}
 
 
 def _sf_block(pred: dict, imu, vicon, acc_pred: dict, acc_vicon, model: str, baseline_model) -> tuple:
@@ -176,6 +194,7 @@ def summarise(results: list[FlightResult], *, model: str = "model", baseline_mod
             k = metrics.scale(r.sf_pred[model], imu)
             entry["specific_force_r2"] |= {"thrust_scale": k,
                                            "imu_flight_scaled": metrics.r2(k * r.sf_pred[model], imu)}
+            entry["specific_force_r2"] |= _running_block(r.sf_running, r.sf_pred[model], imu)
             if rot is not None:
                 entry["rotation"] = rot
         flights.append(entry)
@@ -200,6 +219,8 @@ def summarise(results: list[FlightResult], *, model: str = "model", baseline_mod
         scaled = np.concatenate([k * r.sf_pred[model] for k, r in zip(ks, used)])
         pooled["specific_force_r2"] |= {"thrust_scales": metrics.spread(ks),
                                         "imu_flight_scaled": metrics.r2(scaled, cat(lambda r: r.sf_imu))}
+        pooled["specific_force_r2"] |= _running_block(cat(lambda r: r.sf_running), pred[model],
+                                                      cat(lambda r: r.sf_imu))
         if rot_pooled:
             pooled["rotation"] = rot_pooled
     return {"flights": flights, "pooled": pooled}
