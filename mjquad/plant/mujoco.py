@@ -1,6 +1,7 @@
 """MujocoPlant: the vehicle of an MJCF file simulated by MuJoCo (N vehicles in one model)."""
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import mujoco
@@ -96,8 +97,9 @@ class MujocoPlant(_PlantBase):
     gyroscopic torque is produced by MuJoCo); False keeps them still.  n_vehicles: N > 1 composes N copies
     of the vehicle into one model (names prefixed "v{i}/"), stepped together by one mj_step.
     integrator: override the model's integrator ("euler", "implicitfast", "rk4", ...).
-    perturbation: scale masses, inertias and rotor thrusts of the compiled model (robustness studies);
-    ``params`` stay those of the nominal vehicle (what a controller is designed with).
+    perturbation: scale masses, inertias and rotor thrusts of the compiled model (robustness studies): one
+    :class:`~mjquad.plant.perturbations.Perturbation` for every vehicle, or a sequence of N (one each, None
+    for none); ``params`` stay those of the nominal vehicle (what a controller is designed with).
     sensors: a :class:`mjquad.sensors.SensorModel` (or a registered name: "default", "crazyflie") gives the
     model mjquad's sensing sensors with their rates and latency (:mod:`mjquad.sensors.mjcf`, added where the
     model lacks them) for ``simulate(..., sensing=...)``; None (default) compiles the model without them.
@@ -106,7 +108,8 @@ class MujocoPlant(_PlantBase):
     """
 
     def __init__(self, model_path: str | Path | None = None, *, ideal: bool = False, gyro: bool = True,
-                 n_vehicles: int = 1, integrator: str | None = None, perturbation: Perturbation | None = None,
+                 n_vehicles: int = 1, integrator: str | None = None,
+                 perturbation: Perturbation | Sequence[Perturbation | None] | None = None,
                  sensors=None):
         self.model_path = Path(model_path) if model_path is not None else DEFAULT_MODEL
         if int(n_vehicles) < 1:
@@ -126,8 +129,17 @@ class MujocoPlant(_PlantBase):
         skip_empty_stages(self.model)
         self.params = QuadParams.from_model(self.model, prefix=prefixes[0], source=str(self.model_path))
         self.perturbation = perturbation
-        if perturbation is not None:
+        if isinstance(perturbation, Perturbation):
             perturbation.apply(self.model, prefixes)
+        elif perturbation is not None:
+            each = list(perturbation) if isinstance(perturbation, (list, tuple)) else []
+            if len(each) != self.n_vehicles or not all(p is None or isinstance(p, Perturbation) for p in each):
+                raise InputError(f"perturbation must be one Perturbation or {self.n_vehicles} (one per vehicle, "
+                                 f"None for none), got {perturbation!r}")
+            for p, prefix in zip(each, prefixes):
+                if p is not None:
+                    p.scale(self.model, find_vehicle(self.model, prefix=prefix))
+            mujoco.mj_setConst(self.model, mujoco.MjData(self.model))
         self.ideal = bool(ideal) or self.params.motor_tau == 0.0
         self.gyro = bool(gyro)
         self.timestep = float(self.model.opt.timestep)

@@ -88,7 +88,8 @@ def controller_replay_block(flights, *, power: str = "from-log", reseed_every: f
 
 
 def closed_loop_block(flights, model, *, baseline=None, pre_roll: float = 3.0,
-                      power: str = "from-log", feedforward: bool | None = None) -> tuple[dict, list]:
+                      power: str = "from-log", feedforward: bool | None = None,
+                      thrust_calibration: bool = False) -> tuple[dict, list]:
     """Each flight (with a flying segment) flown closed loop on ``model`` and, when given, on the
     ``baseline`` model (the literature model) side by side, with the power constants ``power`` chooses
     ("from-log" or "release", :func:`~mjquad.sim2real.power_path.power_constants`; each flight's under
@@ -96,48 +97,73 @@ def closed_loop_block(flights, model, *, baseline=None, pre_roll: float = 3.0,
     controllers with ``feedforward`` (:func:`~mjquad.sim2real.closed_loop.closed_loop`); per flight the numbers of
     :meth:`~mjquad.sim2real.closed_loop.ClosedLoopResult.summary` (the baseline's under ``baseline``), per
     (controller, trajectory type) the ratios' median, minimum, maximum (a failed simulation compared up to
-    its failure; ``failed``: how many failed) and whether all lie in :data:`RATIO_BAND`.
-    Returns (block, the model's results)."""
+    its failure; ``failed``: how many failed, ``failed_in_compared``: how many of those before the compared
+    stretch's end) and whether every flight's lies in :data:`RATIO_BAND` with its simulation flying the whole
+    compared stretch (``all_in_band``). With ``thrust_calibration`` each model is flown a second time with
+    each flight's thrust scaled by its take-off calibration on that model
+    (:func:`mjquad.sim2real.calibration.takeoff_thrust_scale`): per flight under ``calibrated`` (the
+    baseline's under ``baseline.calibrated``), each with its ``thrust_calibration``; per type the sides
+    ``model_calibrated`` and ``baseline_calibrated``. Returns (block, the model's uncalibrated results)."""
     from mjquad.sim2real.closed_loop import closed_loop
     from mjquad.sim2real.power_path import power_constants
     flyable = [f for f in flights if f.segments]
     block = {"model": str(model), "baseline_model": None if baseline is None else str(baseline),
              "pre_roll_s": pre_roll, "ratio_band": list(RATIO_BAND), "power_constants": power,
              "setpoint_feedforward": bool(feedforward),
+             "thrust_calibration": "take-off" if thrust_calibration else "none",
              "no_flying_segment": [f.name for f in flights if not f.segments], "flights": {}, "types": {}}
     if not flyable:
         return block, []
     choices = power_constants(flyable, choice=power)
     pw = [c.params for c in choices]
-    results = closed_loop(flyable, model, pre_roll=pre_roll, power=pw, feedforward=feedforward)
-    base = (closed_loop(flyable, baseline, pre_roll=pre_roll, power=pw, feedforward=feedforward)
-            if baseline is not None
-            else [None] * len(results))
+    models = {"model": model} | ({"baseline": baseline} if baseline is not None else {})
+    flown = {side: closed_loop(flyable, m, pre_roll=pre_roll, power=pw, feedforward=feedforward)
+             for side, m in models.items()}
+    if thrust_calibration:
+        from mjquad.sim2real.calibration import takeoff_thrust_scale
+        for side, m in models.items():
+            cals = [takeoff_thrust_scale(f, m) for f in flyable]
+            flown[f"{side}_calibrated"] = closed_loop(flyable, m, pre_roll=pre_roll, power=pw, feedforward=feedforward,
+                                                      thrust_scale=[c.scale for c in cals])
+            flown[f"{side}_cal"] = cals
     groups: dict = {}
-    for key, f, r, b, c in zip(keys(flyable), flyable, results, base, choices):
-        entry = {k: (_num(v) if isinstance(v, float) else v) for k, v in r.summary().items()}
+    for i, (key, f, c) in enumerate(zip(keys(flyable), flyable, choices)):
+        entry = _entry(flown["model"][i])
         entry["trajectory_type"] = trajectory_type(f)
         entry["power_constants"] = c.summary()
-        if b is not None:
-            entry["baseline"] = {k: (_num(v) if isinstance(v, float) else v) for k, v in b.summary().items()}
+        if baseline is not None:
+            entry["baseline"] = _entry(flown["baseline"][i])
+        for side in models if thrust_calibration else ():
+            calibrated = _entry(flown[f"{side}_calibrated"][i]) | {"thrust_calibration": flown[f"{side}_cal"][i].summary()}
+            (entry if side == "model" else entry["baseline"])["calibrated"] = calibrated
         block["flights"][key] = entry
-        groups.setdefault(f"{r.controller}:{entry['trajectory_type']}", []).append(entry)
-    lo, hi = RATIO_BAND
+        groups.setdefault(f"{entry['controller']}:{entry['trajectory_type']}", []).append(entry)
     for key, entries in sorted(groups.items()):
-        row = {}
-        for side in ("model", "baseline"):
-            flown = [e if side == "model" else e.get("baseline", {}) for e in entries]
-            vals = [e.get("ratio") for e in flown if e.get("ratio") is not None]
-            vals = np.array([v for v in vals if v is not None], dtype=float)
-            if side == "baseline" and baseline is None:
-                continue
-            row[side] = {"flights": int(vals.size), "ratio_median": _num(np.median(vals)) if vals.size else None,
-                         "ratio_min": _num(vals.min()) if vals.size else None,
-                         "ratio_max": _num(vals.max()) if vals.size else None,
-                         "failed": sum(1 for e in flown if e.get("status") != "ok")}
-            row[side]["all_in_band"] = bool(vals.size and np.all((vals >= lo) & (vals <= hi)))
-        block["types"][key] = row
-    return block, results
+        block["types"][key] = {side: _type_row([_side(e, side) for e in entries]) for side in flown if not side.endswith("_cal")}
+    return block, flown["model"]
+
+
+def _entry(result) -> dict:
+    return {k: (_num(v) if isinstance(v, float) else v) for k, v in result.summary().items()}
+
+
+def _side(entry: dict, side: str) -> dict:
+    """One flight's closed-loop numbers on a side of the type table ("model", "baseline", "model_calibrated",
+    "baseline_calibrated")."""
+    e = entry if side.startswith("model") else entry.get("baseline", {})
+    return e.get("calibrated", {}) if side.endswith("_calibrated") else e
+
+
+def _type_row(flown: list[dict]) -> dict:
+    """The ratios of one trajectory type's flights on one side (closed_loop_block)."""
+    lo, hi = RATIO_BAND
+    vals = np.array([e["ratio"] for e in flown if e.get("ratio") is not None], dtype=float)
+    short = sum(1 for e in flown if (e.get("flown") or 0.0) < 1.0)
+    return {"flights": int(vals.size), "ratio_median": _num(np.median(vals)) if vals.size else None,
+            "ratio_min": _num(vals.min()) if vals.size else None,
+            "ratio_max": _num(vals.max()) if vals.size else None,
+            "failed": sum(1 for e in flown if e.get("status") != "ok"), "failed_in_compared": short,
+            "all_in_band": bool(vals.size and np.all((vals >= lo) & (vals <= hi)) and short == 0)}
 
 
 def _other_builds(closed: dict) -> list[str]:
@@ -187,16 +213,31 @@ def markdown(replay: dict | None, closed: dict | None) -> str:
                 + ("The firmware controllers were given the setpoint stream's velocity and acceleration "
                    "(central differences)." if closed.get("setpoint_feedforward", True) else
                    "The firmware controllers were given the logged positions alone (no velocity or "
-                   "acceleration: the log carries none)."), "",
-                "| controller:trajectory | flights | ratio median (min-max) | in band | baseline median (min-max) |"
-                " baseline in band |", "|---|---|---|---|---|---|"]
+                   "acceleration: the log carries none)."), ""]
+        calibrated = closed.get("thrust_calibration", "none") != "none"
+        sides = ["model", "baseline"] + (["model_calibrated", "baseline_calibrated"] if calibrated else [])
+        heads = {"model": "model", "baseline": "baseline", "model_calibrated": "model, take-off thrust",
+                 "baseline_calibrated": "baseline, take-off thrust"}
+        out += ["A row is in band when every flight's ratio is and its simulation flew the whole compared stretch "
+                "(failed: simulations that crashed or diverged before its end)."
+                + (" *Take-off thrust*: each flight flown again with the simulated thrust scaled by the factor "
+                   "calibrated on its own take-off, before the compared stretch (the model's specific force "
+                   "against the IMU's; `mjquad.sim2real.calibration`)." if calibrated else ""), "",
+                "| controller:trajectory | flights | " + " | ".join(f"{heads[k]}: ratio median (min-max) | in band "
+                                                         f"(failed)" for k in sides) + " |",
+                "|---|---|" + "---|---|" * len(sides)]
         for key, row in closed["types"].items():
-            m, b = row["model"], row.get("baseline")
-            cells = [f"{_f(m['ratio_median'], '.2f')} ({_f(m['ratio_min'], '.2f')}-{_f(m['ratio_max'], '.2f')})",
-                     "yes" if m["all_in_band"] else "no"]
-            cells += (["-", "-"] if b is None else
-                      [f"{_f(b['ratio_median'], '.2f')} ({_f(b['ratio_min'], '.2f')}-{_f(b['ratio_max'], '.2f')})",
-                       "yes" if b["all_in_band"] else "no"])
-            out.append(f"| {key} | {m['flights']} | " + " | ".join(cells) + " |")
+            cells = []
+            for k in sides:
+                v = row.get(k)
+                cells += (["-", "-"] if v is None else
+                          [f"{_f(v['ratio_median'], '.2f')} ({_f(v['ratio_min'], '.2f')}-{_f(v['ratio_max'], '.2f')})",
+                           ("yes" if v["all_in_band"] else "no") + f" ({v.get('failed_in_compared', 0)})"])
+            out.append(f"| {key} | {row['model']['flights']} | " + " | ".join(cells) + " |")
+        if calibrated:
+            ks = [e["calibrated"]["thrust_calibration"] for e in closed["flights"].values() if "calibrated" in e]
+            made = [c["scale"] for c in ks if c["calibrated"]]
+            out += ["", f"The model's take-off scales: {len(made)} of {len(ks)} flights calibrated"
+                    + (f", {min(made):.3f}-{max(made):.3f} (median {np.median(made):.3f})" if made else "") + "."]
         out.append("")
     return "\n".join(out)

@@ -57,7 +57,8 @@ FIRMWARE = {"cf-pid": CfPidController, "cf-mellinger": CfMellingerController}
 class ClosedLoopResult:
     """One flight flown closed loop (module docstring). t: (K,) s from t0, the compared times; sim_pos,
     real_pos, setpoint: (K, 3) m; pwm_sim: (M, 4) the simulated PWM at the control steps after the pre-roll;
-    pwm_real: (R, 4) the logged PWM (fresh samples in [t0, t1])."""
+    pwm_real: (R, 4) the logged PWM (fresh samples in [t0, t1]); thrust_scale: the factor the simulated
+    vehicle's thrust was flown with (``closed_loop(thrust_scale=)``)."""
     name: str
     controller: str
     t0: float
@@ -69,6 +70,7 @@ class ClosedLoopResult:
     pwm_sim: np.ndarray
     pwm_real: np.ndarray
     status: str
+    thrust_scale: float = 1.0
 
     @property
     def tracking_rms_sim_m(self) -> float:
@@ -111,7 +113,7 @@ class ClosedLoopResult:
                 "ratio": self.ratio, "path_rmse_m": self.path_rmse_m,
                 "pwm_mean_sim": _mean(self.pwm_sim), "pwm_mean_real": _mean(self.pwm_real),
                 "pwm_rms_sim": _rms1(self.pwm_sim), "pwm_rms_real": _rms1(self.pwm_real),
-                "flown": self.flown_fraction}
+                "flown": self.flown_fraction, "thrust_scale": self.thrust_scale}
 
     @property
     def _flown(self) -> np.ndarray:
@@ -149,7 +151,7 @@ def _slope(y: np.ndarray, t: np.ndarray, k: int = 5) -> np.ndarray:
 STILL_SPEED, STILL_RATE = 0.1, 0.3
 
 
-def _flown_segment(flight):
+def flown_segment(flight):
     """The flight's longest flying segment from its first motion-capture sample at which the vehicle is
     still (STILL_SPEED, STILL_RATE; the segment's start when it never is): every segment begins in the
     take-off's climb (about 1 m/s on the shared flights), which the pre-roll's held setpoint would turn
@@ -233,7 +235,8 @@ class _Recorder:
 def closed_loop(flights, model, *, pre_roll: float = 3.0, control_rate: float = 500.0,
                 controller: str | None = None, gains: GainsSource = None,
                 power: Sequence[PowerParams] | None = None,
-                feedforward: bool | None = None) -> list[ClosedLoopResult]:
+                feedforward: bool | None = None,
+                thrust_scale: Sequence[float] | None = None) -> list[ClosedLoopResult]:
     """Fly each flight's setpoint stream closed loop on ``model`` (an MJCF path) and compare it with the
     real flight (module docstring). controller: a controller name for every flight ("cf-pid",
     "cf-mellinger" -- given the logged voltage -- any of ``mjquad.CONTROLLERS``, e.g. "backstepping", "lqr",
@@ -247,9 +250,14 @@ def closed_loop(flights, model, *, pre_roll: float = 3.0, control_rate: float = 
     :func:`mjquad.sim2real.power_path.power_constants`; None: the release's for every flight); flights with
     other constants are flown as separate batches. feedforward: give the controllers the setpoint stream's
     velocity and acceleration (module docstring); None: not to the firmware's (the log carries positions
-    only), to mjquad's own. Returns one result per flight, in order."""
+    only), to mjquad's own. thrust_scale: one factor per flight on the simulated vehicle's four thrusts
+    (its actuators' gear: the plant makes that much more thrust than the model says, which the controllers
+    are not told), e.g. each flight's take-off calibration
+    (:func:`mjquad.sim2real.calibration.takeoff_thrust_scale`); None: 1 for every flight. Returns one result
+    per flight, in order."""
     from mjquad.factory import controller_with_gains
     from mjquad.plant.mujoco import MujocoPlant
+    from mjquad.plant.perturbations import Perturbation
     from mjquad.sim.loop import simulate
 
     flights = [flights] if hasattr(flights, "fresh") else list(flights)
@@ -261,6 +269,13 @@ def closed_loop(flights, model, *, pre_roll: float = 3.0, control_rate: float = 
     powers = [PowerParams()] * len(flights) if power is None else list(power)
     if len(powers) != len(flights) or not all(isinstance(p, PowerParams) for p in powers):
         raise InputError(f"closed_loop: power must be one PowerParams per flight ({len(flights)}), got {power!r}")
+    try:
+        scales = [1.0] * len(flights) if thrust_scale is None else [float(k) for k in thrust_scale]
+    except (TypeError, ValueError):
+        scales = []
+    if len(scales) != len(flights) or not all(np.isfinite(k) and k > 0 for k in scales):
+        raise InputError(f"closed_loop: thrust_scale must be one positive factor per flight ({len(flights)}), "
+                         f"got {thrust_scale!r}")
     # a batch per controller and, for the firmware's, per power constants
     batches = [(n, p if n in FIRMWARE else None) for n, p in zip(names, powers)]
     if gains is not None and (controller is None or controller in FIRMWARE):
@@ -271,7 +286,7 @@ def closed_loop(flights, model, *, pre_roll: float = 3.0, control_rate: float = 
     for name, pp in dict.fromkeys(batches):
         idx = [i for i, b in enumerate(batches) if b == (name, pp)]
         group = [flights[i] for i in idx]
-        segs = [_flown_segment(f) for f in group]
+        segs = [flown_segment(f) for f in group]
         ff = feedforward if feedforward is not None else name not in FIRMWARE
         refs = [_Reference(f, s.t0, s.t1, pre_roll, feedforward=ff) for f, s in zip(group, segs)]
         duration = pre_roll + max(s.duration for s in segs) + 2.0 / control_rate     # the last sample too
@@ -283,7 +298,9 @@ def closed_loop(flights, model, *, pre_roll: float = 3.0, control_rate: float = 
             return np.array([np.interp(np.clip(s.t0 + t - pre_roll, s.t0, s.t1), ts, v)
                              for (ts, v), s in zip(vt, segs)])
 
-        plant = MujocoPlant(model, n_vehicles=len(group))
+        plant = MujocoPlant(model, n_vehicles=len(group),
+                            perturbation=[None if scales[i] == 1.0 else Perturbation(thrust_scale=(scales[i],) * 4)
+                                          for i in idx])
         if name in FIRMWARE:
             inner = FIRMWARE[name](plant.params, vbat=vbat, power=pp if pp is not None else PowerParams())
         else:
@@ -310,7 +327,7 @@ def closed_loop(flights, model, *, pre_roll: float = 3.0, control_rate: float = 
             results[idx[j]] = ClosedLoopResult(
                 name=f.name, controller=name, t0=float(s.t0), t1=float(s.t1), t=tr, sim_pos=sim,
                 real_pos=np.asarray(f.pos, float)[fresh], setpoint=sp, pwm_sim=pwm[j, on][np.isfinite(pwm[j, on]).all(1)],
-                pwm_real=np.asarray(f.pwm, float)[motor], status=str(status[j]))
+                pwm_real=np.asarray(f.pwm, float)[motor], status=str(status[j]), thrust_scale=float(scales[idx[j]]))
     done = [r for r in results if r is not None]
     assert len(done) == len(results), "every flight of every group has its result"
     return done

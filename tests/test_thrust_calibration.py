@@ -1,0 +1,151 @@
+"""The take-off thrust calibration (mjquad.sim2real.calibration), the per-flight thrust scale of the closed
+loop (closed_loop(thrust_scale=)) and the per-vehicle perturbations of the plant that carry it."""
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from mjquad.errors import InputError
+from mjquad.flightdata import load_nanobench
+from mjquad.flightdata.record import Segment
+from mjquad.plant import MujocoPlant
+from mjquad.plant.perturbations import Perturbation
+
+ROOT = Path(__file__).resolve().parent
+SHIPPED = ROOT / "data" / "nanobench"
+IDENTIFIED = ROOT.parent / "assets" / "crazyflie21.xml"
+CF_MODEL = ROOT / "airframes" / "crazyflie.xml"
+
+
+@pytest.fixture(scope="module")
+def slow():
+    return load_nanobench(SHIPPED / "B3_figure8_slow_rep1.csv.gz")
+
+
+def _gears(plant):
+    return np.array(plant.model.actuator_gear[:, 2]).reshape(plant.n_vehicles, 4)
+
+
+def test_a_perturbation_per_vehicle_scales_only_its_vehicle():
+    nominal = _gears(MujocoPlant(CF_MODEL, n_vehicles=3))
+    each = _gears(MujocoPlant(CF_MODEL, n_vehicles=3,
+                              perturbation=[None, Perturbation(thrust_scale=(1.05,) * 4), None]))
+    np.testing.assert_array_equal(each[[0, 2]], nominal[[0, 2]])
+    np.testing.assert_allclose(each[1], 1.05 * nominal[1], rtol=1e-15)
+    one = _gears(MujocoPlant(CF_MODEL, n_vehicles=3, perturbation=Perturbation(thrust_scale=(0.9,) * 4)))
+    np.testing.assert_allclose(one, 0.9 * nominal, rtol=1e-15)
+    for bad in ([None, None], [None, 1.0, None], "x"):
+        with pytest.raises(InputError, match="one per vehicle"):
+            MujocoPlant(CF_MODEL, n_vehicles=3, perturbation=bad)
+
+
+def _model_force(flight, rows):
+    from mjquad.identification.replay import Replayer
+    return Replayer(mujoco.MjModel.from_xml_path(str(IDENTIFIED))).specific_force(flight, rows)[:, 2]
+
+
+def test_the_take_off_scale_is_the_imus_factor_over_the_take_off_alone(slow):
+    """An IMU that reads 1.07 times the model's body-z specific force before the compared stretch and
+    anything at all from its start gives the scale 1.07 from exactly the take-off's flying rows."""
+    from mjquad.sim2real.calibration import takeoff_thrust_scale
+    from mjquad.sim2real.closed_loop import flown_segment
+    compared = flown_segment(slow)
+    seg = max(slow.segments, key=lambda s: s.duration)
+    rows = np.flatnonzero(slow.flying_mask)
+    take_off = rows[(rows >= seg.start) & (rows < compared.start)]
+    assert len(take_off) > 50                                     # measured: 128 rows, about 1.3 s
+    imu = np.array(slow.imu_acc, dtype=float)
+    imu[:, 2] = 25.0 * np.sin(np.arange(slow.n))                   # anything, outside the take-off
+    imu[take_off, 2] = 1.07 * _model_force(slow, take_off)
+    cal = takeoff_thrust_scale(dataclasses.replace(slow, imu_acc=imu), IDENTIFIED)
+    assert cal.calibrated and cal.rows == len(take_off)
+    assert cal.scale == pytest.approx(1.07, rel=1e-12)
+    assert (cal.t_from, cal.t_to) == (slow.t[take_off[0]], slow.t[take_off[-1]])
+    assert cal.t_to < compared.t0
+    json.dumps(cal.summary())
+
+
+def test_a_log_that_starts_airborne_is_not_calibrated(slow):
+    from mjquad.sim2real.calibration import takeoff_thrust_scale
+    from mjquad.sim2real.closed_loop import flown_segment
+    compared = flown_segment(slow)
+    seg = max(slow.segments, key=lambda s: s.duration)
+    airborne = dataclasses.replace(slow, segments=(Segment(compared.start, seg.stop, compared.t0, seg.t1),))
+    cal = takeoff_thrust_scale(airborne, IDENTIFIED)
+    assert (cal.scale, cal.calibrated, cal.rows) == (1.0, False, 0)
+    assert "not calibrated" in cal.reason and cal.summary()["t_from_s"] is None
+    flat = np.array(slow.imu_acc, dtype=float)
+    flat[:, 2] = 0.0                                               # an IMU that reads nothing
+    silent = takeoff_thrust_scale(dataclasses.replace(slow, pwm=np.zeros_like(slow.pwm), imu_acc=flat), IDENTIFIED)
+    assert silent.scale == 1.0 and not silent.calibrated
+
+
+def test_thrust_scale_one_is_the_uncalibrated_flight_and_bad_scales_are_refused(slow):
+    from mjquad.sim2real import closed_loop
+    plain = closed_loop(slow, CF_MODEL, pre_roll=1.0)[0]
+    ones = closed_loop(slow, CF_MODEL, pre_roll=1.0, thrust_scale=[1.0])[0]
+    np.testing.assert_array_equal(plain.sim_pos, ones.sim_pos)
+    assert plain.thrust_scale == ones.thrust_scale == 1.0
+    for bad in ([1.0, 1.0], [0.0], [-1.0], [float("nan")], "x", 3.0):
+        with pytest.raises(InputError, match="thrust_scale"):
+            closed_loop(slow, CF_MODEL, thrust_scale=bad)
+
+
+@pytest.fixture(scope="module")
+def crashed():
+    """The shipped B3_figure8_medium_rep2 (its first 10 s), flown on the identified model without and with
+    its take-off calibration."""
+    from mjquad.sim2real.blocks import closed_loop_block
+    flight = load_nanobench(SHIPPED / "B3_figure8_medium_rep2.csv.gz")
+    block, results = closed_loop_block([flight], IDENTIFIED, thrust_calibration=True)
+    return flight, block, results
+
+
+def test_a_flight_the_model_crashes_flies_with_its_take_off_thrust(crashed):
+    """On B3_figure8_medium_rep2 the real vehicle made more thrust per PWM than the model (hindsight scale
+    1.064 over the whole flight; it flew at a mean PWM of 59 300 of 65 535): uncalibrated, the simulated
+    motors saturate and it crashes inside the compared stretch; with the scale of its own take-off (measured
+    1.046) it flies the whole stretch, in the band (measured 1.07)."""
+    from mjquad.sim2real.blocks import RATIO_BAND
+    flight, block, results = crashed
+    e = block["flights"][flight.name]
+    assert e["status"] == "crashed" and e["flown"] < 1.0 and e["thrust_scale"] == 1.0
+    c = e["calibrated"]
+    assert c["thrust_calibration"]["calibrated"] and 1.03 < c["thrust_scale"] < 1.06
+    assert c["thrust_scale"] == c["thrust_calibration"]["scale"]
+    assert c["status"] == "ok" and c["flown"] == 1.0
+    assert RATIO_BAND[0] <= c["ratio"] <= RATIO_BAND[1]
+    assert results[0].status == "crashed"                        # the block returns the uncalibrated results
+
+
+def test_the_type_rows_count_a_failure_inside_the_compared_stretch_out_of_band(crashed):
+    from mjquad.sim2real.blocks import _type_row, markdown
+    flight, block, _ = crashed
+    row = block["types"]["cf-pid:figure_eight"]
+    assert set(row) == {"model", "model_calibrated"} and block["thrust_calibration"] == "take-off"
+    assert row["model"]["failed_in_compared"] == 1 and row["model"]["all_in_band"] is False
+    assert row["model_calibrated"]["failed_in_compared"] == 0 and row["model_calibrated"]["all_in_band"] is True
+    # in the band by its ratio, yet cut short: not in band; a failure after the stretch (flown 1) is
+    half = _type_row([{"ratio": 1.0, "flown": 0.5, "status": "crashed"}])
+    late = _type_row([{"ratio": 1.0, "flown": 1.0, "status": "crashed"}])
+    assert (half["all_in_band"], half["failed"], half["failed_in_compared"]) == (False, 1, 1)
+    assert (late["all_in_band"], late["failed"], late["failed_in_compared"]) == (True, 1, 0)
+    text = markdown(None, block)
+    assert "model, take-off thrust: ratio median" in text and "| cf-pid:figure_eight | 1 |" in text
+    assert "| no (1) |" in text and "| yes (0) |" in text
+    assert "1 of 1 flights calibrated" in text
+    json.dumps(block)
+
+
+def test_validate_refuses_the_calibration_without_the_closed_loop(tmp_path, capsys):
+    from mjquad.apps.validate import main
+    assert main(["--flights", str(SHIPPED / "B3_figure8_slow_rep1.csv.gz"), "--thrust-calibration",
+                 "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "--thrust-calibration" in err and "--closed-loop" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "x").exists()
