@@ -1,5 +1,6 @@
-"""The take-off thrust calibration (mjquad.sim2real.calibration), the per-flight thrust scale of the closed
-loop (closed_loop(thrust_scale=)) and the per-vehicle perturbations of the plant that carry it."""
+"""The take-off calibration (mjquad.sim2real.calibration: thrust level and steady roll and pitch moment),
+the per-flight rotor thrust scales of the closed loop (closed_loop(thrust_scale=)) and the per-vehicle
+perturbations of the plant that carry them."""
 from __future__ import annotations
 
 import dataclasses
@@ -52,7 +53,7 @@ def _model_force(flight, rows):
 def test_the_take_off_scale_is_the_imus_factor_over_the_take_off_alone(slow):
     """An IMU that reads 1.07 times the model's body-z specific force before the compared stretch and
     anything at all from its start gives the scale 1.07 from exactly the take-off's flying rows."""
-    from mjquad.sim2real.calibration import takeoff_thrust_scale
+    from mjquad.sim2real.calibration import takeoff_calibration
     from mjquad.sim2real.closed_loop import flown_segment
     compared = flown_segment(slow)
     seg = max(slow.segments, key=lambda s: s.duration)
@@ -62,7 +63,7 @@ def test_the_take_off_scale_is_the_imus_factor_over_the_take_off_alone(slow):
     imu = np.array(slow.imu_acc, dtype=float)
     imu[:, 2] = 25.0 * np.sin(np.arange(slow.n))                   # anything, outside the take-off
     imu[take_off, 2] = 1.07 * _model_force(slow, take_off)
-    cal = takeoff_thrust_scale(dataclasses.replace(slow, imu_acc=imu), IDENTIFIED)
+    cal = takeoff_calibration(dataclasses.replace(slow, imu_acc=imu), IDENTIFIED)
     assert cal.calibrated and cal.rows == len(take_off)
     assert cal.scale == pytest.approx(1.07, rel=1e-12)
     assert (cal.t_from, cal.t_to) == (slow.t[take_off[0]], slow.t[take_off[-1]])
@@ -71,17 +72,18 @@ def test_the_take_off_scale_is_the_imus_factor_over_the_take_off_alone(slow):
 
 
 def test_a_log_that_starts_airborne_is_not_calibrated(slow):
-    from mjquad.sim2real.calibration import takeoff_thrust_scale
+    from mjquad.sim2real.calibration import takeoff_calibration
     from mjquad.sim2real.closed_loop import flown_segment
     compared = flown_segment(slow)
     seg = max(slow.segments, key=lambda s: s.duration)
     airborne = dataclasses.replace(slow, segments=(Segment(compared.start, seg.stop, compared.t0, seg.t1),))
-    cal = takeoff_thrust_scale(airborne, IDENTIFIED)
+    cal = takeoff_calibration(airborne, IDENTIFIED)
     assert (cal.scale, cal.calibrated, cal.rows) == (1.0, False, 0)
+    assert cal.moment == (0.0, 0.0, 0.0) and cal.rotor_scales == (1.0,) * 4
     assert "not calibrated" in cal.reason and cal.summary()["t_from_s"] is None
     flat = np.array(slow.imu_acc, dtype=float)
     flat[:, 2] = 0.0                                               # an IMU that reads nothing
-    silent = takeoff_thrust_scale(dataclasses.replace(slow, pwm=np.zeros_like(slow.pwm), imu_acc=flat), IDENTIFIED)
+    silent = takeoff_calibration(dataclasses.replace(slow, pwm=np.zeros_like(slow.pwm), imu_acc=flat), IDENTIFIED)
     assert silent.scale == 1.0 and not silent.calibrated
 
 
@@ -90,8 +92,10 @@ def test_thrust_scale_one_is_the_uncalibrated_flight_and_bad_scales_are_refused(
     plain = closed_loop(slow, CF_MODEL, pre_roll=1.0)[0]
     ones = closed_loop(slow, CF_MODEL, pre_roll=1.0, thrust_scale=[1.0])[0]
     np.testing.assert_array_equal(plain.sim_pos, ones.sim_pos)
-    assert plain.thrust_scale == ones.thrust_scale == 1.0
-    for bad in ([1.0, 1.0], [0.0], [-1.0], [float("nan")], "x", 3.0):
+    assert plain.thrust_scale == ones.thrust_scale == (1.0,) * 4
+    four = closed_loop(slow, CF_MODEL, pre_roll=1.0, thrust_scale=[(1.0, 1.0, 1.0, 1.0)])[0]
+    np.testing.assert_array_equal(plain.sim_pos, four.sim_pos)
+    for bad in ([1.0, 1.0], [0.0], [-1.0], [float("nan")], "x", 3.0, [(1.0, 1.0)], [(1.0, 1.0, 1.0, -1.0)]):
         with pytest.raises(InputError, match="thrust_scale"):
             closed_loop(slow, CF_MODEL, thrust_scale=bad)
 
@@ -102,7 +106,7 @@ def crashed():
     its take-off calibration."""
     from mjquad.sim2real.blocks import closed_loop_block
     flight = load_nanobench(SHIPPED / "B3_figure8_medium_rep2.csv.gz")
-    block, results = closed_loop_block([flight], IDENTIFIED, thrust_calibration=True)
+    block, results = closed_loop_block([flight], IDENTIFIED, calibration=True)
     return flight, block, results
 
 
@@ -114,10 +118,10 @@ def test_a_flight_the_model_crashes_flies_with_its_take_off_thrust(crashed):
     from mjquad.sim2real.blocks import RATIO_BAND
     flight, block, results = crashed
     e = block["flights"][flight.name]
-    assert e["status"] == "crashed" and e["flown"] < 1.0 and e["thrust_scale"] == 1.0
+    assert e["status"] == "crashed" and e["flown"] < 1.0 and e["thrust_scale"] == [1.0] * 4
     c = e["calibrated"]
-    assert c["thrust_calibration"]["calibrated"] and 1.03 < c["thrust_scale"] < 1.06
-    assert c["thrust_scale"] == c["thrust_calibration"]["scale"]
+    assert c["calibration"]["calibrated"] and 1.03 < c["calibration"]["scale"] < 1.06
+    assert c["thrust_scale"] == c["calibration"]["rotor_scales"]
     assert c["status"] == "ok" and c["flown"] == 1.0
     assert RATIO_BAND[0] <= c["ratio"] <= RATIO_BAND[1]
     assert results[0].status == "crashed"                        # the block returns the uncalibrated results
@@ -127,7 +131,7 @@ def test_the_type_rows_count_a_failure_inside_the_compared_stretch_out_of_band(c
     from mjquad.sim2real.blocks import _type_row, markdown
     flight, block, _ = crashed
     row = block["types"]["cf-pid:figure_eight"]
-    assert set(row) == {"model", "model_calibrated"} and block["thrust_calibration"] == "take-off"
+    assert set(row) == {"model", "model_calibrated"} and block["calibration"] == "take-off"
     assert row["model"]["failed_in_compared"] == 1 and row["model"]["all_in_band"] is False
     assert row["model_calibrated"]["failed_in_compared"] == 0 and row["model_calibrated"]["all_in_band"] is True
     # in the band by its ratio, yet cut short: not in band; a failure after the stretch (flown 1) is
@@ -136,16 +140,50 @@ def test_the_type_rows_count_a_failure_inside_the_compared_stretch_out_of_band(c
     assert (half["all_in_band"], half["failed"], half["failed_in_compared"]) == (False, 1, 1)
     assert (late["all_in_band"], late["failed"], late["failed_in_compared"]) == (True, 1, 0)
     text = markdown(None, block)
-    assert "model, take-off thrust: ratio median" in text and "| cf-pid:figure_eight | 1 |" in text
+    assert "model, take-off calibration: ratio median" in text and "| cf-pid:figure_eight | 1 |" in text
     assert "| no (1) |" in text and "| yes (0) |" in text
-    assert "1 of 1 flights calibrated" in text
+    assert "1 of 1 flights calibrated; thrust scale 1.046-1.046" in text
     json.dumps(block)
 
 
 def test_validate_refuses_the_calibration_without_the_closed_loop(tmp_path, capsys):
     from mjquad.apps.validate import main
-    assert main(["--flights", str(SHIPPED / "B3_figure8_slow_rep1.csv.gz"), "--thrust-calibration",
+    assert main(["--flights", str(SHIPPED / "B3_figure8_slow_rep1.csv.gz"), "--take-off-calibration",
                  "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err
-    assert "--thrust-calibration" in err and "--closed-loop" in err and len(err.strip().splitlines()) == 1
+    assert "--take-off-calibration" in err and "--closed-loop" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "x").exists()
+
+
+def test_the_rotor_differential_of_a_moment_by_hand():
+    """On the symmetric test airframe (27 g, rotors at +-32.5 mm, J = diag(2.4, 2.4, 3.4) 1e-5 kg m^2): the
+    least-norm differential of a moment lies in the span of the rotors' y and x sign patterns (both sum to
+    zero), a = Jxx c_x / (4 |y| T), b = -Jyy c_y / (4 |x| T), T = m g / 4 per rotor."""
+    from mjquad.sim2real.calibration import rotor_differential
+    model = mujoco.MjModel.from_xml_path(str(CF_MODEL))
+    c = np.array([10.0, -20.0, 3.0])                     # the yaw part is left out
+    T = 0.027 * 9.81 / 4
+    a, b = 2.4e-5 * c[0] / (4 * 0.0325 * T), -2.4e-5 * c[1] / (4 * 0.0325 * T)
+    sgn_y, sgn_x = np.array([-1, -1, 1, 1]), np.array([1, -1, -1, 1])     # M1 front right .. M4 front left
+    np.testing.assert_allclose(rotor_differential(model, c), a * sgn_y + b * sgn_x, rtol=1e-9, atol=1e-15)
+    np.testing.assert_allclose(rotor_differential(model, np.zeros(3)), 0.0, atol=1e-15)
+
+
+def test_the_take_off_moment_is_the_rate_change_the_motors_do_not_make(slow):
+    """Vicon's body rate given an extra rate growing at c rad/s^2 from the take-off's start (small enough
+    to leave the end of the take-off where it was: under 0.15 rad/s added by then): the calibrated moment
+    grows by c (up to the gyroscopic term the changed rate adds to the motors' part), and the rotor scales
+    make it about x and y at hover."""
+    from mjquad.sim2real.calibration import rotor_differential, takeoff_calibration
+    seg = max(slow.segments, key=lambda s: s.duration)
+    c = np.array([0.08, -0.06, 0.0])
+    spun = dataclasses.replace(slow, omega=np.asarray(slow.omega, float) + np.outer(slow.t - seg.t0, c))
+    base, moved = takeoff_calibration(slow, IDENTIFIED), takeoff_calibration(spun, IDENTIFIED)
+    assert base.calibrated and moved.calibrated and (base.rows, base.t_to) == (moved.rows, moved.t_to)
+    np.testing.assert_allclose(np.subtract(moved.moment, base.moment), c, atol=2e-3)
+    model = mujoco.MjModel.from_xml_path(str(IDENTIFIED))
+    d = rotor_differential(model, moved.moment)
+    np.testing.assert_allclose(moved.rotor_scales, moved.scale * (1 + d), rtol=1e-12)
+    assert abs(np.sum(d)) < 1e-12 and np.abs(d).max() < 0.2
+    summary = moved.summary()
+    assert summary["moment_radps2"] == list(moved.moment) and len(summary["rotor_scales"]) == 4

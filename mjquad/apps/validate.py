@@ -58,10 +58,10 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--setpoint-feedforward", action="store_true",
                    help="with --closed-loop: give the firmware controllers the setpoint stream's velocity and "
                         "acceleration (central differences); default none, as the log carries positions only")
-    p.add_argument("--thrust-calibration", action="store_true",
-                   help="with --closed-loop: fly each flight a second time with the simulated thrust scaled by the "
-                        "factor calibrated on its own take-off, before the compared stretch (the model's specific "
-                        "force against the IMU's), on --model and the baseline model (closed_loop ...calibrated)")
+    p.add_argument("--take-off-calibration", action="store_true",
+                   help="with --closed-loop: fly each flight a second time with the simulated rotors' thrusts scaled "
+                        "by the factors calibrated on its own take-off, before the compared stretch (thrust level and "
+                        "steady roll and pitch moment), on --model and the baseline model (closed_loop ...calibrated)")
     p.add_argument("--power-constants", choices=("from-log", "release"), default="from-log",
                    help="the firmware controllers' THRUST_MAX / THRUST_MIN in --controller-replay and --closed-loop: "
                         "from-log (default): per flight, the known build its logged PWM and thrust command imply "
@@ -94,8 +94,8 @@ def run(argv=None, *, stdout=None) -> int:
         raise InputError(f"--workers must be >= 1, got {a.workers}")
     if a.setpoint_feedforward and not a.closed_loop:
         raise InputError("--setpoint-feedforward is for the firmware controllers' closed loop: add --closed-loop")
-    if a.thrust_calibration and not a.closed_loop:
-        raise InputError("--thrust-calibration is for the closed loop: add --closed-loop")
+    if a.take_off_calibration and not a.closed_loop:
+        raise InputError("--take-off-calibration is for the closed loop: add --closed-loop")
     own = _own_controllers(a)
     out = check_writable_folder(a.out, "--out")
     a.model = a.model or str(DEFAULT_MODEL)
@@ -205,12 +205,12 @@ def _controller_checks(a, flights, model_path, base_path, summary, stdout):
     if a.closed_loop:
         from mjquad.sim2real.blocks import closed_loop_block
         block, closed = closed_loop_block(flights, model_path, baseline=base_path, power=a.power_constants,
-                                          feedforward=a.setpoint_feedforward, thrust_calibration=a.thrust_calibration)
+                                          feedforward=a.setpoint_feedforward, calibration=a.take_off_calibration)
         summary["closed_loop"] = block
         for key, row in block["types"].items():
             cal = row.get("model_calibrated")
             print(f"  closed loop {key}: ratio median {row['model']['ratio_median']}"
-                  + (f" (take-off thrust: {cal['ratio_median']})" if cal else ""), file=stdout)
+                  + (f" (take-off calibration: {cal['ratio_median']})" if cal else ""), file=stdout)
     return replay, closed
 
 

@@ -89,7 +89,7 @@ def controller_replay_block(flights, *, power: str = "from-log", reseed_every: f
 
 def closed_loop_block(flights, model, *, baseline=None, pre_roll: float = 3.0,
                       power: str = "from-log", feedforward: bool | None = None,
-                      thrust_calibration: bool = False) -> tuple[dict, list]:
+                      calibration: bool = False) -> tuple[dict, list]:
     """Each flight (with a flying segment) flown closed loop on ``model`` and, when given, on the
     ``baseline`` model (the literature model) side by side, with the power constants ``power`` chooses
     ("from-log" or "release", :func:`~mjquad.sim2real.power_path.power_constants`; each flight's under
@@ -99,18 +99,19 @@ def closed_loop_block(flights, model, *, baseline=None, pre_roll: float = 3.0,
     (controller, trajectory type) the ratios' median, minimum, maximum (a failed simulation compared up to
     its failure; ``failed``: how many failed, ``failed_in_compared``: how many of those before the compared
     stretch's end) and whether every flight's lies in :data:`RATIO_BAND` with its simulation flying the whole
-    compared stretch (``all_in_band``). With ``thrust_calibration`` each model is flown a second time with
-    each flight's thrust scaled by its take-off calibration on that model
-    (:func:`mjquad.sim2real.calibration.takeoff_thrust_scale`): per flight under ``calibrated`` (the
-    baseline's under ``baseline.calibrated``), each with its ``thrust_calibration``; per type the sides
-    ``model_calibrated`` and ``baseline_calibrated``. Returns (block, the model's uncalibrated results)."""
+    compared stretch (``all_in_band``). With ``calibration`` each model is flown a second time with each
+    flight's rotor thrusts scaled by its take-off calibration on that model (thrust level and steady roll
+    and pitch moment, :func:`mjquad.sim2real.calibration.takeoff_calibration`): per flight under
+    ``calibrated`` (the baseline's under ``baseline.calibrated``), each with its ``calibration``; per type
+    the sides ``model_calibrated`` and ``baseline_calibrated``. Returns (block, the model's uncalibrated
+    results)."""
     from mjquad.sim2real.closed_loop import closed_loop
     from mjquad.sim2real.power_path import power_constants
     flyable = [f for f in flights if f.segments]
     block = {"model": str(model), "baseline_model": None if baseline is None else str(baseline),
              "pre_roll_s": pre_roll, "ratio_band": list(RATIO_BAND), "power_constants": power,
              "setpoint_feedforward": bool(feedforward),
-             "thrust_calibration": "take-off" if thrust_calibration else "none",
+             "calibration": "take-off" if calibration else "none",
              "no_flying_segment": [f.name for f in flights if not f.segments], "flights": {}, "types": {}}
     if not flyable:
         return block, []
@@ -119,12 +120,12 @@ def closed_loop_block(flights, model, *, baseline=None, pre_roll: float = 3.0,
     models = {"model": model} | ({"baseline": baseline} if baseline is not None else {})
     flown = {side: closed_loop(flyable, m, pre_roll=pre_roll, power=pw, feedforward=feedforward)
              for side, m in models.items()}
-    if thrust_calibration:
-        from mjquad.sim2real.calibration import takeoff_thrust_scale
+    if calibration:
+        from mjquad.sim2real.calibration import takeoff_calibration
         for side, m in models.items():
-            cals = [takeoff_thrust_scale(f, m) for f in flyable]
+            cals = [takeoff_calibration(f, m) for f in flyable]
             flown[f"{side}_calibrated"] = closed_loop(flyable, m, pre_roll=pre_roll, power=pw, feedforward=feedforward,
-                                                      thrust_scale=[c.scale for c in cals])
+                                                      thrust_scale=[c.rotor_scales for c in cals])
             flown[f"{side}_cal"] = cals
     groups: dict = {}
     for i, (key, f, c) in enumerate(zip(keys(flyable), flyable, choices)):
@@ -133,8 +134,8 @@ def closed_loop_block(flights, model, *, baseline=None, pre_roll: float = 3.0,
         entry["power_constants"] = c.summary()
         if baseline is not None:
             entry["baseline"] = _entry(flown["baseline"][i])
-        for side in models if thrust_calibration else ():
-            calibrated = _entry(flown[f"{side}_calibrated"][i]) | {"thrust_calibration": flown[f"{side}_cal"][i].summary()}
+        for side in models if calibration else ():
+            calibrated = _entry(flown[f"{side}_calibrated"][i]) | {"calibration": flown[f"{side}_cal"][i].summary()}
             (entry if side == "model" else entry["baseline"])["calibrated"] = calibrated
         block["flights"][key] = entry
         groups.setdefault(f"{entry['controller']}:{entry['trajectory_type']}", []).append(entry)
@@ -170,6 +171,22 @@ def _other_builds(closed: dict) -> list[str]:
     from mjquad.controllers.crazyflie.params import PowerParams
     return sorted(k for k, e in closed["flights"].items()
                   if e.get("power_constants", {}).get("thrust_max_n", PowerParams().thrust_max) != PowerParams().thrust_max)
+
+
+def _ratio_cell(v: dict) -> str:
+    if v["ratio_median"] is None:
+        return "-"
+    return f"{_f(v['ratio_median'], '.2f')} ({_f(v['ratio_min'], '.2f')}-{_f(v['ratio_max'], '.2f')})"
+
+
+def _calibration_ranges(made: list[dict]) -> str:
+    k = np.array([c["scale"] for c in made])
+    c = np.array([c["moment_radps2"] for c in made])
+    d = np.array([c["rotor_scales"] for c in made]) / k[:, None] - 1.0
+    return (f"; thrust scale {k.min():.3f}-{k.max():.3f} (median {np.median(k):.3f}); moment about x "
+            f"{c[:, 0].min():.1f} to {c[:, 0].max():.1f}, about y {c[:, 1].min():.1f} to {c[:, 1].max():.1f} rad/s^2 "
+            f"(medians {np.median(c[:, 0]):.1f}, {np.median(c[:, 1]):.1f}); rotor differentials up to "
+            f"{np.abs(d).max() * 100:.1f} %")
 
 
 def _f(x, fmt=".3f") -> str:
@@ -214,15 +231,16 @@ def markdown(replay: dict | None, closed: dict | None) -> str:
                    "(central differences)." if closed.get("setpoint_feedforward", True) else
                    "The firmware controllers were given the logged positions alone (no velocity or "
                    "acceleration: the log carries none)."), ""]
-        calibrated = closed.get("thrust_calibration", "none") != "none"
+        calibrated = closed.get("calibration", "none") != "none"
         sides = ["model", "baseline"] + (["model_calibrated", "baseline_calibrated"] if calibrated else [])
-        heads = {"model": "model", "baseline": "baseline", "model_calibrated": "model, take-off thrust",
-                 "baseline_calibrated": "baseline, take-off thrust"}
+        heads = {"model": "model", "baseline": "baseline", "model_calibrated": "model, take-off calibration",
+                 "baseline_calibrated": "baseline, take-off calibration"}
         out += ["A row is in band when every flight's ratio is and its simulation flew the whole compared stretch "
                 "(failed: simulations that crashed or diverged before its end)."
-                + (" *Take-off thrust*: each flight flown again with the simulated thrust scaled by the factor "
-                   "calibrated on its own take-off, before the compared stretch (the model's specific force "
-                   "against the IMU's; `mjquad.sim2real.calibration`)." if calibrated else ""), "",
+                + (" *Take-off calibration*: each flight flown again with the simulated rotors' thrusts scaled "
+                   "by the factors calibrated on its own take-off, before the compared stretch: its thrust level "
+                   "(the model's specific force against the IMU's) and the differential that makes its steady "
+                   "roll and pitch moment (`mjquad.sim2real.calibration`)." if calibrated else ""), "",
                 "| controller:trajectory | flights | " + " | ".join(f"{heads[k]}: ratio median (min-max) | in band "
                                                          f"(failed)" for k in sides) + " |",
                 "|---|---|" + "---|---|" * len(sides)]
@@ -231,13 +249,13 @@ def markdown(replay: dict | None, closed: dict | None) -> str:
             for k in sides:
                 v = row.get(k)
                 cells += (["-", "-"] if v is None else
-                          [f"{_f(v['ratio_median'], '.2f')} ({_f(v['ratio_min'], '.2f')}-{_f(v['ratio_max'], '.2f')})",
+                          [_ratio_cell(v),
                            ("yes" if v["all_in_band"] else "no") + f" ({v.get('failed_in_compared', 0)})"])
             out.append(f"| {key} | {row['model']['flights']} | " + " | ".join(cells) + " |")
         if calibrated:
-            ks = [e["calibrated"]["thrust_calibration"] for e in closed["flights"].values() if "calibrated" in e]
-            made = [c["scale"] for c in ks if c["calibrated"]]
-            out += ["", f"The model's take-off scales: {len(made)} of {len(ks)} flights calibrated"
-                    + (f", {min(made):.3f}-{max(made):.3f} (median {np.median(made):.3f})" if made else "") + "."]
+            ks = [e["calibrated"]["calibration"] for e in closed["flights"].values() if "calibrated" in e]
+            made = [c for c in ks if c["calibrated"]]
+            out += ["", f"The model's take-off calibrations: {len(made)} of {len(ks)} flights calibrated"
+                    + (_calibration_ranges(made) if made else "") + "."]
         out.append("")
     return "\n".join(out)

@@ -57,8 +57,8 @@ FIRMWARE = {"cf-pid": CfPidController, "cf-mellinger": CfMellingerController}
 class ClosedLoopResult:
     """One flight flown closed loop (module docstring). t: (K,) s from t0, the compared times; sim_pos,
     real_pos, setpoint: (K, 3) m; pwm_sim: (M, 4) the simulated PWM at the control steps after the pre-roll;
-    pwm_real: (R, 4) the logged PWM (fresh samples in [t0, t1]); thrust_scale: the factor the simulated
-    vehicle's thrust was flown with (``closed_loop(thrust_scale=)``)."""
+    pwm_real: (R, 4) the logged PWM (fresh samples in [t0, t1]); thrust_scale: the factors (M1..M4) the
+    simulated vehicle's rotor thrusts were flown with (``closed_loop(thrust_scale=)``)."""
     name: str
     controller: str
     t0: float
@@ -70,7 +70,7 @@ class ClosedLoopResult:
     pwm_sim: np.ndarray
     pwm_real: np.ndarray
     status: str
-    thrust_scale: float = 1.0
+    thrust_scale: tuple = (1.0, 1.0, 1.0, 1.0)
 
     @property
     def tracking_rms_sim_m(self) -> float:
@@ -113,7 +113,7 @@ class ClosedLoopResult:
                 "ratio": self.ratio, "path_rmse_m": self.path_rmse_m,
                 "pwm_mean_sim": _mean(self.pwm_sim), "pwm_mean_real": _mean(self.pwm_real),
                 "pwm_rms_sim": _rms1(self.pwm_sim), "pwm_rms_real": _rms1(self.pwm_real),
-                "flown": self.flown_fraction, "thrust_scale": self.thrust_scale}
+                "flown": self.flown_fraction, "thrust_scale": list(self.thrust_scale)}
 
     @property
     def _flown(self) -> np.ndarray:
@@ -167,6 +167,23 @@ def flown_segment(flight):
              & (np.linalg.norm(flight.omega[rows], axis=1) < STILL_RATE))
     start = int(rows[np.argmax(still)]) if still.any() and rows[np.argmax(still)] < seg.stop - 2 else seg.start
     return Segment(start, seg.stop, float(flight.t[start]), seg.t1)
+
+
+def _rotor_scales(thrust_scale, n: int) -> list[tuple]:
+    """closed_loop's thrust_scale as n tuples of four positive factors (InputError otherwise)."""
+    if thrust_scale is None:
+        return [(1.0,) * 4] * n
+    out = []
+    try:
+        for k in thrust_scale:
+            four = np.broadcast_to(np.asarray(k, dtype=float), (4,)) if np.ndim(k) <= 1 else np.zeros(0)
+            out.append(tuple(float(x) for x in four))
+    except (TypeError, ValueError):
+        out = []
+    if len(out) != n or not all(np.isfinite(x) and x > 0 for k in out for x in k):
+        raise InputError(f"closed_loop: thrust_scale must be, per flight ({n}), one positive factor or four "
+                         f"(M1..M4), got {thrust_scale!r}")
+    return out
 
 
 class _Reference:
@@ -250,10 +267,10 @@ def closed_loop(flights, model, *, pre_roll: float = 3.0, control_rate: float = 
     :func:`mjquad.sim2real.power_path.power_constants`; None: the release's for every flight); flights with
     other constants are flown as separate batches. feedforward: give the controllers the setpoint stream's
     velocity and acceleration (module docstring); None: not to the firmware's (the log carries positions
-    only), to mjquad's own. thrust_scale: one factor per flight on the simulated vehicle's four thrusts
-    (its actuators' gear: the plant makes that much more thrust than the model says, which the controllers
-    are not told), e.g. each flight's take-off calibration
-    (:func:`mjquad.sim2real.calibration.takeoff_thrust_scale`); None: 1 for every flight. Returns one result
+    only), to mjquad's own. thrust_scale: per flight one factor on the simulated vehicle's four rotor
+    thrusts, or four (M1..M4): its actuators' gear (the plant makes that much more thrust than the model
+    says, which the controllers are not told), e.g. each flight's take-off calibration's ``rotor_scales``
+    (:func:`mjquad.sim2real.calibration.takeoff_calibration`); None: 1 for every flight. Returns one result
     per flight, in order."""
     from mjquad.factory import controller_with_gains
     from mjquad.plant.mujoco import MujocoPlant
@@ -269,13 +286,7 @@ def closed_loop(flights, model, *, pre_roll: float = 3.0, control_rate: float = 
     powers = [PowerParams()] * len(flights) if power is None else list(power)
     if len(powers) != len(flights) or not all(isinstance(p, PowerParams) for p in powers):
         raise InputError(f"closed_loop: power must be one PowerParams per flight ({len(flights)}), got {power!r}")
-    try:
-        scales = [1.0] * len(flights) if thrust_scale is None else [float(k) for k in thrust_scale]
-    except (TypeError, ValueError):
-        scales = []
-    if len(scales) != len(flights) or not all(np.isfinite(k) and k > 0 for k in scales):
-        raise InputError(f"closed_loop: thrust_scale must be one positive factor per flight ({len(flights)}), "
-                         f"got {thrust_scale!r}")
+    scales = _rotor_scales(thrust_scale, len(flights))
     # a batch per controller and, for the firmware's, per power constants
     batches = [(n, p if n in FIRMWARE else None) for n, p in zip(names, powers)]
     if gains is not None and (controller is None or controller in FIRMWARE):
@@ -299,7 +310,7 @@ def closed_loop(flights, model, *, pre_roll: float = 3.0, control_rate: float = 
                              for (ts, v), s in zip(vt, segs)])
 
         plant = MujocoPlant(model, n_vehicles=len(group),
-                            perturbation=[None if scales[i] == 1.0 else Perturbation(thrust_scale=(scales[i],) * 4)
+                            perturbation=[None if scales[i] == (1.0,) * 4 else Perturbation(thrust_scale=scales[i])
                                           for i in idx])
         if name in FIRMWARE:
             inner = FIRMWARE[name](plant.params, vbat=vbat, power=pp if pp is not None else PowerParams())
@@ -327,7 +338,7 @@ def closed_loop(flights, model, *, pre_roll: float = 3.0, control_rate: float = 
             results[idx[j]] = ClosedLoopResult(
                 name=f.name, controller=name, t0=float(s.t0), t1=float(s.t1), t=tr, sim_pos=sim,
                 real_pos=np.asarray(f.pos, float)[fresh], setpoint=sp, pwm_sim=pwm[j, on][np.isfinite(pwm[j, on]).all(1)],
-                pwm_real=np.asarray(f.pwm, float)[motor], status=str(status[j]), thrust_scale=float(scales[idx[j]]))
+                pwm_real=np.asarray(f.pwm, float)[motor], status=str(status[j]), thrust_scale=scales[idx[j]])
     done = [r for r in results if r is not None]
     assert len(done) == len(results), "every flight of every group has its result"
     return done

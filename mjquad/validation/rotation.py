@@ -89,18 +89,20 @@ def _cumtrapz(y: np.ndarray, t: np.ndarray) -> np.ndarray:
 def motor_moment(model: mujoco.MjModel, replayer: Replayer, force: np.ndarray) -> np.ndarray:
     """(n, 3) N m: the body-frame moment about the centre of mass of the vehicle's motor forces ``force``
     (n, 4) (actuator force: gain times the lagged ctrl), through each actuator's gear at its site."""
-    v = replayer.vehicle
-    body = v.body
-    com = model.body_ipos[body]
-    out = np.zeros((force.shape[0], 3))
-    for k, (a, s) in enumerate(zip(v.actuators, v.sites)):
+    return np.asarray(force, dtype=float) @ moment_arms(model, replayer.vehicle)
+
+
+def moment_arms(model: mujoco.MjModel, vehicle) -> np.ndarray:
+    """(4, 3) m: the body-frame moment about the centre of mass of one newton of each of the vehicle's
+    (:func:`mjquad.vehicle.params.find_vehicle`'s) four actuator forces, through its gear at its site."""
+    com = model.body_ipos[vehicle.body]
+    out = np.zeros((len(vehicle.actuators), 3))
+    for k, (a, s) in enumerate(zip(vehicle.actuators, vehicle.sites)):
         R = np.empty(9)
         mujoco.mju_quat2Mat(R, model.site_quat[s])
         R = R.reshape(3, 3)
         g = model.actuator_gear[a]
-        f_dir, m_dir = R @ g[:3], R @ g[3:6]
-        r = model.site_pos[s] - com
-        out += force[:, k:k + 1] * (np.cross(r, f_dir) + m_dir)[None, :]
+        out[k] = np.cross(model.site_pos[s] - com, R @ g[:3]) + R @ g[3:6]
     return out
 
 
