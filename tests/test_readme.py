@@ -24,6 +24,7 @@ RESULTS = json.loads((ROOT / "docs" / "results" / "compare" / "results.json").re
 ESTIMATION = json.loads((ROOT / "docs" / "results" / "estimation" / "validation.json").read_text())
 SENSING = json.loads((ROOT / "docs" / "results" / "sensing" / "results.json").read_text())["standings"]["sensing"]
 VALIDATION = json.loads((ROOT / "docs" / "results" / "validation" / "validation.json").read_text())["pooled"]
+CLOSED = json.loads((ROOT / "docs" / "results" / "closed_loop" / "validation.json").read_text())["closed_loop"]
 
 
 def prose(text: str) -> str:
@@ -69,7 +70,17 @@ def _results_numbers() -> dict[str, str]:
     steps = [r["ratio"] for r in SENSING["steps"].values()]
     assert all(r["sensing_lost"] == 0 for r in SENSING["helix"].values())
     hz, rot = VALIDATION["horizons"], VALIDATION["rotation"]
+    types, flights, band = CLOSED["types"], CLOSED["flights"], CLOSED["ratio_band"]
+    in_band = {side: sum(t[side]["all_in_band"] for t in types.values()) for side in ("model", "model_calibrated")}
+    lit_failed = sum(e["baseline"]["calibrated"]["flown"] < 1 for e in flights.values())
     return {
+        "closed loop": (f"(each of {len(flights)} NanoBench flights' setpoints flown closed loop by the controller it "
+                        f"used) | on {in_band['model']} of {len(types)} controller and trajectory rows every flight's "
+                        f"simulated / real tracking-error ratio lies in [{band[0]}, {band[1]}]; on "
+                        f"{in_band['model_calibrated']} of {len(types)} with each flight's take-off calibration | the "
+                        f"linear ramps stay out (median "
+                        f"{types['cf-pid:linear_ramp']['model_calibrated']['ratio_median']:.2f}); the literature model, "
+                        f"calibrated alike, fails on {lit_failed} of the {len(flights)} flights"),
         "real flights": (f"on {VALIDATION['flights']} held-out NanoBench flights) | "
                          f"the translational model beats constant velocity, the rotation does not; none of the four goals is met | "
                          f"with the attitude held to Vicon's, position RMSE at 0.5 s "

@@ -15,7 +15,9 @@ GUIDE = (ROOT / "docs" / "guide" / "crazyflie_firmware.md").read_text()
 
 
 def _ratios(s: dict) -> str:
-    """'median (min-max)' as the guide writes it, or the one value of a single flight."""
+    """'median (min-max)' as the guide writes it, the one value of a single flight, or '-' for none."""
+    if s["ratio_median"] is None:
+        return "-"
     if s["flights"] == 1:
         return f"{s['ratio_median']:.2f}"
     return f"{s['ratio_median']:.2f} ({s['ratio_min']:.2f}-{s['ratio_max']:.2f})"
@@ -25,10 +27,39 @@ def _ratios(s: dict) -> str:
 def test_the_guides_closed_loop_row_is_the_stored_one(key):
     s = STORED["closed_loop"]["types"][key]
     controller, trajectory = key.split(":")
-    m, b = s["model"], s["baseline"]
-    row = (f"| {controller}: {trajectory.replace('_', ' ')} | {m['flights']} | {m['failed']} | {_ratios(m)} | "
-           f"{'yes' if m['all_in_band'] else 'no'} | {_ratios(b)} |")
+    m, mc, b, bc = s["model"], s["model_calibrated"], s["baseline"], s["baseline_calibrated"]
+    yes = {True: "yes", False: "no"}
+    row = (f"| {controller}: {trajectory.replace('_', ' ')} | {m['flights']} | {_ratios(m)} | {m['failed_in_compared']} | "
+           f"{yes[m['all_in_band']]} | {_ratios(mc)} | {mc['failed_in_compared']} | {yes[mc['all_in_band']]} | "
+           f"{_ratios(b)} | {b['failed_in_compared']} | {_ratios(bc)} | {bc['failed_in_compared']} |")
     assert row in GUIDE, row
+
+
+def test_the_guides_closed_loop_counts_are_the_stored_ones():
+    """The sentences under the guide's closed-loop table count the stored rows and failures."""
+    types, flights = STORED["closed_loop"]["types"], STORED["closed_loop"]["flights"]
+    band = {side: sum(t[side]["all_in_band"] for t in types.values()) for side in
+            ("model", "model_calibrated", "baseline", "baseline_calibrated")}
+    n = len(types)
+    text = " ".join(GUIDE.split())
+    assert (f"The identified model is in the band on {band['model']} of the {n} rows as it is and on "
+            f"{band['model_calibrated']} of the {n} with each flight's take-off calibration") in text
+    assert sum(t["model_calibrated"]["failed_in_compared"] for t in types.values()) == 0
+    failed = sum(e["baseline"]["calibrated"]["flown"] < 1 for e in flights.values())
+    assert (f"the literature model is in the band on {band['baseline']} of the {n} rows") in text
+    assert (f"it fails within the compared stretch on {failed} of the {len(flights)} flights and is in the band "
+            f"on {band['baseline_calibrated']} of the {n} rows; the identified model fails on none and is in the "
+            f"band on {band['model_calibrated']}") in text
+    cal = [e["calibrated"]["calibration"] for e in flights.values()]
+    made = [c["scale"] for c in cal if c["calibrated"]]
+    assert f"no take-off and is flown uncalibrated (`calibrated: false`): {len(cal) - len(made)} of the {len(cal)}" in text
+    import numpy as np
+    assert (f"On the other {len(made)} the model's take-off thrust scales are {min(made):.3f}-{max(made):.3f} "
+            f"(median {np.median(made):.3f})") in text
+    for name in ("B2_circle_fast_rep2", "B3_figure8_medium_rep2"):
+        e = flights[name]
+        assert e["flown"] < 1 and e["calibrated"]["flown"] == 1.0
+        assert f"{round(e['pwm_mean_sim']):,}".replace(",", " ") in text
 
 
 def test_the_guides_replay_rows_are_the_stored_ones():
@@ -45,6 +76,7 @@ def test_the_guides_replay_rows_are_the_stored_ones():
 def test_the_stored_report_names_its_command_and_is_the_shipped_model():
     prov = STORED["provenance"]
     assert "--closed-loop" in prov["command"] and "--controller-replay" in prov["command"]
+    assert "--take-off-calibration" in prov["command"]
     assert not prov["git_commit"].endswith("-dirty")
     import hashlib
     sha = hashlib.sha256((ROOT / "assets" / "crazyflie21.xml").read_bytes()).hexdigest()

@@ -27,9 +27,10 @@ compared stretch informs it:
 - ``rotor_scales``: the four rotors' factors ``scale (1 + d_i)`` whose differential d (the least-norm one)
   makes that moment's roll and pitch parts, J moment, at the hover thrust (m g / 4 per rotor) and leaves
   the total thrust there unchanged. The moment then grows with the thrust, as a centre of mass off the
-  rotors' centre or unequal rotors make it. Its yaw part is left out: a yaw moment of the size the
-  take-offs show (about 2-3 rad/s^2) would need differentials of 10-17 % through the rotors' small drag
-  torque (measured on the linear ramps), far beyond the roll and pitch parts' few per cent.
+  rotors' centre or unequal rotors make it. Its yaw part is left out: through the rotors' small drag
+  torque a yaw moment needs a large differential, Izz c_z / (4 T k_q) -- on assets/crazyflie21.xml (Izz
+  2.93e-5 kg m^2, T = 0.0662 N, k_q = 0.00298 m) 9.3 % per 2.5 rad/s^2 -- beside the roll and pitch parts'
+  few per cent.
 
 With under :data:`MIN_ROWS` take-off rows (a log that starts airborne) nothing is calibrated (scale 1,
 moment 0, rotor scales 1) and the reason says so.
