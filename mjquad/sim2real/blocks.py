@@ -120,13 +120,13 @@ def closed_loop_block(flights, model, *, baseline=None, pre_roll: float = 3.0,
     models = {"model": model} | ({"baseline": baseline} if baseline is not None else {})
     flown = {side: closed_loop(flyable, m, pre_roll=pre_roll, power=pw, feedforward=feedforward)
              for side, m in models.items()}
+    cals = {}
     if calibration:
         from mjquad.sim2real.calibration import takeoff_calibration
         for side, m in models.items():
-            cals = [takeoff_calibration(f, m) for f in flyable]
+            cals[side] = [takeoff_calibration(f, m) for f in flyable]
             flown[f"{side}_calibrated"] = closed_loop(flyable, m, pre_roll=pre_roll, power=pw, feedforward=feedforward,
-                                                      thrust_scale=[c.rotor_scales for c in cals])
-            flown[f"{side}_cal"] = cals
+                                                      thrust_scale=[c.rotor_scales for c in cals[side]])
     groups: dict = {}
     for i, (key, f, c) in enumerate(zip(keys(flyable), flyable, choices)):
         entry = _entry(flown["model"][i])
@@ -135,12 +135,12 @@ def closed_loop_block(flights, model, *, baseline=None, pre_roll: float = 3.0,
         if baseline is not None:
             entry["baseline"] = _entry(flown["baseline"][i])
         for side in models if calibration else ():
-            calibrated = _entry(flown[f"{side}_calibrated"][i]) | {"calibration": flown[f"{side}_cal"][i].summary()}
+            calibrated = _entry(flown[f"{side}_calibrated"][i]) | {"calibration": cals[side][i].summary()}
             (entry if side == "model" else entry["baseline"])["calibrated"] = calibrated
         block["flights"][key] = entry
         groups.setdefault(f"{entry['controller']}:{entry['trajectory_type']}", []).append(entry)
     for key, entries in sorted(groups.items()):
-        block["types"][key] = {side: _type_row([_side(e, side) for e in entries]) for side in flown if not side.endswith("_cal")}
+        block["types"][key] = {side: _type_row([_side(e, side) for e in entries]) for side in flown}
     return block, flown["model"]
 
 

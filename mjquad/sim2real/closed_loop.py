@@ -253,7 +253,7 @@ def closed_loop(flights, model, *, pre_roll: float = 3.0, control_rate: float = 
                 controller: str | None = None, gains: GainsSource = None,
                 power: Sequence[PowerParams] | None = None,
                 feedforward: bool | None = None,
-                thrust_scale: Sequence[float] | None = None) -> list[ClosedLoopResult]:
+                thrust_scale: Sequence[float | Sequence[float]] | None = None) -> list[ClosedLoopResult]:
     """Fly each flight's setpoint stream closed loop on ``model`` (an MJCF path) and compare it with the
     real flight (module docstring). controller: a controller name for every flight ("cf-pid",
     "cf-mellinger" -- given the logged voltage -- any of ``mjquad.CONTROLLERS``, e.g. "backstepping", "lqr",
