@@ -123,3 +123,41 @@ def test_the_guides_mellinger_numbers_are_the_stored_ones():
     lo, hi = STORED["closed_loop"]["ratio_band"]
     assert lo <= m["positions"]["ratio_min"] and m["positions"]["ratio_max"] <= hi      # "all 11 in the band"
     assert m["positions"]["ok"] == 11
+
+
+SCENARIOS = json.loads((ROOT / "docs" / "results" / "closed_loop" / "cf_pid_scenarios.json").read_text())
+
+
+def test_the_guides_scenario_table_is_the_stored_one_and_the_tilt_bound_by_hand():
+    """Every row of the guide's cf-pid scenario table is the stored run's; the identified vehicle's most thrust
+    at 3.7 V, by hand from its MJCF's thrust map (T_i = g_i (a x^2 + b x + c), x = (V / v_ref)^gamma at full
+    PWM), is the stored one and below the 1 / cos(1 rad) a 1 rad tilt needs: its roll and pitch steps must
+    crash, and do."""
+    import math
+    import xml.etree.ElementTree as ET
+
+    from mjquad.references.scenarios import SCENARIOS as NAMES
+    ident, test = SCENARIOS["models"]["identified"], SCENARIOS["models"]["test_airframe"]
+    assert set(ident["scenarios"]) == set(test["scenarios"]) == set(NAMES)
+
+    def cell(v):
+        if v["status"] != "ok":
+            return f"{v['status']} at {v['duration_s']:.2f} s | -"
+        return "ok | " + ("-" if v["position_rms_m"] is None else f"{v['position_rms_m']:.4f}")
+    for name in NAMES:
+        row = f"| {name} | {cell(ident['scenarios'][name])} | {cell(test['scenarios'][name])} |"
+        assert row in GUIDE, row
+        for v in (ident["scenarios"][name], test["scenarios"][name]):
+            assert v["exit_code"] == (0 if v["status"] == "ok" else 1)
+    root = ET.parse(ROOT / "assets" / "crazyflie21.xml").getroot()
+    v_ref, gamma, a, b, c, *g = (float(x) for x in root.find(".//numeric[@name='mjquad_thrust_map']").get("data").split())
+    mass = sum(float(e.get("mass")) for e in root.iter("inertial"))
+    x = (SCENARIOS["vbat_v"] / v_ref) ** gamma
+    ratio = sum(gi * (a * x * x + b * x + c) for gi in g) / (mass * 9.81)
+    assert ratio == pytest.approx(ident["max_thrust_to_weight"], rel=1e-3)
+    assert SCENARIOS["tilt_1rad_needs_thrust_to_weight"] == pytest.approx(1 / math.cos(1.0))
+    assert ratio < 1 / math.cos(1.0)
+    assert {ident["scenarios"][s]["status"] for s in ("step-roll", "step-pitch")} == {"crashed"}
+    text = " ".join(GUIDE.split())
+    assert (f"at 3.7 V the identified vehicle's four motors make at most {ident['max_thrust_to_weight']:.2f} times "
+            f"its weight") in text and f"The test airframe could ({test['max_thrust_to_weight']:.2f})" in text
