@@ -24,7 +24,8 @@ LAYERS = (
     ("sensors",),
     ("plant", "references", "controllers", "flightdata", "estimation"),
     ("sim", "factory", "identification"),
-    ("tuning", "viz", "verify", "analysis", "validation", "sim2real"),
+    ("tuning", "viz", "verify", "analysis", "validation"),
+    ("sim2real",),       # the real vehicle's closed loop, calibrated with the validation's measures
     ("study",),
     ("envs",),
     ("bench",),          # measures everything below it, the environments too

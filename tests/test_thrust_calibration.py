@@ -21,6 +21,7 @@ ROOT = Path(__file__).resolve().parent
 SHIPPED = ROOT / "data" / "nanobench"
 IDENTIFIED = ROOT.parent / "assets" / "crazyflie21.xml"
 CF_MODEL = ROOT / "airframes" / "crazyflie.xml"
+LITERATURE = ROOT.parent / "assets" / "crazyflie21_literature.xml"
 
 
 @pytest.fixture(scope="module")
@@ -35,14 +36,17 @@ def _gears(plant):
 def test_a_perturbation_per_vehicle_scales_only_its_vehicle():
     nominal = _gears(MujocoPlant(CF_MODEL, n_vehicles=3))
     each = _gears(MujocoPlant(CF_MODEL, n_vehicles=3,
-                              perturbation=[None, Perturbation(thrust_scale=(1.05,) * 4), None]))
-    np.testing.assert_array_equal(each[[0, 2]], nominal[[0, 2]])
-    np.testing.assert_allclose(each[1], 1.05 * nominal[1], rtol=1e-15)
+                              perturbation=[Perturbation(thrust_scale=(1.05, 1.0, 0.9, 1.0)), None, None]))
+    np.testing.assert_array_equal(each[1:], nominal[1:])
+    np.testing.assert_allclose(each[0], np.array([1.05, 1.0, 0.9, 1.0]) * nominal[0], rtol=1e-15)
     one = _gears(MujocoPlant(CF_MODEL, n_vehicles=3, perturbation=Perturbation(thrust_scale=(0.9,) * 4)))
     np.testing.assert_allclose(one, 0.9 * nominal, rtol=1e-15)
     for bad in ([None, None], [None, 1.0, None], "x"):
         with pytest.raises(InputError, match="one per vehicle"):
             MujocoPlant(CF_MODEL, n_vehicles=3, perturbation=bad)
+    for thrust in ((1.0, 1.0), 1.0, (1.0, 1.0, 1.0, float("nan")), ("a",) * 4):
+        with pytest.raises(InputError, match="four finite factors"):
+            MujocoPlant(CF_MODEL, n_vehicles=3, perturbation=[None, Perturbation(thrust_scale=thrust), None])
 
 
 def _model_force(flight, rows):
@@ -69,6 +73,15 @@ def test_the_take_off_scale_is_the_imus_factor_over_the_take_off_alone(slow):
     assert (cal.t_from, cal.t_to) == (slow.t[take_off[0]], slow.t[take_off[-1]])
     assert cal.t_to < compared.t0
     json.dumps(cal.summary())
+    # the moment is the residual of motors flown at that scale: against the flight's own calibration it
+    # moves by the scales' difference times the motors' mean angular acceleration over the take-off
+    from mjquad.identification.replay import Replayer
+    from mjquad.validation.rotation import series
+    own = takeoff_calibration(slow, IDENTIFIED)
+    s = min(series(slow, Replayer(mujoco.MjModel.from_xml_path(str(IDENTIFIED)))), key=lambda s: abs(s.t[0] - seg.t0))
+    end = s.t[np.searchsorted(s.t, cal.t_to, side="right") - 1]
+    motors = (s.at("A1", [end])[0] - s.at("A1", [s.t[0]])[0]) / (end - s.t[0])
+    np.testing.assert_allclose(np.subtract(cal.moment, own.moment), -(1.07 - own.scale) * motors, rtol=1e-9, atol=1e-9)
 
 
 def test_a_log_that_starts_airborne_is_not_calibrated(slow):
@@ -95,7 +108,8 @@ def test_thrust_scale_one_is_the_uncalibrated_flight_and_bad_scales_are_refused(
     assert plain.thrust_scale == ones.thrust_scale == (1.0,) * 4
     four = closed_loop(slow, CF_MODEL, pre_roll=1.0, thrust_scale=[(1.0, 1.0, 1.0, 1.0)])[0]
     np.testing.assert_array_equal(plain.sim_pos, four.sim_pos)
-    for bad in ([1.0, 1.0], [0.0], [-1.0], [float("nan")], "x", 3.0, [(1.0, 1.0)], [(1.0, 1.0, 1.0, -1.0)]):
+    for bad in ([1.0, 1.0], [0.0], [-1.0], [float("nan")], "x", 3.0, [(1.0, 1.0)], [(1.0, 1.0, 1.0, -1.0)],
+                [[[1.0, 1.0, 1.0, 1.0]]], [np.ones((2, 2))], ["1.0"]):
         with pytest.raises(InputError, match="thrust_scale"):
             closed_loop(slow, CF_MODEL, thrust_scale=bad)
 
@@ -106,7 +120,7 @@ def crashed():
     its take-off calibration."""
     from mjquad.sim2real.blocks import closed_loop_block
     flight = load_nanobench(SHIPPED / "B3_figure8_medium_rep2.csv.gz")
-    block, results = closed_loop_block([flight], IDENTIFIED, calibration=True)
+    block, results = closed_loop_block([flight], IDENTIFIED, baseline=LITERATURE, calibration=True)
     return flight, block, results
 
 
@@ -125,13 +139,18 @@ def test_a_flight_the_model_crashes_flies_with_its_take_off_thrust(crashed):
     assert c["status"] == "ok" and c["flown"] == 1.0
     assert RATIO_BAND[0] <= c["ratio"] <= RATIO_BAND[1]
     assert results[0].status == "crashed"                        # the block returns the uncalibrated results
+    # each model is calibrated on its own: the literature model's map makes about twice the thrust
+    from mjquad.sim2real.calibration import takeoff_calibration
+    b = e["baseline"]["calibrated"]["calibration"]
+    assert b["scale"] == takeoff_calibration(flight, LITERATURE).scale < 0.7 < c["calibration"]["scale"]
 
 
 def test_the_type_rows_count_a_failure_inside_the_compared_stretch_out_of_band(crashed):
     from mjquad.sim2real.blocks import _type_row, markdown
     flight, block, _ = crashed
     row = block["types"]["cf-pid:figure_eight"]
-    assert set(row) == {"model", "model_calibrated"} and block["calibration"] == "take-off"
+    assert set(row) == {"model", "model_calibrated", "baseline", "baseline_calibrated"}
+    assert block["calibration"] == "take-off"
     assert row["model"]["failed_in_compared"] == 1 and row["model"]["all_in_band"] is False
     assert row["model_calibrated"]["failed_in_compared"] == 0 and row["model_calibrated"]["all_in_band"] is True
     # in the band by its ratio, yet cut short: not in band; a failure after the stretch (flown 1) is
@@ -187,3 +206,53 @@ def test_the_take_off_moment_is_the_rate_change_the_motors_do_not_make(slow):
     assert abs(np.sum(d)) < 1e-12 and np.abs(d).max() < 0.2
     summary = moved.summary()
     assert summary["moment_radps2"] == list(moved.moment) and len(summary["rotor_scales"]) == 4
+
+
+def test_nothing_at_or_after_the_compared_stretchs_start_informs_the_calibration(slow):
+    """Every logged stream after the compared stretch's first row (the still sample that ends the take-off)
+    replaced by nonsense: the calibration, its moment included, is the same to the last bit; a short
+    earlier segment does not move it either (the moment is the longest segment's)."""
+    from mjquad.sim2real.calibration import takeoff_calibration
+    from mjquad.sim2real.closed_loop import flown_segment
+    compared = flown_segment(slow)
+    after = np.arange(slow.n) > compared.start
+    rng = np.random.default_rng(0)
+    junk = {}
+    for name in ("pos", "vel", "quat", "omega", "imu_acc", "pwm", "vbat"):
+        a = np.array(getattr(slow, name), dtype=float)
+        a[after] = rng.uniform(0.5, 2.0, a[after].shape) * (60000.0 if name == "pwm" else 1.0)
+        junk[name] = a
+    base, moved = takeoff_calibration(slow, IDENTIFIED), takeoff_calibration(dataclasses.replace(slow, **junk), IDENTIFIED)
+    assert base.calibrated and moved == base
+    seg = max(slow.segments, key=lambda s: s.duration)
+    assert seg.start >= 40                                          # measured: row 395, 3.95 s
+    early = Segment(seg.start - 40, seg.start - 10, float(slow.t[seg.start - 40]), float(slow.t[seg.start - 11]))
+    two = dataclasses.replace(slow, segments=(early,) + tuple(slow.segments))
+    assert takeoff_calibration(two, IDENTIFIED).moment == base.moment
+
+
+def test_each_flight_flies_its_own_scale_whatever_the_batches():
+    """A Mellinger flight and a PID flight are flown in separate batches; each gets its own factors, as it
+    would alone (bit for bit)."""
+    from mjquad.sim2real import closed_loop
+    mell = load_nanobench(SHIPPED / "B9_trefoil_medium_rep1.csv.gz")
+    pid = load_nanobench(SHIPPED / "B3_figure8_slow_rep1.csv.gz")
+    both = closed_loop([mell, pid], CF_MODEL, pre_roll=1.0, thrust_scale=[1.0, (1.03, 0.98, 1.0, 1.01)])
+    alone = closed_loop(pid, CF_MODEL, pre_roll=1.0, thrust_scale=[(1.03, 0.98, 1.0, 1.01)])[0]
+    plain = closed_loop(mell, CF_MODEL, pre_roll=1.0)[0]
+    assert both[1].thrust_scale == (1.03, 0.98, 1.0, 1.01) and both[0].thrust_scale == (1.0,) * 4
+    np.testing.assert_array_equal(both[1].sim_pos, alone.sim_pos)
+    np.testing.assert_array_equal(both[0].sim_pos, plain.sim_pos)
+
+
+def test_validate_flies_the_calibration_it_is_asked_for(tmp_path):
+    from mjquad.apps.validate import main
+    out = tmp_path / "v"
+    assert main(["--flights", str(SHIPPED / "B3_figure8_slow_rep1.csv.gz"), "--closed-loop", "--take-off-calibration",
+                 "--baseline-model", "none", "--no-translational", "--no-figures", "--every", "5",
+                 "--out", str(out)]) == 0
+    block = json.loads((out / "validation.json").read_text())["closed_loop"]
+    e = block["flights"]["B3_figure8_slow_rep1"]
+    assert block["calibration"] == "take-off" and e["calibrated"]["calibration"]["calibrated"]
+    assert e["calibrated"]["thrust_scale"] == e["calibrated"]["calibration"]["rotor_scales"] != e["thrust_scale"]
+    assert "model, take-off calibration" in (out / "report.md").read_text()

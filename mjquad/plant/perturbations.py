@@ -48,7 +48,14 @@ class Perturbation:
     def scale(self, model: mujoco.MjModel, v) -> None:
         """The scaling of :meth:`apply` on vehicle ``v`` (:func:`find_vehicle`'s) of the model's FIELDS, without
         mj_setConst (a batch derives the rest per simulation)."""
-        if (self.mass_scale <= 0 or self.inertia_scale <= 0 or min(self.thrust_scale) < 0
+        try:
+            thrust = np.asarray(self.thrust_scale, dtype=float)
+        except (TypeError, ValueError):
+            thrust = np.zeros(0)
+        if thrust.shape != (4,) or not np.all(np.isfinite(thrust)):
+            raise InputError(f"a perturbation's thrust_scale must be four finite factors (one per rotor), got "
+                             f"{self.thrust_scale!r}")
+        if (self.mass_scale <= 0 or self.inertia_scale <= 0 or thrust.min() < 0
                 or not self.motor_tau_scale > 0):
             raise InputError(f"perturbation scales must be positive, got {self}")
         if v.actuation is Actuation.BODY_WRENCH and tuple(self.thrust_scale) != (1.0, 1.0, 1.0, 1.0):

@@ -22,8 +22,9 @@ compared stretch informs it:
   at the logged state, :meth:`mjquad.identification.replay.Replayer.specific_force`) against the IMU's, on
   the take-off's flying rows (:func:`mjquad.validation.metrics.scale`, no intercept);
 - ``moment``: the constant angular acceleration (rad/s^2, body frame) that closes the take-off's change of
-  Vicon's body rate less the one the model's motors make from the logged PWM
-  (:func:`mjquad.validation.rotation.residual_constant`);
+  Vicon's body rate less the one the model's motors make from the logged PWM, scaled by ``scale`` as they
+  are flown (:func:`mjquad.validation.rotation.residual_constant`), up to the last point of the model's
+  time grid at or before the last take-off row;
 - ``rotor_scales``: the four rotors' factors ``scale (1 + d_i)`` whose differential d (the least-norm one)
   makes that moment's roll and pitch parts, J moment, at the hover thrust (m g / 4 per rotor) and leaves
   the total thrust there unchanged. The moment then grows with the thrust, as a centre of mass off the
@@ -70,11 +71,18 @@ class TakeoffCalibration:
 def rotor_differential(model, moment) -> np.ndarray:
     """(4,) the least-norm differential d of the vehicle's rotor thrusts that, at the hover thrust m g / 4
     per rotor, makes the body moment J moment about x and y (moment (3,) rad/s^2; J the inertia about the
-    centre of mass) and no change of the total thrust. model: a compiled MjModel of a four-rotor vehicle."""
+    centre of mass) and no change of the total thrust. model: a compiled MjModel of a four-rotor vehicle
+    whose actuators' force is their ctrl along the gear (thrust in N, gear z 1 as on the Crazyflie-class
+    models), InputError otherwise."""
+    from mjquad.errors import InputError
     from mjquad.validation.rotation import inertia, moment_arms
     from mjquad.vehicle.params import find_vehicle
     vehicle = find_vehicle(model)
     body = vehicle.body
+    gear = np.asarray(model.actuator_gear[list(vehicle.actuators)], dtype=float)
+    if not np.allclose(np.linalg.norm(gear[:, :3], axis=1), 1.0):
+        raise InputError("rotor_differential: the vehicle's actuators must carry their thrust in N along a unit "
+                         f"force gear (a Crazyflie-class model), got gears {gear[:, :3].tolist()}")
     per_unit = moment_arms(model, vehicle)                        # (4, 3): each rotor's moment per newton
     hover = float(model.body_subtreemass[body]) * float(np.linalg.norm(model.opt.gravity)) / 4.0
     A = np.vstack([np.ones(4), per_unit[:, :2].T]) * hover     # total thrust change; moment x, y
@@ -110,7 +118,10 @@ def takeoff_calibration(flight, model) -> TakeoffCalibration:
                                   f"the take-off's thrust scale is {k:.4g} (the model predicts no thrust there): "
                                   "not calibrated", calibrated=False)
     taken = min(series(flight, rep), key=lambda s: abs(s.t[0] - seg.t0))
-    c = residual_constant(taken, taken.t[0], compared.t0)
+    # the last point of the model's grid at or before the last take-off row: later ones interpolate the
+    # compared stretch's first row
+    end = float(taken.t[max(int(np.searchsorted(taken.t, t_to, side="right")) - 1, 1)])
+    c = residual_constant(taken, taken.t[0], end, motor_scale=k)
     d = rotor_differential(m, c)
     return TakeoffCalibration(float(k), int(len(rows)), t_from, t_to,
                               f"{len(rows)} take-off rows, {t_from:.2f}-{t_to:.2f} s: thrust scale {k:.4f}, "

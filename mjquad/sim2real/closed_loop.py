@@ -176,8 +176,10 @@ def _rotor_scales(thrust_scale, n: int) -> list[tuple]:
     out = []
     try:
         for k in thrust_scale:
-            four = np.broadcast_to(np.asarray(k, dtype=float), (4,)) if np.ndim(k) <= 1 else np.zeros(0)
-            out.append(tuple(float(x) for x in four))
+            a = np.asarray(k)
+            if a.dtype.kind not in "iuf" or a.size not in (1, 4) or a.ndim > 1:
+                raise ValueError(k)
+            out.append(tuple(float(x) for x in np.broadcast_to(a.astype(float).ravel(), (4,))))
     except (TypeError, ValueError):
         out = []
     if len(out) != n or not all(np.isfinite(x) and x > 0 for k in out for x in k):

@@ -160,10 +160,13 @@ def _segment_of(segs: list[Series], t0: np.ndarray) -> np.ndarray:
     return np.clip(k, 0, len(segs) - 1)
 
 
-def residual_constant(s: Series, a: float, b: float) -> np.ndarray:
+def residual_constant(s: Series, a: float, b: float, motor_scale: float = 1.0) -> np.ndarray:
     """(3,) rad/s^2: the constant extra angular acceleration that closes the rate change from time a to b
-    (the flight's rate change less the motors')."""
-    return ((s.at("omega", [b])[0] - s.at("omega", [a])[0]) - (s.at("A1", [b])[0] - s.at("A1", [a])[0])) / (b - a)
+    (the flight's rate change less the motors', their angular acceleration times ``motor_scale``: the
+    residual of motors that make that factor of the model's thrust; the small gyroscopic part of the
+    motors' term is scaled alike)."""
+    return ((s.at("omega", [b])[0] - s.at("omega", [a])[0])
+            - motor_scale * (s.at("A1", [b])[0] - s.at("A1", [a])[0])) / (b - a)
 
 
 @dataclass
