@@ -15,7 +15,9 @@ GUIDE = (ROOT / "docs" / "guide" / "crazyflie_firmware.md").read_text()
 
 
 def _ratios(s: dict) -> str:
-    """'median (min-max)' as the guide writes it, or the one value of a single flight."""
+    """'median (min-max)' as the guide writes it, the one value of a single flight, or '-' for none."""
+    if s["ratio_median"] is None:
+        return "-"
     if s["flights"] == 1:
         return f"{s['ratio_median']:.2f}"
     return f"{s['ratio_median']:.2f} ({s['ratio_min']:.2f}-{s['ratio_max']:.2f})"
@@ -25,10 +27,39 @@ def _ratios(s: dict) -> str:
 def test_the_guides_closed_loop_row_is_the_stored_one(key):
     s = STORED["closed_loop"]["types"][key]
     controller, trajectory = key.split(":")
-    m, b = s["model"], s["baseline"]
-    row = (f"| {controller}: {trajectory.replace('_', ' ')} | {m['flights']} | {m['failed']} | {_ratios(m)} | "
-           f"{'yes' if m['all_in_band'] else 'no'} | {_ratios(b)} |")
+    m, mc, b, bc = s["model"], s["model_calibrated"], s["baseline"], s["baseline_calibrated"]
+    yes = {True: "yes", False: "no"}
+    row = (f"| {controller}: {trajectory.replace('_', ' ')} | {m['flights']} | {_ratios(m)} | {m['failed_in_compared']} | "
+           f"{yes[m['all_in_band']]} | {_ratios(mc)} | {mc['failed_in_compared']} | {yes[mc['all_in_band']]} | "
+           f"{_ratios(b)} | {b['failed_in_compared']} | {_ratios(bc)} | {bc['failed_in_compared']} |")
     assert row in GUIDE, row
+
+
+def test_the_guides_closed_loop_counts_are_the_stored_ones():
+    """The sentences under the guide's closed-loop table count the stored rows and failures."""
+    types, flights = STORED["closed_loop"]["types"], STORED["closed_loop"]["flights"]
+    band = {side: sum(t[side]["all_in_band"] for t in types.values()) for side in
+            ("model", "model_calibrated", "baseline", "baseline_calibrated")}
+    n = len(types)
+    text = " ".join(GUIDE.split())
+    assert (f"The identified model is in the band on {band['model']} of the {n} rows as it is and on "
+            f"{band['model_calibrated']} of the {n} with each flight's take-off calibration") in text
+    assert sum(t["model_calibrated"]["failed_in_compared"] for t in types.values()) == 0
+    failed = sum(e["baseline"]["calibrated"]["flown"] < 1 for e in flights.values())
+    assert (f"the literature model is in the band on {band['baseline']} of the {n} rows") in text
+    assert (f"it fails within the compared stretch on {failed} of the {len(flights)} flights and is in the band "
+            f"on {band['baseline_calibrated']} of the {n} rows; the identified model fails on none and is in the "
+            f"band on {band['model_calibrated']}") in text
+    cal = [e["calibrated"]["calibration"] for e in flights.values()]
+    made = [c["scale"] for c in cal if c["calibrated"]]
+    assert f"no take-off and is flown uncalibrated (`calibrated: false`): {len(cal) - len(made)} of the {len(cal)}" in text
+    import numpy as np
+    assert (f"On the other {len(made)} the model's take-off thrust scales are {min(made):.3f}-{max(made):.3f} "
+            f"(median {np.median(made):.3f})") in text
+    for name in ("B2_circle_fast_rep2", "B3_figure8_medium_rep2"):
+        e = flights[name]
+        assert e["flown"] < 1 and e["calibrated"]["flown"] == 1.0
+        assert f"{round(e['pwm_mean_sim']):,}".replace(",", " ") in text
 
 
 def test_the_guides_replay_rows_are_the_stored_ones():
@@ -45,6 +76,7 @@ def test_the_guides_replay_rows_are_the_stored_ones():
 def test_the_stored_report_names_its_command_and_is_the_shipped_model():
     prov = STORED["provenance"]
     assert "--closed-loop" in prov["command"] and "--controller-replay" in prov["command"]
+    assert "--take-off-calibration" in prov["command"]
     assert not prov["git_commit"].endswith("-dirty")
     import hashlib
     sha = hashlib.sha256((ROOT / "assets" / "crazyflie21.xml").read_bytes()).hexdigest()
@@ -91,3 +123,41 @@ def test_the_guides_mellinger_numbers_are_the_stored_ones():
     lo, hi = STORED["closed_loop"]["ratio_band"]
     assert lo <= m["positions"]["ratio_min"] and m["positions"]["ratio_max"] <= hi      # "all 11 in the band"
     assert m["positions"]["ok"] == 11
+
+
+SCENARIOS = json.loads((ROOT / "docs" / "results" / "closed_loop" / "cf_pid_scenarios.json").read_text())
+
+
+def test_the_guides_scenario_table_is_the_stored_one_and_the_tilt_bound_by_hand():
+    """Every row of the guide's cf-pid scenario table is the stored run's; the identified vehicle's most thrust
+    at 3.7 V, by hand from its MJCF's thrust map (T_i = g_i (a x^2 + b x + c), x = (V / v_ref)^gamma at full
+    PWM), is the stored one and below the 1 / cos(1 rad) a 1 rad tilt needs: its roll and pitch steps must
+    crash, and do."""
+    import math
+    import xml.etree.ElementTree as ET
+
+    from mjquad.references.scenarios import SCENARIOS as NAMES
+    ident, test = SCENARIOS["models"]["identified"], SCENARIOS["models"]["test_airframe"]
+    assert set(ident["scenarios"]) == set(test["scenarios"]) == set(NAMES)
+
+    def cell(v):
+        if v["status"] != "ok":
+            return f"{v['status']} at {v['duration_s']:.2f} s | -"
+        return "ok | " + ("-" if v["position_rms_m"] is None else f"{v['position_rms_m']:.4f}")
+    for name in NAMES:
+        row = f"| {name} | {cell(ident['scenarios'][name])} | {cell(test['scenarios'][name])} |"
+        assert row in GUIDE, row
+        for v in (ident["scenarios"][name], test["scenarios"][name]):
+            assert v["exit_code"] == (0 if v["status"] == "ok" else 1)
+    root = ET.parse(ROOT / "assets" / "crazyflie21.xml").getroot()
+    v_ref, gamma, a, b, c, *g = (float(x) for x in root.find(".//numeric[@name='mjquad_thrust_map']").get("data").split())
+    mass = sum(float(e.get("mass")) for e in root.iter("inertial"))
+    x = (SCENARIOS["vbat_v"] / v_ref) ** gamma
+    ratio = sum(gi * (a * x * x + b * x + c) for gi in g) / (mass * 9.81)
+    assert ratio == pytest.approx(ident["max_thrust_to_weight"], rel=1e-3)
+    assert SCENARIOS["tilt_1rad_needs_thrust_to_weight"] == pytest.approx(1 / math.cos(1.0))
+    assert ratio < 1 / math.cos(1.0)
+    assert {ident["scenarios"][s]["status"] for s in ("step-roll", "step-pitch")} == {"crashed"}
+    text = " ".join(GUIDE.split())
+    assert (f"at 3.7 V the identified vehicle's four motors make at most {ident['max_thrust_to_weight']:.2f} times "
+            f"its weight") in text and f"The test airframe could ({test['max_thrust_to_weight']:.2f})" in text
