@@ -161,3 +161,53 @@ def test_the_guides_scenario_table_is_the_stored_one_and_the_tilt_bound_by_hand(
     text = " ".join(GUIDE.split())
     assert (f"at 3.7 V the identified vehicle's four motors make at most {ident['max_thrust_to_weight']:.2f} times "
             f"its weight") in text and f"The test airframe could ({test['max_thrust_to_weight']:.2f})" in text
+
+
+def _spaced(x: float) -> str:
+    return f"{round(x):,}".replace(",", " ")
+
+
+def test_the_guides_closed_loop_account_quotes_the_stored_numbers():
+    """The paragraphs under the guide's closed-loop table (PWM agreement, the linear ramps, the crashes, the
+    literature model, the take-off calibrations' ranges) quote the stored report."""
+    import numpy as np
+    cl = STORED["closed_loop"]
+    fl, types = cl["flights"], cl["types"]
+    text = " ".join(GUIDE.split())
+    pid = [e for e in fl.values() if e["controller"] == "cf-pid"]
+
+    def pwm_gap(entries):
+        g = np.abs([e["pwm_mean_sim"] / e["pwm_mean_real"] - 1 for e in entries]) * 100
+        return f"{np.median(g):.1f} %", f"{g.max():.1f} %", len(g)
+    med, top, n = pwm_gap([e for e in pid if e["flown"] == 1.0])
+    cmed, ctop, cn = pwm_gap([e["calibrated"] for e in pid if e["calibrated"]["flown"] == 1.0])
+    assert (f"agrees with the logged one to {med} in the median over the {n} cf-pid flights that flew the whole "
+            f"stretch (at most {top};") in text
+    assert f"to {cmed} over all {cn} with the take-off calibration (at most {ctop})" in text
+    ramp = types["cf-pid:linear_ramp"]
+    lo, hi = sorted([ramp["model"]["ratio_median"], ramp["model_calibrated"]["ratio_median"]])
+    assert f"calibrated or not ({lo:.2f}-{hi:.2f} in the median)" in text
+    r2 = fl["B6_linear_ramp_rep2"]
+    assert (f"(ratio {r2['ratio']:.2f}; real {r2['tracking_rms_real_m']:.3f} m, simulated "
+            f"{r2['tracking_rms_sim_m']:.3f} m)") in text
+    a, b = fl["B2_circle_fast_rep2"], fl["B3_figure8_medium_rep2"]
+    ka, kb = (e["calibrated"]["calibration"]["scale"] for e in (a, b))
+    assert f"made {(ka - 1) * 100:.1f} % and {(kb - 1) * 100:.1f} % more thrust than the model there" in text
+    assert f"(ratios {a['calibrated']['ratio']:.2f} and {b['calibrated']['ratio']:.2f})" in text
+    late = sorted(k for k, e in fl.items() if e["status"] != "ok" and e["flown"] == 1.0)
+    late_cal = sorted(k for k, e in fl.items() if e["calibrated"]["status"] != "ok" and e["calibrated"]["flown"] == 1.0)
+    assert len(late) == 2 and "Two more fail after the stretch" in text
+    assert all(f"`{k.split(' ')[0]}`" in text for k in late + late_cal)
+    assert ("calibrated, " + ", ".join(f"`{k.split(' ')[0]}`" for k in late_cal[:-1])
+            + f" and `{late_cal[-1].split(' ')[0]}`") in text
+    lit = [e["baseline"]["calibrated"]["calibration"]["scale"] for e in fl.values()
+           if e["baseline"]["calibrated"]["calibration"]["calibrated"]]
+    assert f"(its take-off thrust scales are {min(lit):.2f}-{max(lit):.2f})" in text
+    assert (f"a median of {_spaced(np.median([e['baseline']['pwm_mean_sim'] for e in fl.values()]))} PWM against the "
+            f"real {_spaced(np.median([e['pwm_mean_real'] for e in fl.values()]))}") in text
+    made = [e["calibrated"]["calibration"] for e in fl.values() if e["calibrated"]["calibration"]["calibrated"]]
+    c = np.array([m["moment_radps2"] for m in made])
+    d = np.array([np.array(m["rotor_scales"]) / m["scale"] - 1 for m in made])
+    assert (f"the moments {c[:, 0].min():.1f} to {c[:, 0].max():.1f} rad/s^2 about x and {c[:, 1].min():.1f} to "
+            f"{c[:, 1].max():.1f} about y (medians {np.median(c[:, 0]):.1f} and {np.median(c[:, 1]):.1f}), and the "
+            f"rotor differentials at most {np.abs(d).max() * 100:.1f} %") in text
