@@ -135,6 +135,6 @@ def test_closed_loop_flies_a_hover_whose_setpoint_never_changes():
     g = dataclasses.replace(f, fresh=MappingProxyType(fresh),
                             segments=(dataclasses.replace(f.segments[0], stop=f.segments[0].stop - 150,
                                                           t1=float(f.t[f.segments[0].stop - 151])),))
-    r = closed_loop([g], MODEL)[0]
+    r = closed_loop([g], MODEL, start="setpoint")[0]          # the other starts: test_closed_loop_start.py
     assert r.status == "ok" and r.flown_fraction == 1.0 and r.t0 > ns.REST + ns.TAKEOFF + 1.0
     assert np.all(r.setpoint[:, 2] == 1.0) and 0 < r.tracking_rms_sim_m < 0.05

@@ -62,6 +62,12 @@ def parser() -> argparse.ArgumentParser:
                    help="with --closed-loop: fly each flight a second time with the simulated rotors' thrusts scaled "
                         "by the factors calibrated on its own take-off, before the compared stretch (thrust level and "
                         "steady roll and pitch moment), on --model and the baseline model (closed_loop ...calibrated)")
+    p.add_argument("--closed-loop-start", choices=("replay", "position", "setpoint"), default="replay",
+                   help="with --closed-loop: how the simulation joins each flight at its start t0, after a pre-roll "
+                        "from the logged state: replay (default): the pre-roll holds the vehicle's own t0 position, "
+                        "then cf-pid's z-position integral is set to the firmware's at t0 from the flight's controller "
+                        "replay (what the take-off wound up); position: the pre-roll holds the t0 position; "
+                        "setpoint: it holds the first setpoint")
     p.add_argument("--power-constants", choices=("from-log", "release"), default="from-log",
                    help="the firmware controllers' THRUST_MAX / THRUST_MIN in --controller-replay and --closed-loop: "
                         "from-log (default): per flight, the known build its logged PWM and thrust command imply "
@@ -96,6 +102,8 @@ def run(argv=None, *, stdout=None) -> int:
         raise InputError("--setpoint-feedforward is for the firmware controllers' closed loop: add --closed-loop")
     if a.take_off_calibration and not a.closed_loop:
         raise InputError("--take-off-calibration is for the closed loop: add --closed-loop")
+    if a.closed_loop_start != "replay" and not a.closed_loop:
+        raise InputError("--closed-loop-start is for the closed loop: add --closed-loop")
     own = _own_controllers(a)
     out = check_writable_folder(a.out, "--out")
     a.model = a.model or str(DEFAULT_MODEL)
@@ -205,7 +213,8 @@ def _controller_checks(a, flights, model_path, base_path, summary, stdout):
     if a.closed_loop:
         from mjquad.sim2real.blocks import closed_loop_block
         block, closed = closed_loop_block(flights, model_path, baseline=base_path, power=a.power_constants,
-                                          feedforward=a.setpoint_feedforward, calibration=a.take_off_calibration)
+                                          feedforward=a.setpoint_feedforward, calibration=a.take_off_calibration,
+                                          start=a.closed_loop_start)
         summary["closed_loop"] = block
         for key, row in block["types"].items():
             cal = row.get("model_calibrated")

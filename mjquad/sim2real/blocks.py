@@ -89,12 +89,13 @@ def controller_replay_block(flights, *, power: str = "from-log", reseed_every: f
 
 def closed_loop_block(flights, model, *, baseline=None, pre_roll: float = 3.0,
                       power: str = "from-log", feedforward: bool | None = None,
-                      calibration: bool = False) -> tuple[dict, list]:
+                      calibration: bool = False, start: str = "replay") -> tuple[dict, list]:
     """Each flight (with a flying segment) flown closed loop on ``model`` and, when given, on the
     ``baseline`` model (the literature model) side by side, with the power constants ``power`` chooses
     ("from-log" or "release", :func:`~mjquad.sim2real.power_path.power_constants`; each flight's under
     ``power_constants``) and the setpoint stream's velocity and acceleration given to the firmware
-    controllers with ``feedforward`` (:func:`~mjquad.sim2real.closed_loop.closed_loop`); per flight the numbers of
+    controllers with ``feedforward``, each flight joined at its t0 as ``start`` says
+    (:func:`~mjquad.sim2real.closed_loop.closed_loop`); per flight the numbers of
     :meth:`~mjquad.sim2real.closed_loop.ClosedLoopResult.summary` (the baseline's under ``baseline``), per
     (controller, trajectory type) the ratios' median, minimum, maximum (a failed simulation compared up to
     its failure; ``failed``: how many failed, ``failed_in_compared``: how many of those before the compared
@@ -110,7 +111,7 @@ def closed_loop_block(flights, model, *, baseline=None, pre_roll: float = 3.0,
     flyable = [f for f in flights if f.segments]
     block = {"model": str(model), "baseline_model": None if baseline is None else str(baseline),
              "pre_roll_s": pre_roll, "ratio_band": list(RATIO_BAND), "power_constants": power,
-             "setpoint_feedforward": bool(feedforward),
+             "setpoint_feedforward": bool(feedforward), "start": start,
              "calibration": "take-off" if calibration else "none",
              "no_flying_segment": [f.name for f in flights if not f.segments], "flights": {}, "types": {}}
     if not flyable:
@@ -118,7 +119,7 @@ def closed_loop_block(flights, model, *, baseline=None, pre_roll: float = 3.0,
     choices = power_constants(flyable, choice=power)
     pw = [c.params for c in choices]
     models = {"model": model} | ({"baseline": baseline} if baseline is not None else {})
-    flown = {side: closed_loop(flyable, m, pre_roll=pre_roll, power=pw, feedforward=feedforward)
+    flown = {side: closed_loop(flyable, m, pre_roll=pre_roll, power=pw, feedforward=feedforward, start=start)
              for side, m in models.items()}
     cals = {}
     if calibration:
@@ -126,7 +127,7 @@ def closed_loop_block(flights, model, *, baseline=None, pre_roll: float = 3.0,
         for side, m in models.items():
             cals[side] = [takeoff_calibration(f, m) for f in flyable]
             flown[f"{side}_calibrated"] = closed_loop(flyable, m, pre_roll=pre_roll, power=pw, feedforward=feedforward,
-                                                      thrust_scale=[c.rotor_scales for c in cals[side]])
+                                                      thrust_scale=[c.rotor_scales for c in cals[side]], start=start)
     groups: dict = {}
     for i, (key, f, c) in enumerate(zip(keys(flyable), flyable, choices)):
         entry = _entry(flown["model"][i])

@@ -20,11 +20,24 @@ speed below 0.1 m/s and body rate below 0.3 rad/s; the segment's start if it nev
   Mellinger law given positions alone does; given the feed-forward it would not;
 - the initial state: the motion capture's 12-state at t0 (``Flight.X``);
 - the battery: the logged voltage (``Flight.vbat``) at each control time;
-- a pre-roll of ``pre_roll`` s (default 3 s) before t0 in which the setpoint and the voltage are held at
-  their t0 values from that initial state, so the controller's integrals hold the vehicle's weight when
-  the logged stream starts, as the real flight's did after its take-off (the real vehicle needed about
-  55 000-60 000 of thrust command where the firmware's thrust base is 36 000). Only the time after the
-  pre-roll is compared.
+- a pre-roll of ``pre_roll`` s (default 3 s) before t0 from that initial state, with the voltage held at its
+  t0 value, so the controller's integrals hold the vehicle's weight when the logged stream starts, as the
+  real flight's did after its take-off (the real vehicle needed about 55 000-60 000 of thrust command where
+  the firmware's thrust base is 36 000). Only the time after the pre-roll is compared. What the pre-roll
+  holds, and what the controller carries out of it, is ``start`` (:data:`STARTS`):
+
+  - ``"replay"`` (default): the pre-roll holds the vehicle's own t0 position (motion capture) and the
+    first yaw setpoint; at its end, for cf-pid on a flight the PID flew, the position PIDs' integrals
+    (:data:`SEEDED`: x, y, z) are set to the firmware's at t0 as the flight's controller replay recovers
+    them from the log (:func:`mjquad.controllers.crazyflie.replay.pid_integrals`: causal, the log up to
+    t0; within 0.5 % of the firmware's own on a simulated flight). The take-off winds the z-position
+    integral up (0.85-0.92 m s on the shared linear ramps: with ki 0.5 about 0.45 m/s of climb demand),
+    which holds the real vehicle above its setpoint for seconds after t0; a pre-roll alone settles it.
+    The velocity PIDs' integrals (the weight, the trim) are the model's own, from the pre-roll. The
+    integrals set are the result's ``seeded_integrals`` ({} for other controllers and flights);
+  - ``"position"``: the pre-roll holds the t0 position, nothing is set;
+  - ``"setpoint"``: the pre-roll holds the first setpoint (a vehicle still climbing at t0 is lifted to it
+    before the comparison begins), nothing is set.
 
 The flights are flown together as one batch (one vehicle each, each its own reference; a flight shorter
 than the longest holds its last setpoint). Compared per flight, on the real flight's motion-capture
@@ -35,7 +48,7 @@ and RMS of the four motor PWM, simulated and logged.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -71,6 +84,8 @@ class ClosedLoopResult:
     pwm_real: np.ndarray
     status: str
     thrust_scale: tuple = (1.0, 1.0, 1.0, 1.0)
+    start: str = "replay"
+    seeded_integrals: dict = field(default_factory=dict)
 
     @property
     def tracking_rms_sim_m(self) -> float:
@@ -113,7 +128,8 @@ class ClosedLoopResult:
                 "ratio": self.ratio, "path_rmse_m": self.path_rmse_m,
                 "pwm_mean_sim": _mean(self.pwm_sim), "pwm_mean_real": _mean(self.pwm_real),
                 "pwm_rms_sim": _rms1(self.pwm_sim), "pwm_rms_real": _rms1(self.pwm_real),
-                "flown": self.flown_fraction, "thrust_scale": list(self.thrust_scale)}
+                "flown": self.flown_fraction, "thrust_scale": list(self.thrust_scale), "start": self.start,
+                "seeded_integrals": dict(self.seeded_integrals)}
 
     @property
     def _flown(self) -> np.ndarray:
@@ -188,12 +204,34 @@ def _rotor_scales(thrust_scale, n: int) -> list[tuple]:
     return out
 
 
+#: closed_loop's starts: how the simulation joins the real flight at t0 (module docstring)
+STARTS = ("setpoint", "position", "replay")
+#: the firmware PID's integrals the "replay" start takes from the log at t0: the position loop's (module
+#: docstring; the velocity loop's hold the real vehicle's weight and trim, which the pre-roll finds for the model)
+SEEDED = ("x", "y", "z")
+
+
+def _seeds(group, segs, controller: str) -> list[dict]:
+    """Per flight the integrals (SEEDED) the "replay" start sets at the pre-roll's end: the firmware
+    PID's at t0 from the flight's controller replay, for cf-pid on a flight the PID flew; {} otherwise."""
+    from mjquad.controllers.crazyflie.replay import pid_integrals
+    out: list[dict] = [{} for _ in group]
+    if controller != "cf-pid":
+        return out
+    pid = [j for j, f in enumerate(group) if f.controller == "pid"]
+    if pid:
+        for j, v in zip(pid, pid_integrals([group[j] for j in pid], [segs[j].t0 for j in pid])):
+            out[j] = {k: v[k] for k in SEEDED}
+    return out
+
+
 class _Reference:
     """ref(t) (T, 6, 3) of one flight: its setpoint stream from t0, held for pre_roll s first; with
     ``feedforward`` the stream's velocity and acceleration (central differences), else none (the yaw's
     rate either way)."""
 
-    def __init__(self, flight, t0: float, t1: float, pre_roll: float, feedforward: bool = True):
+    def __init__(self, flight, t0: float, t1: float, pre_roll: float, feedforward: bool = True,
+                 hold: np.ndarray | None = None):
         fresh = np.asarray(flight.fresh["setpoint"], dtype=bool)
         ts = flight.t[fresh]
         keep = (ts >= t0 - 1.0) & (ts <= t1 + 1.0)
@@ -213,6 +251,7 @@ class _Reference:
             self.vel[:, :3] = 0.0
             self.acc[:, :3] = 0.0
         self.t0, self.t1, self.pre = t0, t1, pre_roll
+        self.hold = None if hold is None else np.asarray(hold, dtype=float)      # the pre-roll's x, y, z
 
     def __call__(self, t) -> np.ndarray:
         t = np.atleast_1d(np.asarray(t, dtype=float))
@@ -224,6 +263,9 @@ class _Reference:
             out[:, channel, 0] = self.sp[i, col]
             out[:, channel, 1] = np.where(moving[:, 0], self.vel[i, col], 0.0)
             out[:, channel, 2] = np.where(moving[:, 0], self.acc[i, col], 0.0)
+        if self.hold is not None:
+            for col, channel in ((0, 4), (1, 5), (2, 3)):
+                out[t < self.pre, channel, 0] = self.hold[col]
         return out
 
 
@@ -233,18 +275,22 @@ class _Recorder:
     it, the applied commands to its ``observe`` if it has one (LQR's actuator states, back-stepping's
     Omega_r)."""
 
-    def __init__(self, inner):
+    def __init__(self, inner, seed: tuple | None = None):
         from mjquad.controllers.contract import takes_keyword
         self.inner, self.name, self.pwm = inner, inner.name, []
+        self.seed, self._seeded = seed, False          # (time s, integrals, vehicles): set_integrals then
         self._loop_kw = takes_keyword(inner.reset, "position_loop")
         if getattr(inner, "observe", None) is not None:
             self.observe = inner.observe
 
     def reset(self, n_vehicles, *, dt, position_loop=True):
-        self.pwm = []
+        self.pwm, self._seeded = [], False
         self.inner.reset(n_vehicles, dt=dt, **({"position_loop": position_loop} if self._loop_kw else {}))
 
     def compute(self, t, X, ref):
+        if self.seed is not None and not self._seeded and t >= self.seed[0]:
+            self.inner.set_integrals(self.seed[1], self.seed[2])
+            self._seeded = True
         cmd = self.inner.compute(t, X, ref)
         pwm = getattr(self.inner, "pwm", None)
         self.pwm.append(np.full((len(X), 4), np.nan) if pwm is None else pwm.copy())
@@ -255,7 +301,8 @@ def closed_loop(flights, model, *, pre_roll: float = 3.0, control_rate: float = 
                 controller: str | None = None, gains: GainsSource = None,
                 power: Sequence[PowerParams] | None = None,
                 feedforward: bool | None = None,
-                thrust_scale: Sequence[float | Sequence[float]] | None = None) -> list[ClosedLoopResult]:
+                thrust_scale: Sequence[float | Sequence[float]] | None = None,
+                start: str = "replay") -> list[ClosedLoopResult]:
     """Fly each flight's setpoint stream closed loop on ``model`` (an MJCF path) and compare it with the
     real flight (module docstring). controller: a controller name for every flight ("cf-pid",
     "cf-mellinger" -- given the logged voltage -- any of ``mjquad.CONTROLLERS``, e.g. "backstepping", "lqr",
@@ -272,8 +319,8 @@ def closed_loop(flights, model, *, pre_roll: float = 3.0, control_rate: float = 
     only), to mjquad's own. thrust_scale: per flight one factor on the simulated vehicle's four rotor
     thrusts, or four (M1..M4): its actuators' gear (the plant makes that much more thrust than the model
     says, which the controllers are not told), e.g. each flight's take-off calibration's ``rotor_scales``
-    (:func:`mjquad.sim2real.calibration.takeoff_calibration`); None: 1 for every flight. Returns one result
-    per flight, in order."""
+    (:func:`mjquad.sim2real.calibration.takeoff_calibration`); None: 1 for every flight. start: how the
+    flight is joined at t0 (:data:`STARTS`, module docstring). Returns one result per flight, in order."""
     from mjquad.factory import controller_with_gains
     from mjquad.plant.mujoco import MujocoPlant
     from mjquad.plant.perturbations import Perturbation
@@ -289,6 +336,8 @@ def closed_loop(flights, model, *, pre_roll: float = 3.0, control_rate: float = 
     if len(powers) != len(flights) or not all(isinstance(p, PowerParams) for p in powers):
         raise InputError(f"closed_loop: power must be one PowerParams per flight ({len(flights)}), got {power!r}")
     scales = _rotor_scales(thrust_scale, len(flights))
+    if start not in STARTS:
+        raise InputError(f"closed_loop: start must be one of {', '.join(STARTS)}, got {start!r}")
     # a batch per controller and, for the firmware's, per power constants
     batches = [(n, p if n in FIRMWARE else None) for n, p in zip(names, powers)]
     if gains is not None and (controller is None or controller in FIRMWARE):
@@ -301,9 +350,11 @@ def closed_loop(flights, model, *, pre_roll: float = 3.0, control_rate: float = 
         group = [flights[i] for i in idx]
         segs = [flown_segment(f) for f in group]
         ff = feedforward if feedforward is not None else name not in FIRMWARE
-        refs = [_Reference(f, s.t0, s.t1, pre_roll, feedforward=ff) for f, s in zip(group, segs)]
-        duration = pre_roll + max(s.duration for s in segs) + 2.0 / control_rate     # the last sample too
         X0 = np.array([f.X[s.start] for f, s in zip(group, segs)])
+        refs = [_Reference(f, s.t0, s.t1, pre_roll, feedforward=ff, hold=None if start == "setpoint" else x[[S.X, S.Y, S.Z]])
+                for f, s, x in zip(group, segs, X0)]
+        duration = pre_roll + max(s.duration for s in segs) + 2.0 / control_rate     # the last sample too
+        seeded = _seeds(group, segs, name) if start == "replay" else [{}] * len(group)
         vb = [(np.asarray(f.fresh["power"], bool), f) for f in group]
         vt = [(f.t[m], np.asarray(f.vbat, float)[m]) for m, f in vb]
 
@@ -318,7 +369,10 @@ def closed_loop(flights, model, *, pre_roll: float = 3.0, control_rate: float = 
             inner = FIRMWARE[name](plant.params, vbat=vbat, power=pp if pp is not None else PowerParams())
         else:
             inner = controller_with_gains(name, plant.params, gains)
-        rec = _Recorder(inner)
+        with_seed = [j for j, v in enumerate(seeded) if v]
+        rec = _Recorder(inner, None if not with_seed else
+                        (pre_roll - 0.5 / control_rate,
+                         {k: [seeded[j][k] for j in with_seed] for k in SEEDED}, with_seed))
         log = simulate(plant, rec, refs, duration=duration, control_rate=control_rate, initial_state=X0,
                        position_loop=True)
         time = np.asarray(log.time)
@@ -340,7 +394,8 @@ def closed_loop(flights, model, *, pre_roll: float = 3.0, control_rate: float = 
             results[idx[j]] = ClosedLoopResult(
                 name=f.name, controller=name, t0=float(s.t0), t1=float(s.t1), t=tr, sim_pos=sim,
                 real_pos=np.asarray(f.pos, float)[fresh], setpoint=sp, pwm_sim=pwm[j, on][np.isfinite(pwm[j, on]).all(1)],
-                pwm_real=np.asarray(f.pwm, float)[motor], status=str(status[j]), thrust_scale=scales[idx[j]])
+                pwm_real=np.asarray(f.pwm, float)[motor], status=str(status[j]), thrust_scale=scales[idx[j]],
+                start=start, seeded_integrals=seeded[j])
     done = [r for r in results if r is not None]
     assert len(done) == len(results), "every flight of every group has its result"
     return done

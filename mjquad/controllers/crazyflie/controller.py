@@ -200,10 +200,21 @@ class CfPidController(FirmwareController):
         """The state of a firmware that has taken off: the vertical-velocity PID's integral at the value whose
         thrust command holds the weight (thrust = vz.ki * integral * thrust_scale + thrust_base), clamped
         to its limit."""
-        p, vz = self.pid_params, self.law.vz
+        p = self.pid_params
+        if "vz" in self.law.keep_once:          # set by set_integrals before the first step
+            return
         integ = (self.hover_command(vbat) - p.thrust_base) / (p.vz.ki * p.thrust_scale)
-        vz.integ[:] = np.clip(integ, -p.vz.i_limit, p.vz.i_limit) if p.vz.i_limit else integ
-        self.law.keep_integrals_once = True
+        self.law.set_integrals({"vz": np.clip(integ, -p.vz.i_limit, p.vz.i_limit) if p.vz.i_limit else integ})
+
+    def set_integrals(self, values, vehicles=None) -> None:
+        """Set the firmware PIDs' integrals of the vehicles of the last reset: values maps a PID's name ("x", "y", "z", "vx", "vy",
+        "vz", the attitude and rate PIDs: :data:`mjquad.controllers.crazyflie.pid.PID_NAMES`) to one value or
+        one per selected vehicle, in the firmware's units; vehicles: indices or an (N,) mask (None: all). Set
+        before the first compute, they survive the firmware's reinitialisation (a "vz" set so replaces the
+        airborne warm start); e.g. a real flight's integrals at its start from its log
+        (:func:`mjquad.controllers.crazyflie.replay.pid_integrals`). InputError for an unknown name, a wrong
+        count or a non-finite value."""
+        self.law.set_integrals(values, vehicles)
 
     def _attitude_ref(self, control) -> np.ndarray:
         att = control.attitude_desired

@@ -38,6 +38,7 @@ from mjquad.controllers.crazyflie.params import (
     CfPidParams,
 )
 from mjquad.controllers.crazyflie.primitives import Pid, cap_angle, saturate_int16
+from mjquad.errors import InputError
 
 
 def executes(rate: int, tick) -> bool | np.ndarray:
@@ -57,6 +58,10 @@ class Control:
     yaw: np.ndarray
     attitude_desired: np.ndarray
     cmd_thrust: np.ndarray
+
+
+#: the cascade's PIDs, as CfPidLaw names them (its attributes)
+PID_NAMES = ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "roll_rate", "pitch_rate", "yaw_rate")
 
 
 class CfPidLaw:
@@ -92,7 +97,29 @@ class CfPidLaw:
         self.cmd_thrust = np.zeros(n)
         self.previous_mode = np.zeros((n, 7), dtype=int)
         self._started = False
-        self.keep_integrals_once = False
+        self.keep_once: set[str] = set()           # PIDs whose integrals the first step's reinitialisation keeps
+
+    def set_integrals(self, values, vehicles=None) -> None:
+        """Set PID integrals: values maps a PID's name (:data:`PID_NAMES`: "x", "y", "z", "vx", "vy", "vz",
+        "roll", "pitch", "yaw", "roll_rate", "pitch_rate", "yaw_rate") to one value or one per selected vehicle
+        (the firmware's units: the integrated error, e.g. m s for "z"); vehicles: the indices or (n,) mask
+        they are for (None: all). Set before the first step, they survive its reinitialisation. InputError
+        for another name, a wrong count or a non-finite value."""
+        sel = np.arange(self.n)[slice(None) if vehicles is None else vehicles]
+        for name, v in dict(values).items():
+            if name not in PID_NAMES:
+                raise InputError(f"set_integrals: no PID {name!r}; the PIDs are {', '.join(PID_NAMES)}")
+            a = np.asarray(v, dtype=float)
+            if a.size not in (1, sel.size) or a.ndim > 1 or not np.all(np.isfinite(a)):
+                raise InputError(f"set_integrals: {name} takes one finite value or {sel.size} (one per vehicle), "
+                                 f"got {v!r}")
+            getattr(self, name).integ[sel] = a
+            if not self._started:
+                self.keep_once.add(name)
+
+    def integrals(self) -> dict[str, np.ndarray]:
+        """Every PID's integral, name (:data:`PID_NAMES`) -> (n,) (a copy)."""
+        return {name: getattr(self, name).integ.copy() for name in PID_NAMES}
 
     def _pids(self):
         return (self.roll_rate, self.pitch_rate, self.yaw_rate, self.roll, self.pitch, self.yaw,
@@ -167,11 +194,12 @@ class CfPidLaw:
         changed = np.any(sp.mode != self.previous_mode, axis=1) | (not self._started)
         self.previous_mode = sp.mode.copy()
         self._started = True
-        warm = self.vz.integ.copy() if self.keep_integrals_once else None
+        # a warm start (CfPidController airborne, set_integrals before the first step): those integrals survive
+        kept = {name: getattr(self, name).integ.copy() for name in self.keep_once}
         self.reinitialize(state, changed)
-        if warm is not None:            # a warm start (CfPidController airborne): the thrust integral survives
-            self.vz.integ[:] = warm
-            self.keep_integrals_once = False
+        for name, integ in kept.items():
+            getattr(self, name).integ[:] = integ
+        self.keep_once = set()
         attitude_tick = bool(executes(ATTITUDE_RATE, tick))
         if attitude_tick:
             yaw_mode = sp.mode[:, MYAW]

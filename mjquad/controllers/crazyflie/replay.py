@@ -155,6 +155,67 @@ def _reseed_plan(flights, t: np.ndarray, every: float, ticks_per_step: int) -> t
     return on, target
 
 
+def _tick_inputs(flights, t: np.ndarray, delay: float) -> dict:
+    """The replay's inputs (N, K, ...) of the flights on the tick times t (K,)."""
+    cols = {k: [] for k in ("position", "velocity", "euler", "gyro", "vbat", "sp_position", "sp_yaw", "active")}
+    for f in flights:
+        inp = _inputs(f, np.minimum(t, f.t[-1]) - delay)
+        inp["active"] = inp["active"] & (t <= f.t[-1])
+        for k in cols:
+            cols[k].append(inp[k])
+    return {k: np.stack(v, axis=0) for k, v in cols.items()}
+
+
+def _ticks(law: CfPidLaw, arr: dict, K: int):
+    """Step law through the first K attitude-loop ticks of the inputs arr (_tick_inputs); yields each
+    tick's Control (the caller may change the law's state between ticks)."""
+    N = law.n
+    ticks_per_step = MAIN_RATE // ATTITUDE_RATE
+    zeros3 = np.zeros((N, 3))
+    for k in range(K):
+        act = arr["active"][:, k]
+        mode = np.zeros((N, 7), dtype=int)
+        mode[np.ix_(act, np.array([MX, MY, MZ, MYAW]))] = MODE_ABS
+        att = zeros3.copy()
+        att[:, 2] = arr["sp_yaw"][:, k]
+        sp = Setpoint(position=arr["sp_position"][:, k], velocity=zeros3, acceleration=zeros3, attitude=att,
+                      attitude_rate=zeros3, thrust=np.zeros(N), mode=mode)
+        e = arr["euler"][:, k]                                          # rad, mjquad signs
+        state = FwState(position=arr["position"][:, k], velocity=arr["velocity"][:, k],
+                        attitude=np.column_stack([np.degrees(e[:, 0]), -np.degrees(e[:, 1]),
+                                                  cap_angle(np.degrees(e[:, 2]))]),
+                        quaternion=quaternion_xyzw(e[:, 0], e[:, 1], e[:, 2]))
+        yield law.step(k * ticks_per_step, sp, state, arr["gyro"][:, k])
+
+
+def pid_integrals(flights, at: Sequence[float], *, params: CfPidParams = CfPidParams()) -> list[dict]:
+    """The firmware PID's integrals of each flight (flown by the PID; flights replayed together as in
+    :func:`replay_pid`, from the log's start) at ``at[i]`` s of flight i's clock: per flight a dict
+    name (:data:`mjquad.controllers.crazyflie.pid.PID_NAMES`) -> float, the integral after the first
+    attitude-loop tick at or after that time (the replay runs only up to the latest). What the real
+    firmware's integrators held then, as far as the log can tell -- e.g. the z-position integral a take-off
+    winds up, for :meth:`mjquad.controllers.crazyflie.controller.CfPidController.set_integrals`. InputError
+    for a flight not flown by the PID, or a time outside its log."""
+    flights = [flights] if hasattr(flights, "fresh") else list(flights)
+    times = [float(x) for x in at]
+    if not flights or len(times) != len(flights):
+        raise InputError(f"pid_integrals: one time per flight ({len(flights)}), got {len(times)}")
+    for f, x in zip(flights, times):
+        if f.controller != "pid":
+            raise InputError(f"pid_integrals: {f.name} was not flown by the PID controller")
+        if not (np.isfinite(x) and f.t[0] <= x <= f.t[-1]):
+            raise InputError(f"pid_integrals: {x!r} s is outside {f.name}'s log [{f.t[0]:g}, {f.t[-1]:g}] s")
+    step = 1.0 / ATTITUDE_RATE
+    tick_at = np.ceil(np.asarray(times) / step - 1e-9).astype(int)          # first tick at or after each time
+    K = int(tick_at.max()) + 1
+    law = CfPidLaw(len(flights), params)
+    out: list[dict] = [{} for _ in flights]
+    for k, _ in enumerate(_ticks(law, _tick_inputs(flights, np.arange(K) * step, 0.0), K)):
+        for i in np.flatnonzero(tick_at == k):
+            out[i] = {name: float(v[i]) for name, v in law.integrals().items()}
+    return out
+
+
 def replay_pid(flights, *, params: CfPidParams = CfPidParams(),
                power: PowerParams | Sequence[PowerParams] = PowerParams(), delay: float = 0.0,
                reseed_every: float | None = None) -> list[ReplayResult]:
@@ -193,33 +254,14 @@ def replay_pid(flights, *, params: CfPidParams = CfPidParams(),
     K = max(int(np.floor(f.duration / step)) + 1 for f in flights)
     N = len(flights)
     t = np.arange(K) * step
-    cols = {k: [] for k in ("position", "velocity", "euler", "gyro", "vbat", "sp_position", "sp_yaw", "active")}
-    for f in flights:
-        inp = _inputs(f, np.minimum(t, f.t[-1]) - delay)
-        inp["active"] = inp["active"] & (t <= f.t[-1])
-        for k in cols:
-            cols[k].append(inp[k])
-    arr = {k: np.stack(v, axis=0) for k, v in cols.items()}           # (N, K, ...)
-    law, pd = CfPidLaw(N, params), PowerDistribution(N, power)
+    arr = _tick_inputs(flights, t, delay)
+    pd = PowerDistribution(N, power)
     pd.supply[:] = arr["vbat"][:, 0]
     reseed = None if reseed_every is None else _reseed_plan(flights, t, reseed_every, ticks_per_step)
     rec = {k: np.empty((N, K)) for k in ("roll", "pitch", "yaw", "thrust")}
     pwm = np.empty((N, K, 4))
-    zeros3 = np.zeros((N, 3))
-    for k in range(K):
-        act = arr["active"][:, k]
-        mode = np.zeros((N, 7), dtype=int)
-        mode[np.ix_(act, np.array([MX, MY, MZ, MYAW]))] = MODE_ABS
-        att = zeros3.copy()
-        att[:, 2] = arr["sp_yaw"][:, k]
-        sp = Setpoint(position=arr["sp_position"][:, k], velocity=zeros3, acceleration=zeros3, attitude=att,
-                      attitude_rate=zeros3, thrust=np.zeros(N), mode=mode)
-        e = arr["euler"][:, k]                                          # rad, mjquad signs
-        state = FwState(position=arr["position"][:, k], velocity=arr["velocity"][:, k],
-                        attitude=np.column_stack([np.degrees(e[:, 0]), -np.degrees(e[:, 1]),
-                                                  cap_angle(np.degrees(e[:, 2]))]),
-                        quaternion=quaternion_xyzw(e[:, 0], e[:, 1], e[:, 2]))
-        c = law.step(k * ticks_per_step, sp, state, arr["gyro"][:, k])
+    law = CfPidLaw(N, params)
+    for k, c in enumerate(_ticks(law, arr, K)):
         if reseed is not None and reseed[0][:, k].any():
             # the integral that makes this tick's thrust the logged one (the clamps left aside: the move is
             # exact where the thrust is inside [thrust_min, 65535])
