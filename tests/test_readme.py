@@ -73,13 +73,15 @@ def _results_numbers() -> dict[str, str]:
     types, flights, band = CLOSED["types"], CLOSED["flights"], CLOSED["ratio_band"]
     in_band = {side: sum(t[side]["all_in_band"] for t in types.values()) for side in ("model", "model_calibrated")}
     lit_failed = sum(e["baseline"]["calibrated"]["flown"] < 1 for e in flights.values())
+    ramps = {k: e["calibrated"]["ratio"] for k, e in flights.items() if e["trajectory_type"] == "linear_ramp"}
+    ramp_out = [(k, r) for k, r in ramps.items() if not band[0] <= r <= band[1]]
     return {
         "closed loop": (f"(each of {len(flights)} NanoBench flights' setpoints flown closed loop by the controller it "
                         f"used) | on {in_band['model']} of {len(types)} controller and trajectory rows every flight's "
                         f"simulated / real tracking-error ratio lies in [{band[0]}, {band[1]}]; on "
                         f"{in_band['model_calibrated']} of {len(types)} with each flight's take-off calibration | the "
-                        f"linear ramps stay out (median "
-                        f"{types['cf-pid:linear_ramp']['model_calibrated']['ratio_median']:.2f}); the literature model, "
+                        f"linear ramps stay out by {len(ramp_out)} of their {len(ramps)} flights (`{ramp_out[0][0]}`, "
+                        f"ratio {ramp_out[0][1]:.2f}); the literature model, "
                         f"calibrated alike, fails on {lit_failed} of the {len(flights)} flights"),
         "real flights": (f"on {VALIDATION['flights']} held-out NanoBench flights) | "
                          f"the translational model beats constant velocity, the rotation does not; none of the four goals is met | "

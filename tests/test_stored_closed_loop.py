@@ -172,7 +172,7 @@ def test_the_guides_closed_loop_account_quotes_the_stored_numbers():
     literature model, the take-off calibrations' ranges) quote the stored report."""
     import numpy as np
     cl = STORED["closed_loop"]
-    fl, types = cl["flights"], cl["types"]
+    fl = cl["flights"]
     text = " ".join(GUIDE.split())
     pid = [e for e in fl.values() if e["controller"] == "cf-pid"]
 
@@ -184,13 +184,27 @@ def test_the_guides_closed_loop_account_quotes_the_stored_numbers():
     assert (f"agrees with the logged one to {med} in the median over the {n} cf-pid flights that flew the whole "
             f"stretch (at most {top};") in text
     assert f"to {cmed} over all {cn} with the take-off calibration (at most {ctop})" in text
-    ramp = types["cf-pid:linear_ramp"]
-    lo, hi = sorted([ramp["model"]["ratio_median"], ramp["model_calibrated"]["ratio_median"]])
-    assert f"calibrated or not ({lo:.2f}-{hi:.2f} in the median)" in text
-    r2 = fl["B6_linear_ramp_rep2"]
-    assert (f"(ratio {r2['ratio']:.2f}; real {r2['tracking_rms_real_m']:.3f} m, simulated "
-            f"{r2['tracking_rms_sim_m']:.3f} m)") in text
+    band = cl["ratio_band"]
+    ramps = {k: e for k, e in fl.items() if e["trajectory_type"] == "linear_ramp"}
+    out = [k for k, e in ramps.items() if not band[0] <= e["calibrated"]["ratio"] <= band[1]]
+    assert out == ["B6_linear_ramp_rep2"] and "only the linear ramps stay out, by one of their three flights" in text
+    r2, r3, r4 = (ramps[f"B6_linear_ramp_rep{i}"] for i in (2, 3, 4))
+    assert (f"(`B6_linear_ramp_rep3` {r3['calibrated']['ratio']:.2f}, `B6_linear_ramp_rep4` "
+            f"{r4['calibrated']['ratio']:.2f} calibrated)") in text
+    assert f"`B6_linear_ramp_rep2` ({r2['calibrated']['ratio']:.2f} calibrated, {r2['ratio']:.2f} not)" in text
+    z = {k: e["seeded_integrals"]["z"] for k, e in ramps.items()}
+    assert all(e["calibrated"]["seeded_integrals"] == e["seeded_integrals"] for e in ramps.values())
+    assert f"wound up ({r3['seeded_integrals']['z']:.2f} and {r4['seeded_integrals']['z']:.2f} m s at t0)" in text
+    assert f"carrying the same integral ({r2['seeded_integrals']['z']:.2f} m s)" in text
+    from mjquad.controllers.crazyflie.params import CfPidParams
+    ki = CfPidParams().z.ki
+    assert (f"{min(z.values()):.2f}-{max(z.values()):.2f} m s on the shared linear ramps, with ki {ki:g} a climb "
+            f"demand of {ki * min(z.values()):.2f}-{ki * max(z.values()):.2f} m/s") in text
+    assert cl["start"] == "replay" and all(e["start"] == "replay" for e in fl.values())
+    assert all(bool(e["seeded_integrals"]) == (e["controller"] == "cf-pid") for e in fl.values())
     a, b = fl["B2_circle_fast_rep2"], fl["B3_figure8_medium_rep2"]
+    assert (f"`B2_circle_fast_rep2` after {a['flown'] * 100:.0f} % of its samples and `B3_figure8_medium_rep2` "
+            f"after {b['flown'] * 100:.0f} %") in text
     ka, kb = (e["calibrated"]["calibration"]["scale"] for e in (a, b))
     assert f"made {(ka - 1) * 100:.1f} % and {(kb - 1) * 100:.1f} % more thrust than the model there" in text
     assert f"(ratios {a['calibrated']['ratio']:.2f} and {b['calibrated']['ratio']:.2f})" in text
@@ -211,3 +225,108 @@ def test_the_guides_closed_loop_account_quotes_the_stored_numbers():
     assert (f"the moments {c[:, 0].min():.1f} to {c[:, 0].max():.1f} rad/s^2 about x and {c[:, 1].min():.1f} to "
             f"{c[:, 1].max():.1f} about y (medians {np.median(c[:, 0]):.1f} and {np.median(c[:, 1]):.1f}), and the "
             f"rotor differentials at most {np.abs(d).max() * 100:.1f} %") in text
+
+
+RAMP = json.loads((ROOT / "docs" / "results" / "closed_loop" / "ramp_takeoff.json").read_text())
+
+
+def test_the_guides_account_of_the_ramp_out_of_band_is_the_stored_one():
+    """docs/tools/ramp_takeoff.py flew the one flight out of the band as the committed report did (the same
+    ratio) and stored what the guide quotes of it."""
+    text = " ".join(GUIDE.split())
+    stored = STORED["closed_loop"]["flights"][RAMP["flight"]]["calibrated"]
+    assert RAMP["ratio"] == pytest.approx(stored["ratio"], rel=1e-12)
+    assert RAMP["seeded_integrals"] == stored["seeded_integrals"]
+    assert RAMP["t_s"][2] == pytest.approx(2.0, abs=0.01) and RAMP["real_z_max_t_s"] == pytest.approx(5.0, abs=0.05)
+    pwm = ", ".join(_spaced(x) for x in RAMP["pwm_mean"][:3]) + f" and {_spaced(RAMP['pwm_mean'][3])}"
+    quotes = [f"climbs to {RAMP['real_z_m'][2]:.2f} m in 2 s", f"overshoots to {RAMP['real_z_max_m']:.2f} m at 5 s",
+              f"climbs to {RAMP['sim_z_m'][2]:.2f} m in 2 s", f"At {RAMP['vbat_mean_v']:.2f} V the real motors ran at {pwm} PWM",
+              f"M2 and M4 together {(RAMP['pwm_m2_m4_over_m1_m3'] - 1) * 100:.0f} % above M1 and M3",
+              f"({RAMP['model_thrust_over_mass_mps2']:.2f} against {RAMP['imu_body_z_mps2']:.2f} m/s^2)",
+              f"is {(1 - RAMP['model_thrust_over_mass_mps2'] / RAMP['imu_body_z_mps2']) * 100:.0f} % under the IMU's"]
+    for q in quotes:
+        assert q in text, q
+    assert RAMP["pwm_mean"][3] == 65535.0
+
+
+OWN = json.loads((ROOT / "docs" / "results" / "own_controllers" / "validation.json").read_text())
+OWN_DEFAULTS = json.loads((ROOT / "docs" / "results" / "own_controllers" / "defaults" / "validation.json").read_text())
+
+
+def test_the_guides_earlier_build_table_is_the_two_stored_runs():
+    """The release's constants (own_controllers' run, --power-constants release) against each flight's own (the
+    committed closed loop) on the four flights of an earlier build."""
+    from mjquad.controllers.crazyflie.params import PowerParams
+    assert OWN["closed_loop"]["power_constants"] == "release" and STORED["closed_loop"]["power_constants"] == "from-log"
+    own, rel = STORED["closed_loop"]["flights"], OWN["closed_loop"]["flights"]
+
+    def cell(e):
+        if e["status"] == "ok":
+            return f"ok, {e['ratio']:.3f}"
+        if e["flown"] >= 1:
+            return f"crashed at the end, {e['ratio']:.3f}"
+        return f"{e['status']}, {e['flown'] * 100:.2f} %, {e['ratio']:.3f}"
+    other = [k for k, e in own.items() if e["power_constants"]["thrust_max_n"] != PowerParams().thrust_max]
+    assert len(other) == 4
+    for k in other:
+        e, r = own[k], rel[k]
+        row = (f"| {k.split(' ')[0]} | {cell(r)} | {cell(e)} | {_spaced(e['pwm_mean_sim'])} / {_spaced(e['pwm_mean_real'])} | "
+               f"{r['baseline']['ratio']:.3f} -> {e['baseline']['ratio']:.3f} |")
+        assert row in GUIDE, row
+    moved = max(abs(rel[k]["pwm_mean_sim"] / own[k]["pwm_mean_sim"] - 1) for k in other) * 100
+    assert moved <= 0.02 and "the simulated PWM's mean moves by at most 0.02 %" in " ".join(GUIDE.split())
+
+
+def test_the_guides_own_controllers_table_and_account_are_the_stored_runs():
+    """mjquad's controllers on the flights' setpoints: every row of the guide's table is the two stored runs'
+    (GA gains with LQR and SE(3); back-stepping's defaults), and the counts and ranges of the account below
+    it are theirs."""
+    import numpy as np
+
+    from mjquad.sim2real.comparison import _cell as _own_cell  # the report's cell: the guide quotes it
+    for run, controllers in ((OWN, "backstepping,lqr,se3"), (OWN_DEFAULTS, "backstepping")):
+        prov = run["provenance"]
+        assert f"--controllers {controllers}" in prov["command"] and "--power-constants release" in prov["command"]
+        assert not prov["git_commit"].endswith("-dirty")
+    assert "--gains backstepping=assets/gains/crazyflie21_ga.json" in OWN["provenance"]["command"]
+    assert "--gains" not in OWN_DEFAULTS["provenance"]["command"]
+    g_types, d_types = OWN["own_controllers"]["types"], OWN_DEFAULTS["own_controllers"]["types"]
+    assert g_types.keys() == d_types.keys()
+    for key, g in g_types.items():
+        controller, trajectory = key.split(":")
+        d = d_types[key]
+        assert d["real_rms_median_m"] == g["real_rms_median_m"] and d["firmware_sim"] == g["firmware_sim"]
+        row = (f"| {controller}: {trajectory.replace('_', ' ')} | {g['flights']} | {g['real_rms_median_m']:.3f} | "
+               f"{_own_cell(g['firmware_sim'])} | {_own_cell(g['own']['backstepping'])} | {_own_cell(g['own']['lqr'])} | "
+               f"{_own_cell(g['own']['se3'])} | {_own_cell(d['own']['backstepping'])} |")
+        assert row in GUIDE, row
+    text = " ".join(GUIDE.split())
+    fl = OWN["own_controllers"]["flights"]
+    n = len(fl)
+    failed = {c: [k for k, e in fl.items() if e["own"][c]["status"] != "ok"] for c in ("backstepping", "lqr", "se3")}
+    assert not failed["se3"] and "**SE(3)** (its defaults) flies all 49 flights to the end" in text and n == 49
+    assert all(e["own"]["backstepping"]["status"] == "ok" for e in OWN_DEFAULTS["own_controllers"]["flights"].values())
+    assert f"fails {len(failed['backstepping'])} of the {n} (all diverged" in text
+    assert {fl[k]["own"]["backstepping"]["status"] for k in failed["backstepping"]} == {"diverged"}
+    lqr = failed["lqr"]
+    fast, medium = sum("_fast_" in k for k in lqr), sum("_medium_" in k for k in lqr)
+    late = sum(fl[k]["own"]["lqr"]["flown"] > 0.92 for k in lqr)
+    assert all(fl[k]["firmware"] == "cf-pid" for k in lqr)
+    assert (f"fails {len(lqr)} of the {n}, all cf-pid flights ({fast} fast, {medium} medium), {late} of them after "
+            f"92 % of their samples") in text
+    curved = [k for k in g_types if not k.endswith("linear_ramp")]
+
+    def span(values):
+        return f"{min(values):.2f}-{max(values):.2f}"
+    lqr_m = [g_types[k]["own"]["lqr"]["rms_median_m"] for k in curved]
+    se3_m = [g_types[k]["own"]["se3"]["rms_median_m"] for k in curved]
+    fw_m = [g_types[k]["firmware_sim"]["rms_median_m"] for k in curved]
+    real_m = [g_types[k]["real_rms_median_m"] for k in curved]
+    assert (f"LQR to {span(lqr_m)} m and SE(3) to {span(se3_m)} m on the curved trajectories, against the "
+            f"firmware's {span(fw_m)} m and the real {span(real_m)} m") in text
+    pid_curved = [STORED["closed_loop"]["types"][k]["model"]["ratio_median"] for k in curved if k.startswith("cf-pid")]
+    assert (f"within {round((1 - max(pid_curved)) * 100)}-{round((1 - min(pid_curved)) * 100)} % of the real flights on "
+            f"those (ratio medians {span(pid_curved)} above") in text
+    ramp = g_types["cf-pid:linear_ramp"]
+    assert f"linear ramps ({ramp['own']['se3']['rms_median_m']:.3f} m against {ramp['real_rms_median_m']:.3f} m)" in text
+    assert np.isfinite(ramp["own"]["se3"]["rms_median_m"])

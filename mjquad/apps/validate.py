@@ -160,7 +160,7 @@ def run(argv=None, *, stdout=None) -> int:
     replay_results, closed_results = _controller_checks(a, flights, model_path, base_path, summary, stdout)
     if own is not None:
         summary["own_controllers"] = _own_block(own, flights, model_path, closed_results, stdout,
-                                                feedforward=a.setpoint_feedforward)
+                                                feedforward=a.setpoint_feedforward, start=a.closed_loop_start)
     text = report.markdown(summary, meta)
     if a.controller_replay or a.closed_loop:
         from mjquad.sim2real.blocks import markdown
@@ -261,12 +261,13 @@ def _own_controllers(a) -> tuple[list[str], dict] | None:
     return names, gains
 
 
-def _own_block(own, flights, model_path, closed_results, stdout, feedforward: bool = False) -> dict:
+def _own_block(own, flights, model_path, closed_results, stdout, feedforward: bool = False,
+               start: str = "replay") -> dict:
     """The own_controllers block, flown beside the closed loop's firmware results on --model."""
     from mjquad.sim2real.comparison import own_controllers_block
     names, gains = own
     block = own_controllers_block(flights, model_path, names, gains=gains, firmware=closed_results or None,
-                                  feedforward=feedforward)
+                                  feedforward=feedforward, start=start)
     block["gains_sha256"] = {n: sha256(p) for n, p in gains.items()}
     for key, row in block["types"].items():
         cells = ", ".join(f"{n} {_m(row['own'][n])}" for n in names)

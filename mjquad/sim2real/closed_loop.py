@@ -28,7 +28,7 @@ speed below 0.1 m/s and body rate below 0.3 rad/s; the segment's start if it nev
 
   - ``"replay"`` (default): the pre-roll holds the vehicle's own t0 position (motion capture) and the
     first yaw setpoint; at its end, for cf-pid on a flight the PID flew, the position PIDs' integrals
-    (:data:`SEEDED`: x, y, z) are set to the firmware's at t0 as the flight's controller replay recovers
+    (:data:`SEEDED`: x, y, z; the release's x and y have ki 0, so z's is the one that acts) are set to the firmware's at t0 as the flight's controller replay recovers
     them from the log (:func:`mjquad.controllers.crazyflie.replay.pid_integrals`: causal, the log up to
     t0; within 0.5 % of the firmware's own on a simulated flight). The take-off winds the z-position
     integral up (0.85-0.92 m s on the shared linear ramps: with ki 0.5 about 0.45 m/s of climb demand),

@@ -65,27 +65,29 @@ def check_controllers(controllers: Sequence[str], gains: Mapping[str, GainsSourc
 def own_controllers_block(flights, model, controllers: Sequence[str], *,
                           gains: Mapping[str, GainsSource] | None = None,
                           firmware: list[ClosedLoopResult] | None = None, pre_roll: float = 3.0,
-                          feedforward: bool | None = None) -> dict:
+                          feedforward: bool | None = None, start: str = "replay") -> dict:
     """The block (module docstring). flights: Flights (those without a flying segment are listed, not
     flown); model: MJCF path; controllers: names for :func:`closed_loop`; gains: controller -> gains file
     or gains mapping; firmware: the flights' closed-loop results with their own firmware controller on
     ``model`` already flown (validate's closed_loop block), else they are flown here, given the setpoint
     stream's velocity and acceleration with ``feedforward`` (:func:`closed_loop`; mjquad's controllers get
-    them always). JSON-ready."""
+    them always); every flight joined at t0 as ``start`` says (:func:`closed_loop`; give the firmware
+    results' own). JSON-ready."""
     names = check_controllers(controllers, gains)
     gains = dict(gains or {})
     flyable = [f for f in flights if f.segments]
-    block: dict = {"model": str(model), "pre_roll_s": pre_roll, "controllers": names,
+    block: dict = {"model": str(model), "pre_roll_s": pre_roll, "start": start, "controllers": names,
                    "firmware_setpoint_feedforward": bool(feedforward),
                    "gains": {n: (str(g) if not isinstance(g, Mapping) else "given") for n, g in gains.items()},
                    "no_flying_segment": [f.name for f in flights if not f.segments], "flights": {}, "types": {}}
     if not flyable:
         return block
     if firmware is None:
-        firmware = closed_loop(flyable, model, pre_roll=pre_roll, feedforward=feedforward)
+        firmware = closed_loop(flyable, model, pre_roll=pre_roll, feedforward=feedforward, start=start)
     if len(firmware) != len(flyable) or any(r.name != f.name for r, f in zip(firmware, flyable)):
         raise InputError("own controllers: the firmware results are not those of the flights given")
-    own = {n: closed_loop(flyable, model, pre_roll=pre_roll, controller=n, gains=gains.get(n)) for n in names}
+    own = {n: closed_loop(flyable, model, pre_roll=pre_roll, controller=n, gains=gains.get(n), start=start)
+           for n in names}
     groups: dict[str, list[str]] = {}
     for i, (key, f, fw) in enumerate(zip(keys(flyable), flyable, firmware)):
         entry = {"trajectory_type": trajectory_type(f), "firmware": fw.controller,
