@@ -82,6 +82,8 @@ nav:
       - The committed validation: results/validation/report.md
       - The Crazyflie firmware's controllers: guide/crazyflie_firmware.md
       - The committed closed loop: results/closed_loop/report.md
+      - mjquad's controllers on the flights' setpoints: results/own_controllers/report.md
+      - The same with back-stepping's defaults: results/own_controllers/defaults/report.md
       - The comparison study and the paper's claims: guide/study.md
       - The committed report: results/compare/report.md
       - The sensing rows' report: results/sensing/report.md

@@ -60,7 +60,7 @@ def test_pid_integrals_recover_what_the_firmware_held(flown):
 
 def test_pid_integrals_refuse_what_they_cannot_replay(flown):
     f = flown[0]
-    with pytest.raises(InputError, match="one time per flight"):
+    with pytest.raises(InputError, match="one time"):
         pid_integrals([f], [1.0, 2.0])
     with pytest.raises(InputError, match="outside"):
         pid_integrals([f], [f.t[-1] + 1.0])
@@ -146,3 +146,190 @@ def test_the_replay_start_seeds_only_cf_pid_on_pid_flights(hover):
     assert r.seeded_integrals == {} and r.start == "replay"
     with pytest.raises(InputError, match="start must be one of"):
         closed_loop([hover], MODEL, start="own")
+
+
+SHIPPED = ROOT / "tests" / "data" / "nanobench"
+
+
+def test_validate_refuses_a_start_without_the_closed_loop(tmp_path, capsys):
+    from mjquad.apps.validate import main
+    assert main(["--flights", str(SHIPPED / "B3_figure8_slow_rep1.csv.gz"), "--closed-loop-start", "position",
+                 "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert "--closed-loop-start" in err and "--closed-loop" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "x").exists()
+
+
+@pytest.mark.parametrize("start", ["position", "replay"])
+def test_validate_flies_the_start_it_is_asked_for(tmp_path, start):
+    import json
+
+    from mjquad.apps.validate import main
+    out = tmp_path / "v"
+    assert main(["--flights", str(SHIPPED / "B3_figure8_slow_rep1.csv.gz"), "--closed-loop", "--closed-loop-start",
+                 start, "--baseline-model", "none", "--no-translational", "--no-figures", "--every", "5",
+                 "--out", str(out)]) == 0
+    block = json.loads((out / "validation.json").read_text())["closed_loop"]
+    e = block["flights"]["B3_figure8_slow_rep1"]
+    assert block["start"] == start == e["start"]
+    assert (set(e["seeded_integrals"]) == {"x", "y", "z"}) == (start == "replay")
+    assert "figures/" not in (out / "report.md").read_text()            # --no-figures: none drawn, none linked
+
+
+@pytest.fixture(scope="module")
+def shipped():
+    from mjquad.flightdata import load_nanobench
+    return {n: load_nanobench(SHIPPED / f"{n}.csv.gz")
+            for n in ("B3_figure8_slow_rep1", "B3_figure8_medium_rep2", "B9_trefoil_medium_rep1")}
+
+
+def _spy(monkeypatch):
+    """Records every CfPidController.set_integrals: (computes done before it, values, vehicles, z after)."""
+    calls = []
+    orig = CfPidController.set_integrals
+
+    def spy(self, values, vehicles=None):
+        orig(self, values, vehicles)
+        calls.append((self._calls, values, vehicles, self.law.z.integ.copy()))
+    monkeypatch.setattr(CfPidController, "set_integrals", spy)
+    return calls
+
+
+@pytest.mark.parametrize("order", [(0, 1, 2), (2, 1, 0)])
+def test_a_batch_seeds_each_vehicle_its_own_flights_integrals(shipped, monkeypatch, order):
+    """Two PID flights and a Mellinger one flown by cf-pid in one batch, in either order: each PID flight's
+    vehicle gets its own flight's integrals at t0 (pid_integrals of that flight alone), at the first step
+    off the pre-roll's hold, and flies bit for bit as it does alone; the Mellinger flight gets none."""
+    names = list(shipped)
+    flights = [shipped[names[i]] for i in order]
+    alone = {n: closed_loop([shipped[n]], MODEL, controller="cf-pid", pre_roll=0.5)[0] for n in names[:2]}
+    calls = _spy(monkeypatch)
+    res = closed_loop(flights, MODEL, controller="cf-pid", pre_roll=0.5)
+    assert len(calls) == 1 and calls[0][0] == 250                   # 0.5 s at 500 Hz: the step at 0.5 s
+    _, values, vehicles, z = calls[0]
+    pid = [j for j, f in enumerate(flights) if f.controller == "pid"]
+    assert list(vehicles) == pid and len(pid) == 2
+    for j, (f, r) in enumerate(zip(flights, res)):
+        assert r.name == f.name
+        if f.controller != "pid":
+            assert r.seeded_integrals == {}
+            continue
+        want = pid_integrals([f], [flown_segment(f).t0])[0]
+        assert r.seeded_integrals == {k: want[k] for k in ("x", "y", "z")}
+        assert z[j] == want["z"]
+        np.testing.assert_array_equal(r.sim_pos, alone[f.name].sim_pos)
+
+
+@pytest.mark.parametrize("pre_roll", [0.0, 0.5])
+def test_what_the_pre_roll_holds_and_when_the_seed_lands(shipped, monkeypatch, pre_roll):
+    """The reference cf-pid gets in the pre-roll: the vehicle's own t0 position for "position" and "replay",
+    the first setpoint for "setpoint"; the seed is set before the first step off the hold (with no pre-roll,
+    before the first step, and it survives the firmware's reinitialisation)."""
+    f = shipped["B3_figure8_medium_rep2"]
+    seg = flown_segment(f)
+    x0 = f.X[seg.start]
+    refs = []
+    orig = CfPidController.compute
+
+    def compute(self, t, X, ref):
+        refs.append((t, np.array(ref)[:, [4, 5, 3], 0].copy()))
+        return orig(self, t, X, ref)
+    monkeypatch.setattr(CfPidController, "compute", compute)
+    calls = _spy(monkeypatch)
+    for start in STARTS:
+        refs.clear()
+        calls.clear()
+        r = closed_loop([f], MODEL, pre_roll=pre_roll, start=start)[0]
+        first = refs[0][1][0]
+        if pre_roll and start != "setpoint":
+            np.testing.assert_array_equal(first, x0[[8, 10, 6]])
+        if pre_roll and start == "setpoint":
+            np.testing.assert_array_equal(first, r.setpoint[0])
+        if start == "replay":
+            (n, _, _, z), = calls
+            assert n == round(pre_roll * 500)
+            off = next(k for k, (t, _) in enumerate(refs) if t >= pre_roll)
+            assert off == n and np.allclose(refs[off][1][0], r.setpoint[0])
+            assert z[0] == r.seeded_integrals["z"]
+        else:
+            assert not calls
+    assert any(abs(a - b) > 1e-3 for a, b in zip(x0[[8, 10, 6]], r.setpoint[0]))   # the two holds differ
+
+
+def test_the_kept_integrals_are_kept_once():
+    """What set_integrals sets before the first step survives that step's reinitialisation, not a later one
+    (a mode change later reinitialises every PID, as the firmware does)."""
+    from mjquad.controllers.crazyflie.frames import FwState, Setpoint
+    n = 1
+    z3 = np.zeros((n, 3))
+
+    def sp(mode):
+        return Setpoint(position=z3, velocity=z3, acceleration=z3, attitude=z3, attitude_rate=z3,
+                        thrust=np.zeros(n), mode=np.full((n, 7), mode))
+    state = FwState(position=z3, velocity=z3, attitude=z3, quaternion=np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)))
+    law = CfPidLaw(n)
+    law.set_integrals({"z": 0.8})
+    law.step(0, sp(1), state, z3)
+    assert law.z.integ[0] == 0.8
+    law.step(2, sp(0), state, z3)
+    law.step(4, sp(1), state, z3)
+    assert law.z.integ[0] == 0.0
+
+
+def test_setting_vz_for_some_vehicles_keeps_the_warm_start_of_the_others():
+    from mjquad import MujocoPlant
+    params = MujocoPlant(MODEL).params
+    X = np.zeros((2, 12))
+    X[:, 6] = 1.0
+    ref = np.zeros((2, 6, 3))
+    ref[:, 3, 0] = 1.0
+    plain, partial = CfPidController(params), CfPidController(params)
+    for c in (plain, partial):
+        c.reset(2, dt=0.002)
+    partial.set_integrals({"vz": [0.25]}, vehicles=[1])
+    plain.compute(0.0, X, ref)
+    partial.compute(0.0, X, ref)
+    assert partial.law.vz.integ[0] == plain.law.vz.integ[0] > 0.5
+    assert np.isclose(partial.law.vz.integ[1], 0.25, atol=1e-9)
+
+
+@pytest.mark.parametrize("values, vehicles, match", [
+    ({"z": 1.0}, [5], "vehicles must be"), ({"z": 1.0}, [0.5], "vehicles must be"), ({"z": 1.0}, "a", "vehicles must be"),
+    ({"z": 1.0}, [True], "vehicles must be"), ([1, 2], None, "must map"), (None, None, "must map"),
+    ("z", None, "must map"), ({"z": "abc"}, None, "finite"), ({"z": 1 + 2j}, None, "finite"),
+    ({"z": [[1.0, 2.0]]}, None, "finite"),
+])
+def test_set_integrals_refuses_what_it_cannot_set_and_sets_nothing(values, vehicles, match):
+    law = CfPidLaw(2)
+    with pytest.raises(InputError, match=match):
+        law.set_integrals(values, vehicles)
+    with pytest.raises(InputError, match="no PID 'w'"):
+        law.set_integrals({"z": 5.0, "w": 1.0})
+    assert np.all(law.z.integ == 0.0) and law.keep_once == {}          # all or nothing
+
+
+@pytest.mark.parametrize("at", [5.0, "abc", [None], [[5.0]]])
+def test_pid_integrals_refuse_times_that_are_not_one_per_flight(flown, at):
+    with pytest.raises(InputError, match="one time|nan s is outside"):
+        pid_integrals([flown[0]], at)
+
+
+def test_pid_integrals_refuse_what_is_not_a_flight_or_past_the_last_tick(flown):
+    f = flown[0]
+    with pytest.raises(InputError, match="not a Flight"):
+        pid_integrals(["x"], [1.0])
+    last = float(f.t[-1])
+    step = 1.0 / 500
+    if np.ceil(last / step - 1e-9) * step > last:                      # the log ends inside a tick
+        with pytest.raises(InputError, match="last tick"):
+            pid_integrals([f], [last])
+    with pytest.raises(InputError, match="last tick"):
+        pid_integrals([dataclasses.replace(f, t=f.t - f.t[-1] + 1.0 + 1e-4)], [1.0 + 1e-4])
+
+
+def test_a_start_that_is_not_one_is_refused_everywhere(hover):
+    from mjquad.sim2real.blocks import closed_loop_block
+    with pytest.raises(InputError, match="start must be one of"):
+        closed_loop([hover], MODEL, start=np.array(["replay", "x"]))
+    with pytest.raises(InputError, match="start must be one of"):
+        closed_loop_block([dataclasses.replace(hover, segments=())], MODEL, start="bogus")

@@ -330,3 +330,26 @@ def test_the_guides_own_controllers_table_and_account_are_the_stored_runs():
     ramp = g_types["cf-pid:linear_ramp"]
     assert f"linear ramps ({ramp['own']['se3']['rms_median_m']:.3f} m against {ramp['real_rms_median_m']:.3f} m)" in text
     assert np.isfinite(ramp["own"]["se3"]["rms_median_m"])
+
+
+AIRFRAME = json.loads((ROOT / "docs" / "results" / "closed_loop" / "test_airframe.json").read_text())
+
+
+def test_the_guides_test_airframe_table_is_the_stored_one():
+    """The closed loop on the Crazyflie-class test airframe (docs/tools/test_airframe_closed_loop.py)."""
+    cl = AIRFRAME["closed_loop"]
+    assert cl["model"].endswith("tests/airframes/crazyflie.xml") and cl["power_constants"] == "release"
+    assert cl["start"] == "replay" and not AIRFRAME["provenance"]["git_commit"].endswith("-dirty")
+    names = {"circle": "circle", "figure_eight": "figure8", "helix": "helix", "linear_ramp": "linear ramp",
+             "oval": "oval", "trefoil": "trefoil"}
+    for key, name in names.items():
+        m = cl["types"][f"cf-pid:{key}"]["model"]
+        assert m["failed"] == 0
+        row = f"| {name} | {m['flights']} | {m['ratio_median']:.2f} | {m['ratio_min']:.2f} | {m['ratio_max']:.2f} |"
+        assert row in GUIDE, row
+    pid = [e for e in cl["flights"].values() if e["controller"] == "cf-pid"]
+    gap = [e["pwm_mean_real"] - e["pwm_mean_sim"] for e in pid]
+    text = " ".join(GUIDE.split())
+    assert f"the {len(pid)} cf-pid flights of the 49 shared flights that have a flying segment, all flown to the end" in text
+    assert (f"The simulated PWM is {_spaced(round(min(gap), -3))}-{_spaced(round(max(gap), -3))} below the real (a "
+            f"median of {_spaced(cl['cf_pid_pwm_median_sim'])} against {_spaced(cl['cf_pid_pwm_median_real'])})") in text

@@ -62,12 +62,12 @@ def parser() -> argparse.ArgumentParser:
                    help="with --closed-loop: fly each flight a second time with the simulated rotors' thrusts scaled "
                         "by the factors calibrated on its own take-off, before the compared stretch (thrust level and "
                         "steady roll and pitch moment), on --model and the baseline model (closed_loop ...calibrated)")
-    p.add_argument("--closed-loop-start", choices=("replay", "position", "setpoint"), default="replay",
+    p.add_argument("--closed-loop-start", choices=("replay", "position", "setpoint"),
                    help="with --closed-loop: how the simulation joins each flight at its start t0, after a pre-roll "
                         "from the logged state: replay (default): the pre-roll holds the vehicle's own t0 position, "
-                        "then cf-pid's z-position integral is set to the firmware's at t0 from the flight's controller "
-                        "replay (what the take-off wound up); position: the pre-roll holds the t0 position; "
-                        "setpoint: it holds the first setpoint")
+                        "then cf-pid's position-PID integrals (x, y, z; z's is the one the release's gains use) are "
+                        "set to the firmware's at t0 from the flight's controller replay (what the take-off wound "
+                        "up); position: the pre-roll holds the t0 position; setpoint: it holds the first setpoint")
     p.add_argument("--power-constants", choices=("from-log", "release"), default="from-log",
                    help="the firmware controllers' THRUST_MAX / THRUST_MIN in --controller-replay and --closed-loop: "
                         "from-log (default): per flight, the known build its logged PWM and thrust command imply "
@@ -102,8 +102,9 @@ def run(argv=None, *, stdout=None) -> int:
         raise InputError("--setpoint-feedforward is for the firmware controllers' closed loop: add --closed-loop")
     if a.take_off_calibration and not a.closed_loop:
         raise InputError("--take-off-calibration is for the closed loop: add --closed-loop")
-    if a.closed_loop_start != "replay" and not a.closed_loop:
+    if a.closed_loop_start is not None and not a.closed_loop:
         raise InputError("--closed-loop-start is for the closed loop: add --closed-loop")
+    a.closed_loop_start = a.closed_loop_start or "replay"
     own = _own_controllers(a)
     out = check_writable_folder(a.out, "--out")
     a.model = a.model or str(DEFAULT_MODEL)
@@ -161,7 +162,7 @@ def run(argv=None, *, stdout=None) -> int:
     if own is not None:
         summary["own_controllers"] = _own_block(own, flights, model_path, closed_results, stdout,
                                                 feedforward=a.setpoint_feedforward, start=a.closed_loop_start)
-    text = report.markdown(summary, meta)
+    text = report.markdown(summary, meta, figures=not a.no_figures)
     if a.controller_replay or a.closed_loop:
         from mjquad.sim2real.blocks import markdown
         text += "\n" + markdown(summary.get("controller_replay"), summary.get("closed_loop"))

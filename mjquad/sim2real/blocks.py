@@ -106,8 +106,11 @@ def closed_loop_block(flights, model, *, baseline=None, pre_roll: float = 3.0,
     ``calibrated`` (the baseline's under ``baseline.calibrated``), each with its ``calibration``; per type
     the sides ``model_calibrated`` and ``baseline_calibrated``. Returns (block, the model's uncalibrated
     results)."""
-    from mjquad.sim2real.closed_loop import closed_loop
+    from mjquad.errors import InputError
+    from mjquad.sim2real.closed_loop import STARTS, closed_loop
     from mjquad.sim2real.power_path import power_constants
+    if not isinstance(start, str) or start not in STARTS:
+        raise InputError(f"closed loop: start must be one of {', '.join(STARTS)}, got {start!r}")
     flyable = [f for f in flights if f.segments]
     block = {"model": str(model), "baseline_model": None if baseline is None else str(baseline),
              "pre_roll_s": pre_roll, "ratio_band": list(RATIO_BAND), "power_constants": power,

@@ -31,7 +31,7 @@ speed below 0.1 m/s and body rate below 0.3 rad/s; the segment's start if it nev
     (:data:`SEEDED`: x, y, z; the release's x and y have ki 0, so z's is the one that acts) are set to the firmware's at t0 as the flight's controller replay recovers
     them from the log (:func:`mjquad.controllers.crazyflie.replay.pid_integrals`: causal, the log up to
     t0; within 0.5 % of the firmware's own on a simulated flight). The take-off winds the z-position
-    integral up (0.85-0.92 m s on the shared linear ramps: with ki 0.5 about 0.45 m/s of climb demand),
+    integral up (0.88-1.21 m s on the shared linear ramps: with ki 0.5 a climb demand of 0.44-0.61 m/s),
     which holds the real vehicle above its setpoint for seconds after t0; a pre-roll alone settles it.
     The velocity PIDs' integrals (the weight, the trim) are the model's own, from the pre-roll. The
     integrals set are the result's ``seeded_integrals`` ({} for other controllers and flights);
@@ -56,6 +56,7 @@ import numpy as np
 from mjquad.controllers.crazyflie.controller import CfMellingerController, CfPidController
 from mjquad.controllers.crazyflie.params import PowerParams
 from mjquad.errors import InputError
+from mjquad.sim2real.setpoint_stream import SetpointStream, held
 from mjquad.vehicle import state as S
 
 #: what ``closed_loop(gains=...)`` takes: a gains file path, its parsed content (a mapping), or None
@@ -149,20 +150,6 @@ def _rms1(a: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(a)))) if a.size else float("nan")
 
 
-def _held(flight, stream: str, values: np.ndarray, t: np.ndarray) -> np.ndarray:
-    fresh = np.asarray(flight.fresh[stream], dtype=bool)
-    ts, v = flight.t[fresh], np.asarray(values, dtype=float)[fresh]
-    return v[np.clip(np.searchsorted(ts, t, side="right") - 1, 0, len(ts) - 1)]
-
-
-def _slope(y: np.ndarray, t: np.ndarray, k: int = 5) -> np.ndarray:
-    """dy/dt (n, m) by central differences over k samples each side (one-sided at the ends): the logged
-    setpoints' times jitter by milliseconds, which neighbouring differences would turn into spikes."""
-    i = np.arange(len(t))
-    lo, hi = np.maximum(i - k, 0), np.minimum(i + k, len(t) - 1)
-    return (y[hi] - y[lo]) / (t[hi] - t[lo])[:, None]
-
-
 #: still enough to start from: speed (m/s) and body rate (rad/s) below these (the end of the take-off)
 STILL_SPEED, STILL_RATE = 0.1, 0.3
 
@@ -170,8 +157,8 @@ STILL_SPEED, STILL_RATE = 0.1, 0.3
 def flown_segment(flight):
     """The flight's longest flying segment from its first motion-capture sample at which the vehicle is
     still (STILL_SPEED, STILL_RATE; the segment's start when it never is): every segment begins in the
-    take-off's climb (about 1 m/s on the shared flights), which the pre-roll's held setpoint would turn
-    into a command to stop (cf-mellinger then asks for a thrust <= 0, and the firmware cuts the motors and
+    take-off's climb (about 1 m/s on the shared flights), which a pre-roll's held position or setpoint would
+    turn into a command to stop (cf-mellinger then asks for a thrust <= 0, and the firmware cuts the motors and
     clears its integrals)."""
     from mjquad.flightdata import Segment
     if not flight.segments:
@@ -223,50 +210,6 @@ def _seeds(group, segs, controller: str) -> list[dict]:
         for j, v in zip(pid, pid_integrals([group[j] for j in pid], [segs[j].t0 for j in pid])):
             out[j] = {k: v[k] for k in SEEDED}
     return out
-
-
-class _Reference:
-    """ref(t) (T, 6, 3) of one flight: its setpoint stream from t0, held for pre_roll s first; with
-    ``feedforward`` the stream's velocity and acceleration (central differences), else none (the yaw's
-    rate either way)."""
-
-    def __init__(self, flight, t0: float, t1: float, pre_roll: float, feedforward: bool = True,
-                 hold: np.ndarray | None = None):
-        fresh = np.asarray(flight.fresh["setpoint"], dtype=bool)
-        ts = flight.t[fresh]
-        keep = (ts >= t0 - 1.0) & (ts <= t1 + 1.0)
-        held = np.flatnonzero(ts < t0 - 1.0)
-        if len(held):
-            keep[held[-1]] = True               # the sample held into the window (a hover sends no new one)
-        if not keep.any():
-            raise InputError(f"closed_loop: {flight.name} logs no setpoint before {t1:g} s")
-        sp = np.column_stack([np.asarray(flight.setpoint, dtype=float)[:, :3], flight.yaw_setpoint()])[fresh][keep]
-        # held to the end: a setpoint the commander repeats unchanged is not a new sample of the log
-        self.ts = np.append(ts[keep], max(t1, ts[keep][-1]) + 1.0)
-        sp = np.vstack([sp, sp[-1:]])
-        self.sp = sp
-        self.vel = _slope(sp, self.ts)
-        self.acc = _slope(self.vel, self.ts)
-        if not feedforward:             # positions alone; the yaw keeps its rate (the log's own yaw-rate set-point)
-            self.vel[:, :3] = 0.0
-            self.acc[:, :3] = 0.0
-        self.t0, self.t1, self.pre = t0, t1, pre_roll
-        self.hold = None if hold is None else np.asarray(hold, dtype=float)      # the pre-roll's x, y, z
-
-    def __call__(self, t) -> np.ndarray:
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        tl = np.clip(self.t0 + t - self.pre, self.t0, self.t1)          # the flight's clock
-        moving = ((t >= self.pre) & (self.t0 + t - self.pre <= self.t1))[:, None]
-        i = np.clip(np.searchsorted(self.ts, tl, side="right") - 1, 0, len(self.ts) - 1)
-        out = np.zeros((len(t), 6, 3))
-        for col, channel in ((0, 4), (1, 5), (2, 3), (3, 2)):             # x, y, z, yaw
-            out[:, channel, 0] = self.sp[i, col]
-            out[:, channel, 1] = np.where(moving[:, 0], self.vel[i, col], 0.0)
-            out[:, channel, 2] = np.where(moving[:, 0], self.acc[i, col], 0.0)
-        if self.hold is not None:
-            for col, channel in ((0, 4), (1, 5), (2, 3)):
-                out[t < self.pre, channel, 0] = self.hold[col]
-        return out
 
 
 class _Recorder:
@@ -336,7 +279,7 @@ def closed_loop(flights, model, *, pre_roll: float = 3.0, control_rate: float = 
     if len(powers) != len(flights) or not all(isinstance(p, PowerParams) for p in powers):
         raise InputError(f"closed_loop: power must be one PowerParams per flight ({len(flights)}), got {power!r}")
     scales = _rotor_scales(thrust_scale, len(flights))
-    if start not in STARTS:
+    if not isinstance(start, str) or start not in STARTS:
         raise InputError(f"closed_loop: start must be one of {', '.join(STARTS)}, got {start!r}")
     # a batch per controller and, for the firmware's, per power constants
     batches = [(n, p if n in FIRMWARE else None) for n, p in zip(names, powers)]
@@ -351,10 +294,11 @@ def closed_loop(flights, model, *, pre_roll: float = 3.0, control_rate: float = 
         segs = [flown_segment(f) for f in group]
         ff = feedforward if feedforward is not None else name not in FIRMWARE
         X0 = np.array([f.X[s.start] for f, s in zip(group, segs)])
-        refs = [_Reference(f, s.t0, s.t1, pre_roll, feedforward=ff, hold=None if start == "setpoint" else x[[S.X, S.Y, S.Z]])
+        refs = [SetpointStream(f, s.t0, s.t1, pre_roll, feedforward=ff,
+                               hold=None if start == "setpoint" else x[[S.X, S.Y, S.Z]])
                 for f, s, x in zip(group, segs, X0)]
         duration = pre_roll + max(s.duration for s in segs) + 2.0 / control_rate     # the last sample too
-        seeded = _seeds(group, segs, name) if start == "replay" else [{}] * len(group)
+        seeded = _seeds(group, segs, name) if start == "replay" else [{} for _ in group]
         vb = [(np.asarray(f.fresh["power"], bool), f) for f in group]
         vt = [(f.t[m], np.asarray(f.vbat, float)[m]) for m, f in vb]
 
@@ -370,8 +314,9 @@ def closed_loop(flights, model, *, pre_roll: float = 3.0, control_rate: float = 
         else:
             inner = controller_with_gains(name, plant.params, gains)
         with_seed = [j for j, v in enumerate(seeded) if v]
+        # set at the first control step off the pre-roll's hold (SetpointStream: the same comparison of the same t)
         rec = _Recorder(inner, None if not with_seed else
-                        (pre_roll - 0.5 / control_rate,
+                        (pre_roll,
                          {k: [seeded[j][k] for j in with_seed] for k in SEEDED}, with_seed))
         log = simulate(plant, rec, refs, duration=duration, control_rate=control_rate, initial_state=X0,
                        position_loop=True)
@@ -388,7 +333,7 @@ def closed_loop(flights, model, *, pre_roll: float = 3.0, control_rate: float = 
             ts = tr + pre_roll                                           # on the simulation's clock
             sim = np.column_stack([np.interp(ts, time, state[j, :, k]) for k in (S.X, S.Y, S.Z)])
             sim[(ts > time[-1]) | (ts >= t_fail[j])] = np.nan                # not flown: after a failure
-            sp = _held(f, "setpoint", f.setpoint, f.t[fresh])[:, :3]
+            sp = held(f, "setpoint", f.setpoint, f.t[fresh])[:, :3]
             motor = np.asarray(f.fresh["motor"], bool) & (f.t >= s.t0) & (f.t <= s.t1)
             on = (t_ctrl >= pre_roll) & (t_ctrl <= pre_roll + s.duration)
             results[idx[j]] = ClosedLoopResult(

@@ -141,9 +141,10 @@ def _f(v, digits=4) -> str:
     return "–" if v is None else f"{v:.{digits}g}"
 
 
-def markdown(summary: dict, meta: dict) -> str:
+def markdown(summary: dict, meta: dict, *, figures: bool = True) -> str:
     """The report: the run (models, flights, command), the pooled table per horizon, the specific force and
-    acceleration, the goals, the per-flight table, and the comparison with NanoBench's task 1."""
+    acceleration, the goals, the per-flight table, the comparison with NanoBench's task 1, and (with
+    ``figures``) the figures' links."""
     p = summary["pooled"]
     lines = ["# Validation against real Crazyflie flights", "",
              f"Model: `{meta['model']}` (SHA-256 `{meta['model_sha256'][:12]}`); literature baseline: "
@@ -211,8 +212,10 @@ def markdown(summary: dict, meta: dict) -> str:
                      f"{h5['baseline_constant_velocity']['position_rmse_m']:.4f} | {h25['attitude_rmse_rad']:.4f} / "
                      f"{h25['baseline_constant_velocity']['attitude_rmse_rad']:.4f} | "
                      f"{f['specific_force_r2']['imu']:.3f} |")
-    lines += ["", "## Figures", "", "![error growth](figures/error_growth.png)", "",
-              "![prediction vs Vicon at 0.5 s](figures/overlay.png)", "",
-              "![specific force](figures/specific_force.png)", "", "## Provenance", "", "```",
+    if figures:                 # validate --no-figures draws none: the report links none
+        lines += ["", "## Figures", "", "![error growth](figures/error_growth.png)", "",
+                  "![prediction vs Vicon at 0.5 s](figures/overlay.png)", "",
+                  "![specific force](figures/specific_force.png)"]
+    lines += ["", "## Provenance", "", "```",
               *(f"{k}: {v}" for k, v in meta["provenance"].items()), "```", ""]
     return "\n".join(lines)

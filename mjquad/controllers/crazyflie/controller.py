@@ -201,17 +201,18 @@ class CfPidController(FirmwareController):
         thrust command holds the weight (thrust = vz.ki * integral * thrust_scale + thrust_base), clamped
         to its limit."""
         p = self.pid_params
-        if "vz" in self.law.keep_once:          # set by set_integrals before the first step
-            return
+        cold = ~self.law.keep_once.get("vz", np.zeros(self.n_vehicles, bool))   # not set by set_integrals
         integ = (self.hover_command(vbat) - p.thrust_base) / (p.vz.ki * p.thrust_scale)
-        self.law.set_integrals({"vz": np.clip(integ, -p.vz.i_limit, p.vz.i_limit) if p.vz.i_limit else integ})
+        integ = np.clip(integ, -p.vz.i_limit, p.vz.i_limit) if p.vz.i_limit else integ
+        if cold.any():
+            self.law.set_integrals({"vz": integ[cold]}, vehicles=cold)
 
     def set_integrals(self, values, vehicles=None) -> None:
         """Set the firmware PIDs' integrals of the vehicles of the last reset: values maps a PID's name ("x", "y", "z", "vx", "vy",
         "vz", the attitude and rate PIDs: :data:`mjquad.controllers.crazyflie.pid.PID_NAMES`) to one value or
         one per selected vehicle, in the firmware's units; vehicles: indices or an (N,) mask (None: all). Set
         before the first compute, they survive the firmware's reinitialisation (a "vz" set so replaces the
-        airborne warm start); e.g. a real flight's integrals at its start from its log
+        airborne warm start for those vehicles); e.g. a real flight's integrals at its start from its log
         (:func:`mjquad.controllers.crazyflie.replay.pid_integrals`). InputError for an unknown name, a wrong
         count or a non-finite value."""
         self.law.set_integrals(values, vehicles)

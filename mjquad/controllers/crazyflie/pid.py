@@ -13,6 +13,7 @@ roll = -PID(vy), clamped to +-20 deg, and thrust = PID(vz) * 1000 + 36000, at le
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -60,6 +61,20 @@ class Control:
     cmd_thrust: np.ndarray
 
 
+def _vehicles(vehicles, n: int) -> np.ndarray:
+    """The indices (k,) of ``vehicles`` (None: all n; integer indices in [0, n) or an (n,) bool mask)."""
+    if vehicles is None:
+        return np.arange(n)
+    v = np.asarray(vehicles)
+    if v.dtype == bool and v.shape == (n,):
+        return np.flatnonzero(v)
+    if v.ndim == 1 and v.dtype.kind in "iu" and np.all((v >= 0) & (v < n)):
+        return v.astype(int)
+    if v.ndim == 1 and v.size == 0:
+        return np.zeros(0, int)
+    raise InputError(f"set_integrals: vehicles must be indices in [0, {n}) or {n} bools, got {vehicles!r}")
+
+
 #: the cascade's PIDs, as CfPidLaw names them (its attributes)
 PID_NAMES = ("x", "y", "z", "vx", "vy", "vz", "roll", "pitch", "yaw", "roll_rate", "pitch_rate", "yaw_rate")
 
@@ -97,25 +112,35 @@ class CfPidLaw:
         self.cmd_thrust = np.zeros(n)
         self.previous_mode = np.zeros((n, 7), dtype=int)
         self._started = False
-        self.keep_once: set[str] = set()           # PIDs whose integrals the first step's reinitialisation keeps
+        self.keep_once: dict[str, np.ndarray] = {}  # PID -> (n,) vehicles whose integral the first step keeps
 
     def set_integrals(self, values, vehicles=None) -> None:
         """Set PID integrals: values maps a PID's name (:data:`PID_NAMES`: "x", "y", "z", "vx", "vy", "vz",
         "roll", "pitch", "yaw", "roll_rate", "pitch_rate", "yaw_rate") to one value or one per selected vehicle
-        (the firmware's units: the integrated error, e.g. m s for "z"); vehicles: the indices or (n,) mask
-        they are for (None: all). Set before the first step, they survive its reinitialisation. InputError
-        for another name, a wrong count or a non-finite value."""
-        sel = np.arange(self.n)[slice(None) if vehicles is None else vehicles]
-        for name, v in dict(values).items():
+        (the firmware's units: the integrated error, e.g. m s for "z"; not clamped here, the PID's next update
+        clamps it to its i_limit as pidUpdate does); vehicles: integer indices or an (n,) bool mask of the
+        vehicles they are for (None: all). Set before the first step, they survive its reinitialisation (for
+        those vehicles). All or nothing: InputError for another name, a wrong count, a value that is not a
+        finite real number or a vehicle that is not one, and nothing is set."""
+        sel = _vehicles(vehicles, self.n)
+        if not isinstance(values, Mapping):
+            raise InputError(f"set_integrals: values must map PID names ({', '.join(PID_NAMES)}) to values, "
+                             f"got {values!r}")
+        checked = {}
+        for name, v in values.items():
             if name not in PID_NAMES:
                 raise InputError(f"set_integrals: no PID {name!r}; the PIDs are {', '.join(PID_NAMES)}")
-            a = np.asarray(v, dtype=float)
-            if a.size not in (1, sel.size) or a.ndim > 1 or not np.all(np.isfinite(a)):
+            a = np.asarray(v)
+            if (a.dtype.kind not in "iuf" or a.size not in (1, sel.size) or a.ndim > 1
+                    or not np.all(np.isfinite(a))):
                 raise InputError(f"set_integrals: {name} takes one finite value or {sel.size} (one per vehicle), "
                                  f"got {v!r}")
+            checked[name] = a.astype(float)
+        for name, a in checked.items():
             getattr(self, name).integ[sel] = a
             if not self._started:
-                self.keep_once.add(name)
+                mask = self.keep_once.setdefault(name, np.zeros(self.n, bool))
+                mask[sel] = True
 
     def integrals(self) -> dict[str, np.ndarray]:
         """Every PID's integral, name (:data:`PID_NAMES`) -> (n,) (a copy)."""
@@ -195,11 +220,11 @@ class CfPidLaw:
         self.previous_mode = sp.mode.copy()
         self._started = True
         # a warm start (CfPidController airborne, set_integrals before the first step): those integrals survive
-        kept = {name: getattr(self, name).integ.copy() for name in self.keep_once}
+        kept = {name: (mask, getattr(self, name).integ[mask]) for name, mask in self.keep_once.items()}
         self.reinitialize(state, changed)
-        for name, integ in kept.items():
-            getattr(self, name).integ[:] = integ
-        self.keep_once = set()
+        for name, (mask, integ) in kept.items():
+            getattr(self, name).integ[mask] = integ
+        self.keep_once = {}
         attitude_tick = bool(executes(ATTITUDE_RATE, tick))
         if attitude_tick:
             yaw_mode = sp.mode[:, MYAW]

@@ -192,21 +192,29 @@ def pid_integrals(flights, at: Sequence[float], *, params: CfPidParams = CfPidPa
     """The firmware PID's integrals of each flight (flown by the PID; flights replayed together as in
     :func:`replay_pid`, from the log's start) at ``at[i]`` s of flight i's clock: per flight a dict
     name (:data:`mjquad.controllers.crazyflie.pid.PID_NAMES`) -> float, the integral after the first
-    attitude-loop tick at or after that time (the replay runs only up to the latest). What the real
+    attitude-loop tick at or after that time (the replay runs only up to the latest; the position loop's
+    integrals, updated at 100 Hz, use the log up to that time, the faster loops' the streams interpolated
+    at that tick, which may lean on the next sample). What the real
     firmware's integrators held then, as far as the log can tell -- e.g. the z-position integral a take-off
     winds up, for :meth:`mjquad.controllers.crazyflie.controller.CfPidController.set_integrals`. InputError
     for a flight not flown by the PID, or a time outside its log."""
     flights = [flights] if hasattr(flights, "fresh") else list(flights)
-    times = [float(x) for x in at]
-    if not flights or len(times) != len(flights):
-        raise InputError(f"pid_integrals: one time per flight ({len(flights)}), got {len(times)}")
-    for f, x in zip(flights, times):
+    try:
+        times = np.asarray(at, dtype=float)
+    except (TypeError, ValueError):
+        times = np.full(0, np.nan)
+    if times.ndim != 1 or not flights or len(times) != len(flights):
+        raise InputError(f"pid_integrals: one time (s) per flight ({len(flights)}), got {at!r}")
+    step = 1.0 / ATTITUDE_RATE
+    tick_at = np.ceil(np.nan_to_num(times) / step - 1e-9).astype(int)       # first tick at or after each time
+    for f, x, k in zip(flights, times, tick_at):
+        if not hasattr(f, "fresh"):
+            raise InputError(f"pid_integrals: {f!r} is not a Flight (mjquad.flightdata.load_nanobench)")
         if f.controller != "pid":
             raise InputError(f"pid_integrals: {f.name} was not flown by the PID controller")
-        if not (np.isfinite(x) and f.t[0] <= x <= f.t[-1]):
-            raise InputError(f"pid_integrals: {x!r} s is outside {f.name}'s log [{f.t[0]:g}, {f.t[-1]:g}] s")
-    step = 1.0 / ATTITUDE_RATE
-    tick_at = np.ceil(np.asarray(times) / step - 1e-9).astype(int)          # first tick at or after each time
+        if not (np.isfinite(x) and f.t[0] <= x and k * step <= f.t[-1]):
+            raise InputError(f"pid_integrals: {float(x):g} s is outside {f.name}'s log [{f.t[0]:g}, {f.t[-1]:g}] s (its "
+                             "last tick included)")
     K = int(tick_at.max()) + 1
     law = CfPidLaw(len(flights), params)
     out: list[dict] = [{} for _ in flights]
