@@ -271,7 +271,8 @@ def test_the_kept_integrals_are_kept_once():
     law.set_integrals({"z": 0.8})
     law.step(0, sp(1), state, z3)
     assert law.z.integ[0] == 0.8
-    law.step(2, sp(0), state, z3)
+    law.step(2, sp(2), state, z3)            # to velocity mode: a mode change, which reinitialises every PID
+    assert law.z.integ[0] == 0.0             # (a disabled mode would zero it on any account: not a check)
     law.step(4, sp(1), state, z3)
     assert law.z.integ[0] == 0.0
 
