@@ -34,7 +34,7 @@ _WATCHED = [int(w) for w in CODE_MUJOCO]
 
 
 def fly_contract(f, alone) -> list[FlightLog]:
-    """The n flights of the batch flight ``f`` (mjquad.sim.many's _BatchFlight) through the contract; ``alone(i,
+    """The n flights of the batch flight ``f`` (mjquad.sim.many_flight.BatchFlight) through the contract; ``alone(i,
     why)`` flies vehicle i alone with simulate."""
     batch, plant, controller, n, T, every, scratch = f.batch, f.plant, f.controller, f.n, f.T, f.every, f.scratch
     reset_kw = {"position_loop": f.flags} if takes_keyword(controller.reset, "position_loop") else {}

@@ -119,7 +119,7 @@ def _from_logs(logs: list, n_hist: int) -> Flights:
 
 
 def _from_arrays(b, n_hist: int) -> Flights:
-    """The Flights of simulate_many's arrays (:class:`mjquad.sim.many.ManyArrays`): what :func:`_from_logs`
+    """The Flights of simulate_many's arrays (:class:`mjquad.sim.many_flight.ManyArrays`): what :func:`_from_logs`
     reads of the logs the batch would build of them, element for element (the same operations on the same
     numbers), without the logs."""
     from mjquad.controllers import kernel as K
